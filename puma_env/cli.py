@@ -1,0 +1,44 @@
+"""The `puma560` command."""
+
+from __future__ import annotations
+
+import argparse
+
+import mujoco
+import numpy as np
+
+from puma_env import kinematics, params
+from puma_env.model import load_model
+
+
+def _info(_: argparse.Namespace) -> None:
+    """Load the model and print the figures a user checks first."""
+    model = load_model()
+    data = mujoco.MjData(model)
+    print(f"PUMA 560, MuJoCo {mujoco.__version__}: nq={model.nq} nu={model.nu} na={model.na} "
+          f"timestep={model.opt.timestep * 1e3:g} ms, integrator Euler")
+    print(f"total mass {model.body_subtreemass[0]:.3f} kg (links 2-6 as published)")
+    print("joint  limits (deg)        armature (kg m2)  damping (N m s)  gear")
+    for j in range(params.NJOINTS):
+        lo, hi = np.rad2deg(model.jnt_range[j])
+        print(f"{j + 1:>5}  {lo:7.1f} .. {hi:6.1f}   {model.dof_armature[j]:14.4f}  "
+              f"{model.dof_damping[j]:15.4f}  {model.actuator_gear[j, 0]:6.2f}")
+    for name, q in params.NAMED_POSES.items():
+        data.qpos[:] = q
+        mujoco.mj_forward(model, data)
+        tool = kinematics.fkine(q)[:3, 3]
+        print(f"{name}: tool at {np.array2string(tool, precision=4)} m, gravity torque "
+              f"{np.array2string(data.qfrc_bias, precision=2)} N m")
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of the `puma560` console script."""
+    parser = argparse.ArgumentParser(prog="puma560", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    sub.add_parser("info", help="load the model and print its key figures").set_defaults(func=_info)
+    args = parser.parse_args(argv)
+    args.func(args)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,13 @@
+"""Write assets/puma560.xml from puma_env/params.py (run after changing a parameter)."""
+
+from puma_env.mjcf import build_mjcf
+from puma_env.model import ASSET_PATH
+
+
+def main() -> None:
+    ASSET_PATH.write_text(build_mjcf())
+    print(f"wrote {ASSET_PATH}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,1 @@
+"""Independent reference models used only by the tests."""
