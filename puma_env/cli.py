@@ -23,6 +23,9 @@ def _info(_: argparse.Namespace) -> None:
         lo, hi = np.rad2deg(model.jnt_range[j])
         print(f"{j + 1:>5}  {lo:7.1f} .. {hi:6.1f}   {model.dof_armature[j]:14.4f}  "
               f"{model.dof_damping[j]:15.4f}  {model.actuator_gear[j, 0]:6.2f}")
+    print("motor  R (ohm)  L/R (ms)  stall torque (N m/V)  no-load speed (rad/s/V)")
+    for j, m in enumerate(params.MOTORS):
+        print(f"{j + 1:>5}  {m.R:7.2f}  {m.L / m.R * 1e3:8.2f}  {m.N * m.Km / m.R:20.3f}  {1 / (m.Ke * m.N):23.4f}")
     for name, q in params.NAMED_POSES.items():
         data.qpos[:] = q
         mujoco.mj_forward(model, data)
