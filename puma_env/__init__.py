@@ -1,13 +1,26 @@
-"""PUMA 560 trajectory control in MuJoCo: model, kinematics and motors.
+"""PUMA 560 trajectory control in MuJoCo: model, kinematics, motors and tracking episodes.
 
 >>> import puma_env
 >>> model = puma_env.load_model()
->>> T = puma_env.kinematics.fkine(puma_env.params.NAMED_POSES["qn"])
+>>> result = puma_env.evaluate(puma_env.untuned_gains(), "circle")
+>>> result.itse
 """
 
 from puma_env import kinematics, params
+from puma_env.controller import TABLE1_GAINS, gain_bounds, untuned_gains
+from puma_env.engine import Episode, evaluate
 from puma_env.model import load_model
 from puma_env.motor import armature_current
 
-__all__ = ["armature_current", "kinematics", "load_model", "params"]
+__all__ = [
+    "TABLE1_GAINS",
+    "Episode",
+    "armature_current",
+    "evaluate",
+    "gain_bounds",
+    "kinematics",
+    "load_model",
+    "params",
+    "untuned_gains",
+]
 __version__ = "0.1.0"

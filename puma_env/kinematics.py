@@ -241,3 +241,30 @@ def ikine(
     if not check_limits:
         q = np.where(outside, _wrap(q), q)
     return q
+
+
+def tool_position(q: np.ndarray) -> np.ndarray:
+    """Tool-site position (..., 3) for joint angles (..., 6): `fkine(q)[..., :3, 3]`, faster.
+
+    Closed form of the same DH chain: R03 = Rz(q1)·Ry(-(q2 + q3)) and the
+    wrist centre lies d3 to the side of the arm plane; the tool is
+    `TOOL_OFFSET` along z6 = R03·(-c4·s5, -s4·s5, c5). Used on every sample of
+    every episode, where the full 4x4 product would cost more than the physics.
+    """
+    q = np.asarray(q, dtype=float)
+    c1, s1 = np.cos(q[..., 0]), np.sin(q[..., 0])
+    c2, s2 = np.cos(q[..., 1]), np.sin(q[..., 1])
+    q23 = q[..., 1] + q[..., 2]
+    c23, s23 = np.cos(q23), np.sin(q23)
+    c4, s4 = np.cos(q[..., 3]), np.sin(q[..., 3])
+    c5, s5 = np.cos(q[..., 4]), np.sin(q[..., 4])
+    reach = _A2 * c2 + _A3 * c23 - _D4 * s23
+    height = _A2 * s2 + _A3 * s23 + _D4 * c23
+    wx = -c23 * c4 * s5 - s23 * c5
+    wy = -s4 * s5
+    wz = -s23 * c4 * s5 + c23 * c5
+    out = np.empty((*q.shape[:-1], 3))
+    out[..., 0] = c1 * reach + _D3 * s1 + params.TOOL_OFFSET * (c1 * wx - s1 * wy)
+    out[..., 1] = s1 * reach - _D3 * c1 + params.TOOL_OFFSET * (s1 * wx + c1 * wy)
+    out[..., 2] = _D[0] + height + params.TOOL_OFFSET * wz
+    return out

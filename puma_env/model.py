@@ -5,9 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 
 import mujoco
+import numpy as np
 
 from puma_env import params
+from puma_env.controller import untuned_gains
 from puma_env.mjcf import build_mjcf
+from puma_env.pid import controller_settings
 
 ASSET_PATH = Path(__file__).resolve().parent.parent / "assets" / "puma560.xml"
 """`assets/puma560.xml` of a source checkout: `build_mjcf()` with its defaults."""
@@ -24,6 +27,10 @@ def load_model(
     payload: float = 0.0,
     timestep: float = params.TIMESTEP,
     inductance: bool = True,
+    inputs: str = "voltage",
+    gains: np.ndarray | None = None,
+    voltage_limit: float | None = None,
+    integral_limit: float | None = None,
 ) -> mujoco.MjModel:
     """The compiled MJCF of `assets/puma560.xml`, with options applied.
 
@@ -37,7 +44,21 @@ def load_model(
         payload: point mass at the tool site, kg.
         timestep: physics timestep, s (the paper samples at 1 ms).
         inductance: armature inductance on (current is a state) or off.
+        inputs: "voltage" (each motor's control is its armature voltage, V),
+            "pid" (the paper's voltage PID on board; controls are per motor the
+            setpoints of `puma_env.pid.setpoint_controls`) or "pid+voltage"
+            (the PID plus a voltage added to its output).
+        gains: the PID's 18 gains (default: `untuned_gains()`); PID inputs only.
+        voltage_limit: clamp of the PID's voltage, V (default none).
+        integral_limit: anti-windup clamp of ∫e dt, rad·s (default none).
     """
+    controller = None
+    if inputs != "voltage":
+        controller = controller_settings(untuned_gains() if gains is None else gains,
+                                         voltage_limit, integral_limit)[0]
+    elif gains is not None or voltage_limit is not None or integral_limit is not None:
+        raise ValueError("gains, voltage_limit and integral_limit need a PID: pass inputs='pid' or 'pid+voltage'")
     return mujoco.MjModel.from_xml_string(
-        build_mjcf(friction=friction, coulomb=coulomb, payload=payload, timestep=timestep, inductance=inductance)
+        build_mjcf(friction=friction, coulomb=coulomb, payload=payload, timestep=timestep,
+                   inductance=inductance, inputs=inputs, controller=controller)
     )

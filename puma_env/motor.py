@@ -76,10 +76,11 @@ CURRENT_SCALE = np.array([m.Km / m.Ke for m in params.MOTORS])
 def armature_current(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
     """The paper's armature currents I (A) of motors 1..6 from a simulation state.
 
-    Requires the model's inductance (the current is then an activation state).
+    Requires the model's inductance (the current is then an activation state,
+    the last of each motor's activations, after the PID's integrator if any).
     """
     ids = [model.actuator(f"motor{j + 1}").id for j in range(params.NJOINTS)]
-    adr = model.actuator_actadr[ids]
-    if np.any(adr < 0):
+    if not np.all(model.actuator_dynprm[ids, 0] > 0):
         raise ValueError("the model has no current state: it was built without inductance")
+    adr = model.actuator_actadr[ids] + model.actuator_actnum[ids] - 1
     return data.act[adr] / CURRENT_SCALE

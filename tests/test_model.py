@@ -24,7 +24,7 @@ def test_asset_file_loads_standalone_and_equals_load_model():
 def test_names_limits_gravity_timestep():
     model = load_model()
     assert tuple(model.joint(j).name for j in range(model.njnt)) == JOINT_NAMES
-    assert tuple(model.actuator(a).name for a in range(model.nu)) == ACTUATOR_NAMES
+    assert tuple(model.actuator(a).name for a in range(model.nactuator)) == ACTUATOR_NAMES
     np.testing.assert_array_equal(model.jnt_range, np.column_stack([params.QMIN, params.QMAX]))
     np.testing.assert_array_equal(model.opt.gravity, [0, 0, -9.81])
     assert model.opt.timestep == 1e-3

@@ -1,0 +1,73 @@
+"""Untuned PID gains, the paper's search box, and the paper's Table I gains.
+
+Untuned gains k0: pole placement on each joint's linearised motor-plus-inertia
+model, the conventional starting point the paper's search box is built on.
+Neglecting the inductance (L/R = 1..3 ms, fast against the loop) and the
+coupling between joints, joint j obeys
+
+    J·q̈ = b·E - a·q̇,   b = N·Km/R,   a = N²·Km·Ke/R + B·N²,
+
+with J the joint's diagonal inertia M_jj(q) (rotor included) at the nominal
+pose qn. With E = kp·e + ki·∫e + kd·ė the closed loop has the characteristic
+polynomial J·s³ + (a + b·kd)·s² + b·kp·s + b·ki. We place a double pole at
+-ω (the PD part, critically damped) and the integral's pole at -ω/8 (slow,
+so the integral trims steady error without overshoot):
+
+    kp = J·(ω² + 2·ω·ω/8)/b,   ki = J·ω²·(ω/8)/b,   kd = (J·(2ω + ω/8) - a)/b.
+
+The motors' back-EMF already damps each joint at a/J = 35 rad/s (joint 1) to
+about 95 rad/s (joints 3-6), so kd > 0 needs 2.125·ω > a/J. `UNTUNED_BANDWIDTH`
+takes for each joint a round ω at least 15% above that minimum and no lower
+than 30 rad/s.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from puma_env import params
+from puma_env.mjcf import build_mjcf
+
+UNTUNED_BANDWIDTH = np.array([30.0, 50.0, 55.0, 60.0, 60.0, 60.0])
+"""Closed-loop double-pole location ω per joint for the untuned gains, rad/s."""
+
+INTEGRAL_POLE_RATIO = 8.0
+"""The integral's closed-loop pole sits at -ω/8."""
+
+BOX_FACTOR = 3.0
+"""The paper's search box: each gain in [k0/3, 3·k0]."""
+
+TABLE1_GAINS = np.array([
+    644.31, 738.38, 659.89, 1320.55, 1312.88, 1344.77,
+    1978.01, 1803.18, 2457.19, 7179.15, 7289.25, 7971.69,
+    14.03, 21.39, 10.13, 15.13, 15.19, 15.19,
+])
+"""The paper's GA-GPS gains (its Table I) in the order [kp1..6, ki1..6, kd1..6]."""
+
+
+def nominal_inertia() -> np.ndarray:
+    """Diagonal of M(q) at qn, rotor inertia included, kg·m²."""
+    model = mujoco.MjModel.from_xml_string(build_mjcf(friction=False))
+    data = mujoco.MjData(model)
+    data.qpos[:] = params.NAMED_POSES["qn"]
+    mujoco.mj_forward(model, data)
+    M = np.zeros((model.nv, model.nv))
+    mujoco.mj_fullM(model, data, M)
+    return np.diag(M).copy()
+
+
+def untuned_gains() -> np.ndarray:
+    """The 18 untuned gains k0 (V/rad, V/(rad·s), V·s/rad), pole placement at qn."""
+    J = nominal_inertia()
+    w = UNTUNED_BANDWIDTH
+    wi = w / INTEGRAL_POLE_RATIO
+    b = np.array([m.N * m.Km / m.R for m in params.MOTORS])
+    a = np.array([m.N**2 * m.Km * m.Ke / m.R for m in params.MOTORS]) + params.VISCOUS
+    return np.concatenate([J * (w**2 + 2 * w * wi) / b, J * w**2 * wi / b, (J * (2 * w + wi) - a) / b])
+
+
+def gain_bounds() -> tuple[np.ndarray, np.ndarray]:
+    """The paper's search box (k0/3, 3·k0), each (18,)."""
+    k0 = untuned_gains()
+    return k0 / BOX_FACTOR, k0 * BOX_FACTOR

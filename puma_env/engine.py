@@ -1,0 +1,175 @@
+"""The episode engine: many tracking episodes at once, at the speed of MuJoCo's C loop.
+
+An episode is the paper's experiment: the arm starts at rest at `initial_q`
+(q = 0 by default), six voltage PIDs track the joint reference of a path at
+1 kHz, optionally under the disturbance torque, and the run is scored
+(`puma_env.metrics`).
+
+How it is fast. The PID runs inside the model as each `dcmotor`'s on-board
+controller, with the exact mapping of `puma_env.pid`, so the setpoints and
+the disturbance are an open-loop control sequence shared by every candidate.
+Candidates differ only in their compiled model's controller gains: one model
+per candidate, all run by `mujoco.rollout` on a thread pool, no Python per
+step. Episodes are run in chunks of `CHUNK_STEPS` steps and scored chunk by
+chunk, so memory holds at most n x CHUNK_STEPS states. The model disables the
+solver's warm start, so a step depends on the physical state alone and the
+chunked simulation equals an unchunked one bit for bit (the scores' sums
+regroup, at the 1e-15 level). Every rollout is computed by one thread, so
+results are bit-identical at any thread count.
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+from mujoco import rollout
+
+from puma_env import params
+from puma_env.disturbance import DEFAULT_JOINTS, Disturbance, joint_torques
+from puma_env.metrics import EpisodeResult, MetricsAccumulator
+from puma_env.model import load_model
+from puma_env.pid import controller_settings, set_model_gains, setpoint_controls
+from puma_env.trajectories import DEFAULT_CONFIG, DEFAULT_HEIGHT, DEFAULT_ROTATION, JointReference, joint_reference
+
+CHUNK_STEPS = 1000
+"""Steps simulated per rollout call: bounds memory at n x 1000 states."""
+DEFAULT_SETTLE_TIME = 0.5
+"""Maximum errors are taken over t >= 0.5 s, after the opening step, s."""
+DEFAULT_MAX_SPEED = 1000.0
+"""A joint faster than this (rad/s, 160 rev/s) means the simulation has blown up."""
+
+_STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
+_CONTROL = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_APPLIED
+
+
+@dataclass(frozen=True)
+class EpisodeOptions:
+    """Everything that defines an episode except the gains (see `Episode`)."""
+
+    trajectory: str | Callable[[np.ndarray], np.ndarray] | np.ndarray = "circle"
+    disturbance: Disturbance = False
+    disturbance_joints: Sequence[int] = DEFAULT_JOINTS
+    duration: float | None = None
+    height: float = DEFAULT_HEIGHT
+    rotation: np.ndarray = field(default_factory=lambda: DEFAULT_ROTATION)
+    config: tuple[int, int, int] = DEFAULT_CONFIG
+    initial_q: np.ndarray = field(default_factory=lambda: np.zeros(params.NJOINTS))
+    friction: bool = True
+    coulomb: bool = True
+    payload: float = 0.0
+    inductance: bool = True
+    timestep: float = params.TIMESTEP
+    voltage_limit: float | None = None
+    integral_limit: float | None = None
+    settle_time: float = DEFAULT_SETTLE_TIME
+    max_speed: float = DEFAULT_MAX_SPEED
+
+
+class Episode:
+    """A tracking episode, set up once and run for any number of gain sets.
+
+    >>> episode = Episode(trajectory="butterfly", disturbance=True)
+    >>> result = episode.run(gains)          # gains (18,) or (n, 18)
+
+    The joint reference, the control sequence and a compiled model per
+    candidate are built once and reused, which is what a tuner wants.
+    """
+
+    def __init__(self, **options: object):
+        self.options = EpisodeOptions(**options)
+        o = self.options
+        self.reference: JointReference = joint_reference(
+            o.trajectory, duration=o.duration, height=o.height, rotation=o.rotation, config=o.config,
+            timestep=o.timestep)
+        ref = self.reference
+        torques = joint_torques(o.disturbance, ref.t[:-1], o.disturbance_joints)
+        self.disturbance_torque = torques
+        self.controls = np.concatenate([setpoint_controls(ref.q[:-1], ref.qd[:-1]), torques], axis=1)[None]
+        self.base_model = load_model(friction=o.friction, coulomb=o.coulomb, payload=o.payload,
+                                     timestep=o.timestep, inductance=o.inductance, inputs="pid")
+        initial_q = np.asarray(o.initial_q, dtype=float)
+        if initial_q.shape != (params.NJOINTS,) or not np.all(np.isfinite(initial_q)):
+            raise ValueError(f"initial_q must be 6 finite joint angles, got {o.initial_q!r}")
+        data = mujoco.MjData(self.base_model)
+        data.qpos[:] = initial_q
+        self.initial_state = np.empty(mujoco.mj_stateSize(self.base_model, _STATE))
+        mujoco.mj_getState(self.base_model, data, self.initial_state, _STATE)
+        self._models: list[mujoco.MjModel] = []
+        self._datas: list[mujoco.MjData] = []
+        self._pools: dict[int, rollout.Rollout] = {}
+
+    @property
+    def nsteps(self) -> int:
+        return self.reference.nsteps
+
+    def _models_for(self, settings: np.ndarray) -> list[mujoco.MjModel]:
+        while len(self._models) < len(settings):
+            self._models.append(copy.copy(self.base_model))
+        for model, s in zip(self._models, settings, strict=False):
+            set_model_gains(model, s)
+        return self._models[: len(settings)]
+
+    def _pool(self, nthread: int) -> rollout.Rollout:
+        if nthread not in self._pools:
+            self._pools[nthread] = rollout.Rollout(nthread=nthread if nthread > 1 else 0)
+        while len(self._datas) < nthread:
+            self._datas.append(mujoco.MjData(self.base_model))
+        return self._pools[nthread]
+
+    def run(self, gains: np.ndarray, *, nthread: int | None = None) -> EpisodeResult:
+        """Run one episode per gain set and score it; never raises for unstable gains."""
+        o = self.options
+        settings = controller_settings(gains, o.voltage_limit, o.integral_limit)
+        n = len(settings)
+        nthread = min(os.cpu_count() or 1, n) if nthread is None else int(nthread)
+        if nthread < 1:
+            raise ValueError(f"nthread must be at least 1, got {nthread}")
+        models = self._models_for(settings)
+        pool = self._pool(nthread)
+        datas = self._datas[:nthread]
+        ref = self.reference
+        nstate = len(self.initial_state)
+        qpos = slice(1, 1 + self.base_model.nq)
+        qvel = slice(qpos.stop, qpos.stop + self.base_model.nv)
+        metrics = MetricsAccumulator(n, ref.timestep, o.settle_time, o.max_speed)
+        state = np.tile(self.initial_state, (n, 1))
+        out = np.empty((n, min(CHUNK_STEPS, ref.nsteps), nstate))
+        for start in range(0, ref.nsteps, CHUNK_STEPS):
+            stop = min(start + CHUNK_STEPS, ref.nsteps)
+            if out.shape[1] != stop - start:
+                out = np.empty((n, stop - start, nstate))
+            pool.rollout(models, datas, state, self.controls[:, start:stop], control_spec=_CONTROL,
+                         nstep=stop - start, state=out)
+            metrics.add(out[..., 0], out[..., qpos], out[..., qvel], ref.t[start + 1 : stop + 1],
+                        ref.q[start + 1 : stop + 1], ref.position[start + 1 : stop + 1])
+            state = out[:, -1].copy()
+        return metrics.result()
+
+
+def evaluate(
+    gains: np.ndarray,
+    trajectory: str | Callable[[np.ndarray], np.ndarray] | np.ndarray = "circle",
+    disturbance: Disturbance = False,
+    *,
+    nthread: int | None = None,
+    **options: object,
+) -> EpisodeResult:
+    """Score gain sets (18,) or (n, 18) on a tracking episode.
+
+    Args:
+        gains: [kp1..kp6, ki1..ki6, kd1..kd6], positive and finite.
+        trajectory: "circle", "butterfly", a callable of time or sampled poses
+            (see `puma_env.trajectories.joint_reference`).
+        disturbance: False, True (the paper's D(t)) or a callable of time.
+        nthread: rollout threads (default: all cores, at most one per episode).
+        options: any field of `EpisodeOptions` (model, trajectory and
+            controller options).
+
+    For repeated calls with the same options, build an `Episode` once.
+    """
+    return Episode(trajectory=trajectory, disturbance=disturbance, **options).run(gains, nthread=nthread)

@@ -1,0 +1,107 @@
+"""Episode scores: the paper's ITSE (eq. 7), ISEX and ISEY (eqs. 9-10), and companions.
+
+With samples k = 1..n at t_k = k·h (the state after each 1 ms step) and
+e_j(k) = q_ref,j(t_k) - q_j(t_k):
+
+* ``itse`` = Σ_j Σ_k e_j(k)²·t_k², exactly eq. (7): no dt factor, t in seconds;
+* ``itse_integral`` = h·itse, the integral ∫ Σ_j e_j² t² dt it approximates;
+* ``ise`` = h·Σ_j Σ_k e_j(k)², the integral of squared joint error;
+* ``isex`` = Σ_k (x_d(k) - x(k))², ``isey`` likewise (eqs. 9, 10, no dt),
+  with (x, y) the tool position from the forward kinematics of the actual joints;
+* ``max_joint_error`` (per joint) and ``max_cartesian_error`` (3-D tool
+  position error), both over t >= `settle_time` so that the opening step
+  (the arm starts at rest away from the path) does not mask the tracking.
+
+A run whose state blows up is ``diverged``: a non-finite value, a joint speed
+above `max_speed`, or MuJoCo's own divergence handling (which freezes the
+rollout, so time stops increasing). Every score of a diverged run is inf.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from puma_env.kinematics import tool_position
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """Scores of n episodes, one per gain set; arrays have leading dimension n."""
+
+    itse: np.ndarray
+    itse_per_joint: np.ndarray
+    itse_integral: np.ndarray
+    ise: np.ndarray
+    isex: np.ndarray
+    isey: np.ndarray
+    max_joint_error: np.ndarray
+    """(n, 6), rad."""
+    max_cartesian_error: np.ndarray
+    """(n,), m."""
+    diverged: np.ndarray
+    nsteps: int
+    """1 ms steps (samples) per episode."""
+
+
+class MetricsAccumulator:
+    """Accumulates scores over consecutive chunks of n episodes."""
+
+    def __init__(self, n: int, timestep: float, settle_time: float, max_speed: float):
+        self.h = timestep
+        self.settle_time = settle_time
+        self.max_speed = max_speed
+        self.itse = np.zeros((n, 6))
+        self.ise = np.zeros(n)
+        self.isex = np.zeros(n)
+        self.isey = np.zeros(n)
+        self.max_joint = np.zeros((n, 6))
+        self.max_cart = np.zeros(n)
+        self.diverged = np.zeros(n, dtype=bool)
+        self.nsteps = 0
+        self.last_time = np.full(n, -np.inf)
+
+    def add(self, time: np.ndarray, q: np.ndarray, qvel: np.ndarray, t: np.ndarray,
+            q_ref: np.ndarray, p_ref: np.ndarray) -> None:
+        """One chunk: simulated time, joints and velocities (n, m[, 6]); reference at t (m,)."""
+        with np.errstate(invalid="ignore", over="ignore"):
+            finite = np.isfinite(q).all(axis=(1, 2)) & np.isfinite(qvel).all(axis=(1, 2))
+            runaway = np.abs(qvel).max(axis=(1, 2)) > self.max_speed
+            stalled = (np.diff(time, axis=1, prepend=self.last_time[:, None]) <= 0).any(axis=1)
+            self.diverged |= ~finite | runaway | stalled
+            self.last_time = time[:, -1].copy()
+
+            e = q_ref[None] - q
+            e2 = e**2
+            self.itse += np.einsum("nmj,m->nj", e2, t**2)
+            self.ise += self.h * e2.sum(axis=(1, 2))
+            d = p_ref[None] - tool_position(q)
+            self.isex += (d[..., 0] ** 2).sum(axis=1)
+            self.isey += (d[..., 1] ** 2).sum(axis=1)
+            late = t >= self.settle_time
+            if late.any():
+                self.max_joint = np.maximum(self.max_joint, np.abs(e[:, late]).max(axis=1))
+                self.max_cart = np.maximum(self.max_cart, np.linalg.norm(d[:, late], axis=-1).max(axis=1))
+        self.nsteps += len(t)
+
+    def result(self) -> EpisodeResult:
+        bad = self.diverged
+        itse_j = np.where(bad[:, None], np.inf, self.itse)
+        itse = itse_j.sum(axis=1)
+
+        def mask(x: np.ndarray) -> np.ndarray:
+            return np.where(bad.reshape((-1,) + (1,) * (x.ndim - 1)), np.inf, x)
+
+        return EpisodeResult(
+            itse=itse,
+            itse_per_joint=itse_j,
+            itse_integral=self.h * itse,
+            ise=mask(self.ise),
+            isex=mask(self.isex),
+            isey=mask(self.isey),
+            max_joint_error=mask(self.max_joint),
+            max_cartesian_error=mask(self.max_cart),
+            diverged=bad.copy(),
+            nsteps=self.nsteps,
+        )

@@ -1,0 +1,54 @@
+"""The paper's closed loop, step by step in plain Python.
+
+Six voltage PIDs computed in Python each 1 ms, E = kp·e + ki·∫e + kd·ė, the
+raw voltage into the voltage-driven MJCF (whose motors `tests/test_motor.py`
+proves equal to the paper's eqs. (2)-(5)), the disturbance as applied joint
+torque, and the scores computed here from their definitions (eqs. 7, 9, 10)
+with the full forward kinematics. Nothing of the engine's fast path is used:
+no on-board controller, no rollout, no gain mapping, no chunking.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from puma_env import load_model
+from puma_env.kinematics import fkine
+
+
+def run(gains, reference, disturbance_torque, *, voltage_limit=None, integral_limit=None, **model_options):
+    """One episode; returns dict of itse, isex, isey, per-joint itse and the joint trajectory."""
+    model = load_model(**model_options)
+    data = mujoco.MjData(model)
+    kp, ki, kd = gains[:6], gains[6:12], gains[12:]
+    h = reference.timestep
+    integral = np.zeros(6)
+    q = np.zeros((reference.nsteps, 6))
+    for k in range(reference.nsteps):
+        e = reference.q[k] - data.qpos
+        e_dot = reference.qd[k] - data.qvel
+        voltage = kp * e + ki * integral + kd * e_dot
+        if voltage_limit is not None:
+            voltage = np.clip(voltage, -voltage_limit, voltage_limit)
+        integral = integral + h * e
+        if integral_limit is not None:
+            integral = np.clip(integral, -integral_limit, integral_limit)
+        data.ctrl[:] = voltage
+        data.qfrc_applied[:] = disturbance_torque[k]
+        mujoco.mj_step(model, data)
+        q[k] = data.qpos
+    t = reference.t[1:]
+    itse_per_joint = np.zeros(6)
+    for j in range(6):
+        for k in range(reference.nsteps):
+            itse_per_joint[j] += (reference.q[k + 1, j] - q[k, j]) ** 2 * t[k] ** 2
+    tool = fkine(q)[:, :3, 3]
+    desired = reference.position[1:]
+    return {
+        "itse": itse_per_joint.sum(),
+        "itse_per_joint": itse_per_joint,
+        "isex": float(np.sum((desired[:, 0] - tool[:, 0]) ** 2)),
+        "isey": float(np.sum((desired[:, 1] - tool[:, 1]) ** 2)),
+        "q": q,
+    }
