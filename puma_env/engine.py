@@ -23,6 +23,7 @@ from __future__ import annotations
 import copy
 import os
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import mujoco
@@ -44,7 +45,8 @@ DEFAULT_MAX_SPEED = 1000.0
 """A joint faster than this (rad/s, 160 rev/s) means the simulation has blown up."""
 
 _STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
-_CONTROL = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_APPLIED
+CONTROL_SPEC = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_APPLIED
+"""What `Episode.controls` holds per step: the motors' setpoints, then the applied joint torques."""
 
 
 @dataclass(frozen=True)
@@ -102,12 +104,16 @@ class Episode:
         self._models: list[mujoco.MjModel] = []
         self._datas: list[mujoco.MjData] = []
         self._pools: dict[int, rollout.Rollout] = {}
+        self._executor = ThreadPoolExecutor(max_workers=1)
 
     @property
     def nsteps(self) -> int:
         return self.reference.nsteps
 
-    def _models_for(self, settings: np.ndarray) -> list[mujoco.MjModel]:
+    def candidate_models(self, gains: np.ndarray) -> list[mujoco.MjModel]:
+        """One compiled model per gain set, its PID set to those gains (reused between calls)."""
+        o = self.options
+        settings = controller_settings(gains, o.voltage_limit, o.integral_limit)
         while len(self._models) < len(settings):
             self._models.append(copy.copy(self.base_model))
         for model, s in zip(self._models, settings, strict=False):
@@ -121,15 +127,20 @@ class Episode:
             self._datas.append(mujoco.MjData(self.base_model))
         return self._pools[nthread]
 
+    def _score(self, metrics: MetricsAccumulator, start: int, stop: int, out: np.ndarray,
+               qpos: slice, qvel: slice) -> None:
+        ref = self.reference
+        metrics.add(out[..., 0], out[..., qpos], out[..., qvel], ref.t[start + 1 : stop + 1],
+                    ref.q[start + 1 : stop + 1], ref.position[start + 1 : stop + 1])
+
     def run(self, gains: np.ndarray, *, nthread: int | None = None) -> EpisodeResult:
         """Run one episode per gain set and score it; never raises for unstable gains."""
         o = self.options
-        settings = controller_settings(gains, o.voltage_limit, o.integral_limit)
-        n = len(settings)
+        models = self.candidate_models(gains)
+        n = len(models)
         nthread = min(os.cpu_count() or 1, n) if nthread is None else int(nthread)
         if nthread < 1:
             raise ValueError(f"nthread must be at least 1, got {nthread}")
-        models = self._models_for(settings)
         pool = self._pool(nthread)
         datas = self._datas[:nthread]
         ref = self.reference
@@ -138,16 +149,21 @@ class Episode:
         qvel = slice(qpos.stop, qpos.stop + self.base_model.nv)
         metrics = MetricsAccumulator(n, ref.timestep, o.settle_time, o.max_speed)
         state = np.tile(self.initial_state, (n, 1))
-        out = np.empty((n, min(CHUNK_STEPS, ref.nsteps), nstate))
-        for start in range(0, ref.nsteps, CHUNK_STEPS):
-            stop = min(start + CHUNK_STEPS, ref.nsteps)
-            if out.shape[1] != stop - start:
-                out = np.empty((n, stop - start, nstate))
-            pool.rollout(models, datas, state, self.controls[:, start:stop], control_spec=_CONTROL,
-                         nstep=stop - start, state=out)
-            metrics.add(out[..., 0], out[..., qpos], out[..., qvel], ref.t[start + 1 : stop + 1],
-                        ref.q[start + 1 : stop + 1], ref.position[start + 1 : stop + 1])
+        chunks = [(k, min(k + CHUNK_STEPS, ref.nsteps)) for k in range(0, ref.nsteps, CHUNK_STEPS)]
+        buffers = [np.empty((n, stop - start, nstate)) for start, stop in chunks[:2]]
+        scored: tuple[int, int, np.ndarray] | None = None
+        # While the rollout threads simulate chunk k (MuJoCo releases the GIL),
+        # this thread scores chunk k - 1: scoring costs no wall time of its own.
+        for i, (start, stop) in enumerate(chunks):
+            out = buffers[i % 2] if buffers[i % 2].shape[1] == stop - start else np.empty((n, stop - start, nstate))
+            running = self._executor.submit(pool.rollout, models, datas, state, self.controls[:, start:stop],
+                                            control_spec=CONTROL_SPEC, nstep=stop - start, state=out)
+            if scored is not None:
+                self._score(metrics, *scored, qpos, qvel)
+            running.result()
             state = out[:, -1].copy()
+            scored = (start, stop, out)
+        self._score(metrics, *scored, qpos, qvel)
         return metrics.result()
 
 

@@ -128,7 +128,9 @@ def build_mjcf(
                   integrator="Euler", solver="PGS")
     # Each step's constraint solve starts from zero, so a step depends on the
     # physical state alone: episodes split into chunks reproduce bit for bit.
-    _sub(option, "flag", warmstart="disable")
+    # No geom collides with anything, so collision detection is switched off
+    # (it would only ever find nothing, at 15% of the step's cost).
+    _sub(option, "flag", warmstart="disable", contact="disable")
     visual = _sub(root, "visual")
     _sub(visual, "global", offwidth="1280", offheight="720", azimuth="-130", elevation="-20")
     _sub(visual, "headlight", ambient="0.3 0.3 0.3", diffuse="0.5 0.5 0.5")

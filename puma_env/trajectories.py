@@ -21,7 +21,7 @@ What the paper leaves open, and the defaults chosen here (all parameters):
   180° (beyond the 170° limit) or, flipped, q5 near zero (the wrist
   singularity). With the defaults every point of both paths is reachable,
   at least 27° inside every joint limit, and far from all three
-  singularities: |sin q5| >= 0.6, the wrist centre at least 0.16 m from the
+  singularities: |sin q5| >= 0.6, the wrist centre at least 0.15 m from the
   shoulder singularity (reach along x1), and the elbow at least 72° from full
   stretch (`tests/test_trajectories.py` checks these margins). Higher planes
   run into joint 3's limit, lower ones into the floor.

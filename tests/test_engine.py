@@ -125,12 +125,13 @@ def test_unknown_trajectory_lists_the_valid_ones():
 
 def test_sixty_butterfly_episodes_with_disturbance_stay_below_300_mb():
     code = (
-        "import resource, numpy as np\n"
+        "import numpy as np\n"
         "from puma_env.engine import evaluate\n"
         "from puma_env.controller import untuned_gains\n"
         "r = evaluate(np.tile(untuned_gains(), (60, 1)), 'butterfly', True)\n"
         "assert not r.diverged.any()\n"
-        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)\n"
+        # VmHWM: this process's own peak (ru_maxrss would include the parent's at fork).
+        "print(next(line.split()[1] for line in open('/proc/self/status') if line.startswith('VmHWM')))\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     peak_mb = int(out.stdout.strip()) / 1024

@@ -39,10 +39,7 @@ def run(gains, reference, disturbance_torque, *, voltage_limit=None, integral_li
         mujoco.mj_step(model, data)
         q[k] = data.qpos
     t = reference.t[1:]
-    itse_per_joint = np.zeros(6)
-    for j in range(6):
-        for k in range(reference.nsteps):
-            itse_per_joint[j] += (reference.q[k + 1, j] - q[k, j]) ** 2 * t[k] ** 2
+    itse_per_joint = np.sum((reference.q[1:] - q) ** 2 * (t**2)[:, None], axis=0)
     tool = fkine(q)[:, :3, 3]
     desired = reference.position[1:]
     return {

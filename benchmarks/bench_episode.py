@@ -1,0 +1,103 @@
+"""Episode engine speed and memory, measured side by side in one run.
+
+Prints per simulated step the cost of (a) the engine (`Episode.run`: on-board
+PID, chunked rollouts, scoring), (b) bare `mujoco.rollout` of the same
+compiled models with the same open-loop controls, whole episodes, no scoring
+(the floor), (c) the plain-Python paper loop of tests/reference (PID in
+numpy, one `mj_step` per call); the engine's 1 -> 2 thread speed-up;
+episodes per second; the peak RSS of a 60-episode butterfly batch with
+disturbance; and the projected wall time of the paper's GA protocol
+(60 x 500 episodes). Run: python benchmarks/bench_episode.py
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from mujoco import rollout
+
+from puma_env.controller import gain_bounds
+from puma_env.engine import CONTROL_SPEC, Episode
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
+from reference import paper_loop
+
+POPULATION = 60
+GENERATIONS = 500
+REPEATS = 3
+
+
+def _best(fn) -> float:
+    best = np.inf
+    for _ in range(REPEATS):
+        start = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - start)
+    return best
+
+
+def _population(seed: int = 0) -> np.ndarray:
+    lo, hi = gain_bounds()
+    rng = np.random.default_rng(seed)
+    return np.exp(rng.uniform(np.log(lo), np.log(hi), size=(POPULATION, 18)))
+
+
+def _peak_rss_mb() -> float:
+    code = (
+        "import numpy as np\n"
+        "from puma_env.engine import evaluate\n"
+        "from puma_env.controller import untuned_gains\n"
+        f"evaluate(np.tile(untuned_gains(), ({POPULATION}, 1)), 'butterfly', True)\n"
+        # VmHWM: this process's own peak (ru_maxrss would include the parent's at fork).
+        "print(next(line.split()[1] for line in open('/proc/self/status') if line.startswith('VmHWM')))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return int(out.stdout.strip()) / 1024
+
+
+def _bench(trajectory: str, gains: np.ndarray) -> None:
+    episode = Episode(trajectory=trajectory, disturbance=True)
+    steps = POPULATION * episode.nsteps
+    episode.run(gains)  # builds the per-candidate models once, as a tuner would
+    engine = {n: _best(lambda n=n: episode.run(gains, nthread=n)) for n in (1, 2)}
+    models = episode.candidate_models(gains)
+    datas = [mujoco.MjData(episode.base_model) for _ in range(2)]
+    state0 = np.tile(episode.initial_state, (POPULATION, 1))
+    floor = {}
+    for n in (1, 2):
+        with rollout.Rollout(nthread=n if n > 1 else 0) as pool:
+            floor[n] = _best(lambda pool=pool, n=n: pool.rollout(
+                models, datas[:n], state0, episode.controls, control_spec=CONTROL_SPEC))
+    python_loop = _best(lambda: paper_loop.run(gains[0], episode.reference, episode.disturbance_torque))
+    us = {k: v / steps * 1e6 for k, v in engine.items()}
+    floor_us = {k: v / steps * 1e6 for k, v in floor.items()}
+    loop_us = python_loop / episode.nsteps * 1e6
+    print(f"\n{trajectory} with disturbance: {episode.nsteps} steps per episode (wall time per step)")
+    print(f"  (a) engine          1 thread {us[1]:6.2f} us   2 threads {us[2]:6.2f} us")
+    print(f"  (b) bare rollout    1 thread {floor_us[1]:6.2f} us   2 threads {floor_us[2]:6.2f} us")
+    print(f"  (c) Python loop     1 thread {loop_us:6.2f} us")
+    print(f"  engine / floor: {us[1] / floor_us[1]:.3f} (1 thread), {us[2] / floor_us[2]:.3f} (2 threads)")
+    print(f"  engine speed-up 1 -> 2 threads: {engine[1] / engine[2]:.2f}x")
+    print(f"  engine vs Python loop per core: {loop_us / us[1]:.1f}x faster")
+    print(f"  episodes per second: {POPULATION / engine[2]:.1f} (2 threads)")
+    protocol = engine[2] * GENERATIONS
+    print(f"  GA protocol {POPULATION} x {GENERATIONS} episodes: {protocol / 60:.1f} min projected (2 threads)")
+
+
+def main() -> None:
+    cores = os.cpu_count() or 1
+    print(f"MuJoCo {mujoco.__version__}, {cores} cores, population {POPULATION}, best of {REPEATS}")
+    gains = _population()
+    for trajectory in ("circle", "butterfly"):
+        _bench(trajectory, gains)
+    print(f"\npeak RSS, {POPULATION} butterfly episodes with disturbance: {_peak_rss_mb():.0f} MB")
+
+
+if __name__ == "__main__":
+    main()
