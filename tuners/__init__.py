@@ -1,0 +1,38 @@
+"""Batched black-box optimizers: GA, SA, GPS, hybrids, CMA-ES and SciPy's, behind one interface.
+
+>>> from tuners import Box, minimize
+>>> box = Box(lower=np.full(18, -5.0), upper=np.full(18, 5.0))
+>>> result = minimize("ga", lambda X: (X**2).sum(axis=1), box, seed=1, max_iter=200)
+
+The objective takes a batch of points (n, d) and returns n values, so a
+whole generation or poll set is one call. This package knows nothing of
+robots; `puma_env.tuning` wires it to the episode engine.
+"""
+
+from tuners.external import CMAES, DifferentialEvolution, DualAnnealing
+from tuners.ga import GA
+from tuners.gps import GPS
+from tuners.hybrid import Hybrid
+from tuners.minimize import METHODS, make_method, minimize
+from tuners.problem import Budget, CheckpointMismatch, IterationRecord, Result
+from tuners.sa import SA
+from tuners.space import SCALE, Box
+
+__all__ = [
+    "CMAES",
+    "GA",
+    "GPS",
+    "METHODS",
+    "SA",
+    "SCALE",
+    "Box",
+    "Budget",
+    "CheckpointMismatch",
+    "DifferentialEvolution",
+    "DualAnnealing",
+    "Hybrid",
+    "IterationRecord",
+    "Result",
+    "make_method",
+    "minimize",
+]

@@ -1,0 +1,145 @@
+"""Optimizers from other libraries behind the same interface: CMA-ES, SciPy's DE and dual annealing.
+
+All three search the unit cube (`tuners.space`), draw their randomness from
+a seed taken from the run's generator, and resume through the problem's
+replayed checkpoints. Non-finite objective values (diverged candidates)
+reach them as `PENALTY`, since they need finite numbers; the run's record
+keeps inf.
+
+* `CMAES`: the `cma` package's CMA-ES with box bounds [0, 1]^d, initial step
+  `sigma0` (a quarter of the box), its default population 4 + 3·ln(d) (12 for
+  18 gains); one engine call per generation. `cma` seeds numpy's global
+  generator from the seed it is given.
+* `DifferentialEvolution`: `scipy.optimize.differential_evolution`,
+  vectorized (one engine call per generation of popsize·d candidates),
+  deferred updating, Latin-hypercube start, no final polish.
+* `DualAnnealing`: `scipy.optimize.dual_annealing`. It evaluates one point
+  at a time, so it cannot use the cores; every `evals_per_iteration`
+  evaluations count as one iteration for history and checkpoints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import optimize
+
+from tuners.problem import Problem
+
+PENALTY = 1e30
+"""Stand-in for inf given to optimizers that need finite values."""
+
+
+def _finite(f: np.ndarray) -> np.ndarray:
+    return np.where(np.isfinite(f), f, PENALTY)
+
+
+def _child_seed(rng: np.random.Generator) -> int:
+    return int(rng.integers(1, 2**31 - 1))
+
+
+@dataclass(frozen=True)
+class CMAES:
+    """CMA-ES settings."""
+
+    sigma0: float = 0.25
+    popsize: int | None = None
+
+    name = "cma"
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.sigma0) and self.sigma0 > 0):
+            raise ValueError(f"sigma0 must be positive, got {self.sigma0!r}")
+        if self.popsize is not None and (int(self.popsize) != self.popsize or self.popsize < 2):
+            raise ValueError(f"popsize must be an integer >= 2, got {self.popsize!r}")
+
+    def run(self, problem: Problem, rng: np.random.Generator, x0: np.ndarray | None = None) -> None:
+        import cma
+
+        d = problem.box.dim
+        opts = {"bounds": [0.0, 1.0], "seed": _child_seed(rng), "verbose": -9, "maxiter": np.inf,
+                "maxfevals": np.inf, "CMA_stds": None}
+        if self.popsize is not None:
+            opts["popsize"] = self.popsize
+        es = cma.CMAEvolutionStrategy(np.full(d, 0.5) if x0 is None else np.asarray(x0), self.sigma0, opts)
+        while True:
+            X = np.asarray(es.ask())
+            f = problem.evaluate(X)
+            if len(f) < len(X):
+                problem.exhausted()
+            es.tell(list(X), list(_finite(f)))
+            problem.end_iteration()
+            stop = es.stop()
+            if stop:
+                problem.finish(f"CMA-ES stopped: {', '.join(stop)}")
+
+
+@dataclass(frozen=True)
+class DifferentialEvolution:
+    """SciPy differential evolution settings."""
+
+    popsize: int = 15
+    mutation: tuple[float, float] = (0.5, 1.0)
+    recombination: float = 0.7
+    strategy: str = "best1bin"
+
+    name = "de"
+
+    def __post_init__(self) -> None:
+        if int(self.popsize) != self.popsize or self.popsize < 1:
+            raise ValueError(f"popsize must be a positive integer, got {self.popsize!r}")
+        if not 0.0 <= self.recombination <= 1.0:
+            raise ValueError(f"recombination must be a probability in [0, 1], got {self.recombination!r}")
+
+    def run(self, problem: Problem, rng: np.random.Generator, x0: np.ndarray | None = None) -> None:
+        d = problem.box.dim
+
+        def func(X: np.ndarray) -> np.ndarray:
+            f = problem.evaluate(np.atleast_2d(X.T))
+            if len(f) < X.shape[-1]:
+                problem.exhausted()
+            return _finite(f)
+
+        def callback(intermediate_result: optimize.OptimizeResult) -> None:
+            del intermediate_result
+            problem.end_iteration()
+
+        result = optimize.differential_evolution(
+            func, [(0.0, 1.0)] * d, strategy=self.strategy, maxiter=10**9, popsize=self.popsize,
+            mutation=self.mutation, recombination=self.recombination, rng=np.random.default_rng(_child_seed(rng)),
+            callback=callback, polish=False, init="latinhypercube", updating="deferred", vectorized=True,
+            x0=x0)
+        problem.finish(f"differential evolution: {result.message}")
+
+
+@dataclass(frozen=True)
+class DualAnnealing:
+    """SciPy dual annealing settings."""
+
+    initial_temp: float = 5230.0
+    evals_per_iteration: int = 60
+
+    name = "dual-annealing"
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.initial_temp) and self.initial_temp > 0):
+            raise ValueError(f"initial_temp must be positive, got {self.initial_temp!r}")
+        if int(self.evals_per_iteration) != self.evals_per_iteration or self.evals_per_iteration < 1:
+            raise ValueError(f"evals_per_iteration must be a positive integer, got {self.evals_per_iteration!r}")
+
+    def run(self, problem: Problem, rng: np.random.Generator, x0: np.ndarray | None = None) -> None:
+        d = problem.box.dim
+        count = [0]
+
+        def func(x: np.ndarray) -> float:
+            f = problem.evaluate(x[None])[0]
+            count[0] += 1
+            if count[0] % self.evals_per_iteration == 0:
+                problem.end_iteration()
+            return float(_finite(np.array([f]))[0])
+
+        result = optimize.dual_annealing(func, [(0.0, 1.0)] * d, maxfun=10**12, maxiter=10**9,
+                                         initial_temp=self.initial_temp,
+                                         rng=np.random.default_rng(_child_seed(rng)), x0=x0)
+        problem.finish(f"dual annealing: {result.message}")

@@ -1,0 +1,92 @@
+"""One entry point for every method: `minimize`, and the method registry."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from tuners.external import CMAES, DifferentialEvolution, DualAnnealing
+from tuners.ga import GA
+from tuners.gps import GPS
+from tuners.hybrid import Hybrid
+from tuners.problem import BatchObjective, Budget, IterationRecord, Problem, Result, Stop
+from tuners.sa import SA
+from tuners.space import Box
+
+METHODS: dict[str, Callable[[], Any]] = {
+    "ga": GA,
+    "sa": SA,
+    "gps": GPS,
+    "ga-sa": lambda: Hybrid(GA(), SA()),
+    "ga-gps": lambda: Hybrid(GA(), GPS()),
+    "cma": CMAES,
+    "de": DifferentialEvolution,
+    "dual-annealing": DualAnnealing,
+}
+"""Every method by name, with its default settings (the paper's where it gives them)."""
+
+
+def make_method(name: str) -> Any:
+    """The method called `name` with default settings."""
+    if name not in METHODS:
+        raise ValueError(f"unknown method {name!r}; valid methods: {', '.join(METHODS)}")
+    return METHODS[name]()
+
+
+def minimize(
+    method: Any,
+    objective: BatchObjective,
+    box: Box,
+    *,
+    seed: int = 0,
+    x0: np.ndarray | None = None,
+    max_evals: int | None = None,
+    max_iter: int | None = None,
+    target: float | None = None,
+    checkpoint: str | os.PathLike | None = None,
+    resume: bool = False,
+    callback: Callable[[IterationRecord], bool | None] | None = None,
+    quiet: bool = True,
+) -> Result:
+    """Minimize a batch objective over a box.
+
+    Args:
+        method: a method object (`GA()`, `SA(chains=4)`, `Hybrid(GA(), GPS())`, ...) or its name.
+        objective: maps points (n, d) in the box's units to values (n,); inf or NaN marks a failure.
+        box: the search box (`tuners.space.Box`).
+        seed: seeds the run's `numpy.random.Generator`; same seed, same result.
+        x0: starting point (box units) for the methods that take one, and the
+            first individual of a GA's population.
+        max_evals, max_iter, target: budgets; at least one of the first two,
+            or a method with its own end (GPS's mesh tolerance), must stop the run.
+        checkpoint: file written after every iteration; with `resume`, a run
+            continues from it (see `tuners.problem`).
+        callback: called with each iteration's record; returning True stops the run.
+        quiet: no progress lines on stderr.
+    """
+    if isinstance(method, str):
+        method = make_method(method)
+    budget = Budget(max_evals=max_evals, max_iter=max_iter, target=target)
+    x0_unit = None
+    if x0 is not None:
+        x0 = np.asarray(x0, dtype=float)
+        if x0.shape != (box.dim,) or np.any(x0 < box.lower) or np.any(x0 > box.upper):
+            raise ValueError(f"x0 must be a point of shape ({box.dim},) inside the box")
+        x0_unit = box.to_unit(x0)
+    settings = {"config": repr(method), "budget": dataclasses.asdict(budget),
+                "x0": None if x0 is None else x0.tolist()}
+    problem = Problem(objective, box, budget, method=method.name, seed=seed, checkpoint=checkpoint,
+                      resume=resume, callback=callback, quiet=quiet, settings=settings)
+    extra: dict[str, Any] = {}
+    try:
+        method.run(problem, np.random.default_rng(seed), x0_unit)
+    except Stop:
+        pass
+    switch = getattr(problem, "switch_iteration", None)
+    if switch is not None:
+        extra["switch_iteration"] = switch
+    return problem.result(extra)

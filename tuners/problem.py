@@ -1,0 +1,272 @@
+"""What every method sees: a counted, recorded, checkpointed batch objective.
+
+A method is a plain loop that calls `Problem.evaluate(U)` with a batch of
+unit-cube points (one engine call per generation or poll set) and
+`Problem.end_iteration()` after each generation or iteration. The problem
+
+* maps points to the user's units and calls the user's batch objective;
+* treats NaN as +inf, so a diverged candidate is simply the worst;
+* keeps the best point, the evaluation count and the per-iteration history;
+* enforces the budgets by raising `Stop` (the method's loop unwinds and the
+  driver returns the best so far);
+* writes a checkpoint after every iteration and replays one on resume.
+
+Checkpoints. A checkpoint holds the run's settings, its seed and every
+evaluation made so far (points and values, in order), written atomically
+(temporary file, then rename). Resuming re-runs the method from its seed
+against the recorded evaluations: each batch it asks for is checked bit for
+bit against the record and answered from it, without calling the objective,
+until the record is exhausted; from there the run continues live. Because
+each method is deterministic given its seed, the resumed run ends with the
+identical result of an uninterrupted one, and an interruption loses at most
+the iteration that was running. The same mechanism serves our own methods
+and CMA-ES and SciPy's optimizers, whose internal state cannot be saved.
+"""
+
+from __future__ import annotations
+
+import os
+import pickle
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from tuners.space import Box
+
+BatchObjective = Callable[[np.ndarray], np.ndarray]
+"""Maps points (n, d) in the user's units to values (n,); inf or NaN for failures."""
+
+
+class Stop(Exception):
+    """Raised inside a method's loop when a budget or stopping rule ends the run."""
+
+
+class Finished(Stop):
+    """A method's own stopping rule ended it (a hybrid then moves to its next stage)."""
+
+
+class StageEnd(Exception):
+    """The current stage of a hybrid used up its iterations."""
+
+
+class CheckpointMismatch(RuntimeError):
+    """The run asked for different points than its checkpoint records."""
+
+
+@dataclass
+class IterationRecord:
+    """One row of a run's history."""
+
+    iteration: int
+    nfev: int
+    best: float
+    """Best value found so far."""
+    mean: float
+    """Mean of the iteration's finite values (the population's, for a GA), or NaN."""
+    wall_time: float
+    """Seconds since the run started (checkpointed runs add up their sessions)."""
+
+
+@dataclass
+class Result:
+    """The outcome of a tuning run: best point and value, counts, history, time."""
+
+    x: np.ndarray
+    fun: float
+    nfev: int
+    nit: int
+    history: list[IterationRecord]
+    wall_time: float
+    message: str
+    method: str
+    seed: int
+    extra: dict = field(default_factory=dict)
+
+
+@dataclass
+class Budget:
+    """Stopping rules shared by every method (None: no limit)."""
+
+    max_evals: int | None = None
+    max_iter: int | None = None
+    target: float | None = None
+    """Stop once a value <= target is found."""
+
+    def __post_init__(self) -> None:
+        for name in ("max_evals", "max_iter"):
+            value = getattr(self, name)
+            if value is not None and (int(value) != value or value < 1):
+                raise ValueError(f"{name} must be a positive integer or None, got {value!r}")
+
+
+class Problem:
+    """A batch objective with budgets, history, progress and checkpoints."""
+
+    def __init__(
+        self,
+        objective: BatchObjective,
+        box: Box,
+        budget: Budget,
+        *,
+        method: str,
+        seed: int,
+        checkpoint: str | os.PathLike | None = None,
+        resume: bool = False,
+        callback: Callable[[IterationRecord], bool | None] | None = None,
+        quiet: bool = True,
+        settings: dict | None = None,
+    ):
+        self.objective = objective
+        self.box = box
+        self.budget = budget
+        self.method = method
+        self.seed = seed
+        self.callback = callback
+        self.quiet = quiet
+        self.checkpoint = Path(checkpoint) if checkpoint is not None else None
+        self.settings = {"method": method, "seed": seed, "dim": box.dim, **(settings or {})}
+        self.nfev = 0
+        self.nit = 0
+        self.best_u: np.ndarray | None = None
+        self.best_f = np.inf
+        self.history: list[IterationRecord] = []
+        self._log: list[tuple[np.ndarray, np.ndarray]] = []
+        self._replay: list[tuple[np.ndarray, np.ndarray]] = []
+        self._replay_times: list[float] = []
+        self._iteration_values: list[np.ndarray] = []
+        self._start = time.perf_counter()
+        self._time_offset = 0.0
+        self.message = "budget exhausted"
+        self.stage_end: int | None = None
+        if resume:
+            self._load()
+
+    # -- what methods call ------------------------------------------------
+
+    def evaluate(self, U: np.ndarray) -> np.ndarray:
+        """Values (n,) of unit-cube points U (n, d); NaN becomes inf."""
+        U = np.atleast_2d(np.asarray(U, dtype=float))
+        if U.shape[1] != self.box.dim:
+            raise ValueError(f"points must have {self.box.dim} coordinates, got shape {U.shape}")
+        if self.budget.max_evals is not None:
+            room = self.budget.max_evals - self.nfev
+            if room <= 0:
+                self.message = "evaluation budget exhausted"
+                raise Stop
+            U = U[:room]
+        if self._replay:
+            U_log, f = self._replay.pop(0)
+            if U_log.shape != U.shape or not np.array_equal(U_log, U):
+                raise CheckpointMismatch(
+                    "this run does not retrace its checkpoint (different settings, seed or version); "
+                    "start it afresh without resume")
+        else:
+            f = np.asarray(self.objective(self.box.from_unit(U)), dtype=float).reshape(-1)
+            if f.shape != (len(U),):
+                raise ValueError(f"the objective must return {len(U)} values, got shape {f.shape}")
+            f = np.where(np.isnan(f), np.inf, f)
+        self._log.append((U.copy(), f.copy()))
+        self._iteration_values.append(f)
+        self.nfev += len(U)
+        i = int(np.argmin(f))
+        if f[i] < self.best_f:
+            self.best_f = float(f[i])
+            self.best_u = U[i].copy()
+        return f
+
+    def end_iteration(self, mean: float | None = None) -> None:
+        """Close an iteration: history, progress, checkpoint, stopping rules."""
+        self.nit += 1
+        values = np.concatenate(self._iteration_values) if self._iteration_values else np.array([])
+        self._iteration_values = []
+        if mean is None:
+            finite = values[np.isfinite(values)]
+            mean = float(finite.mean()) if finite.size else float("nan")
+        replaying = bool(self._replay)
+        wall = self._replay_times.pop(0) if self._replay_times else self.elapsed()
+        record = IterationRecord(self.nit, self.nfev, self.best_f, float(mean), wall)
+        self.history.append(record)
+        if not self.quiet and not replaying:
+            self._progress(record)
+        if self.checkpoint is not None and not replaying:
+            self._save()
+        if self.callback is not None and self.callback(record):
+            self.message = "stopped by callback"
+            raise Stop
+        if self.budget.target is not None and self.best_f <= self.budget.target:
+            self.message = "target reached"
+            raise Stop
+        if self.budget.max_iter is not None and self.nit >= self.budget.max_iter:
+            self.message = "iteration budget exhausted"
+            raise Stop
+        if self.stage_end is not None and self.nit >= self.stage_end:
+            raise StageEnd
+
+    def finish(self, message: str) -> None:
+        """A method's own stopping rule ended the run (e.g. mesh below tolerance)."""
+        self.message = message
+        raise Finished
+
+    def exhausted(self) -> None:
+        """The evaluation budget ran out inside a batch the method cannot use partly."""
+        self.message = "evaluation budget exhausted"
+        raise Stop
+
+    # -- bookkeeping ------------------------------------------------------
+
+    def elapsed(self) -> float:
+        return self._time_offset + time.perf_counter() - self._start
+
+    def result(self, extra: dict | None = None) -> Result:
+        x = self.box.from_unit(self.best_u) if self.best_u is not None else np.full(self.box.dim, np.nan)
+        return Result(x=x, fun=self.best_f, nfev=self.nfev, nit=self.nit, history=list(self.history),
+                      wall_time=self.elapsed(), message=self.message, method=self.method, seed=self.seed,
+                      extra=extra or {})
+
+    def _progress(self, r: IterationRecord) -> None:
+        rate = r.nfev / r.wall_time if r.wall_time > 0 else float("nan")
+        left = ""
+        if self.budget.max_evals is not None and rate > 0:
+            left = f" | ~{_duration((self.budget.max_evals - r.nfev) / rate)} left"
+        elif self.budget.max_iter is not None and r.iteration:
+            left = f" | ~{_duration((self.budget.max_iter - r.iteration) * r.wall_time / r.iteration)} left"
+        print(f"{self.method} it {r.iteration:4d} | evals {r.nfev:6d} | best {r.best:.6g} | mean {r.mean:.6g} "
+              f"| {rate:.1f} evals/s{left}", file=sys.stderr, flush=True)
+
+    def _save(self) -> None:
+        state = {"settings": self.settings, "log": self._log, "wall_time": self.elapsed(),
+                 "iteration_times": [r.wall_time for r in self.history]}
+        tmp = self.checkpoint.with_name(self.checkpoint.name + ".tmp")
+        self.checkpoint.parent.mkdir(parents=True, exist_ok=True)
+        with open(tmp, "wb") as fh:
+            pickle.dump(state, fh, protocol=pickle.HIGHEST_PROTOCOL)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, self.checkpoint)
+
+    def _load(self) -> None:
+        if self.checkpoint is None:
+            raise ValueError("resume needs a checkpoint path")
+        if not self.checkpoint.exists():
+            return
+        with open(self.checkpoint, "rb") as fh:
+            state = pickle.load(fh)
+        if state["settings"] != self.settings:
+            raise CheckpointMismatch(f"the checkpoint {self.checkpoint} was written by a run with settings "
+                                     f"{state['settings']}, not {self.settings}")
+        self._replay = list(state["log"])
+        self._replay_times = list(state["iteration_times"])
+        self._time_offset = state["wall_time"]
+
+
+def _duration(seconds: float) -> str:
+    seconds = max(0.0, seconds)
+    if seconds < 60:
+        return f"{seconds:.0f}s"
+    if seconds < 3600:
+        return f"{seconds // 60:.0f}m{seconds % 60:02.0f}s"
+    return f"{seconds // 3600:.0f}h{seconds % 3600 // 60:02.0f}m"
