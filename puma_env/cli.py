@@ -1,4 +1,4 @@
-"""The `puma560` command."""
+"""The `puma560` command: info, tune, evaluate."""
 
 from __future__ import annotations
 
@@ -34,13 +34,74 @@ def _info(_: argparse.Namespace) -> None:
               f"{np.array2string(data.qfrc_bias, precision=2)} N m")
 
 
+def _print_scores(label: str, scores: dict) -> None:
+    print(f"{label}")
+    print(f"{'scenario':14s} {'ITSE':>12s} {'ISEX':>10s} {'ISEY':>10s}")
+    for name, s in scores.items():
+        flag = "  diverged" if s.diverged[0] else ""
+        print(f"{name:14s} {s.itse[0]:12.6g} {s.isex[0]:10.5g} {s.isey[0]:10.5g}{flag}")
+
+
+def _tune(args: argparse.Namespace) -> None:
+    from puma_env.tuning import tune
+
+    run = tune(args.method, args.trajectory, args.disturbance, seed=args.seed, max_evals=args.max_evals,
+               generations=args.generations, out=args.out, resume=args.resume, quiet=args.quiet,
+               nthread=args.nthread)
+    r = run.result
+    print(f"{r.method}: best ITSE {r.fun:.6g} after {r.nfev} episodes, {r.nit} iterations, "
+          f"{r.wall_time:.1f} s ({r.message})")
+    print("gains [kp1..kp6, ki1..ki6, kd1..kd6]:", np.array2string(r.x, precision=4, max_line_width=120))
+    _print_scores("tuned gains on the paper's four scenarios:", run.scenarios)
+    if args.out:
+        print(f"wrote {args.out}/gains.json, history.csv, scenarios.csv, convergence.png")
+
+
+def _evaluate(args: argparse.Namespace) -> None:
+    from puma_env.engine import Episode
+    from puma_env.tuning import SCENARIOS, load_gains, scenario_name
+
+    gains = load_gains(args.gains)
+    scenarios = [(t, d) for t, d in SCENARIOS
+                 if (args.trajectory in (t, "all")) and (args.disturbance is None or d == args.disturbance)]
+    scores = {scenario_name(t, d): Episode(trajectory=t, disturbance=d).run(gains) for t, d in scenarios}
+    _print_scores(f"gains {args.gains}:", scores)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the `puma560` console script."""
+    from tuners import METHODS
+
     parser = argparse.ArgumentParser(prog="puma560", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
     sub.add_parser("info", help="load the model and print its key figures").set_defaults(func=_info)
+
+    tune = sub.add_parser("tune", help="tune the 18 PID gains with one method")
+    tune.add_argument("--method", required=True, choices=list(METHODS))
+    tune.add_argument("--trajectory", default="circle", choices=["circle", "butterfly"])
+    tune.add_argument("--disturbance", action="store_true", help="tune under the paper's disturbance torque")
+    tune.add_argument("--seed", type=int, default=0)
+    budget = tune.add_mutually_exclusive_group()
+    budget.add_argument("--max-evals", type=int, help="episode budget (default: the paper's GA protocol)")
+    budget.add_argument("--generations", type=int, help="iteration budget (generations for GA)")
+    tune.add_argument("--out", help="directory for gains.json, history.csv, convergence.png and the checkpoint")
+    tune.add_argument("--resume", action="store_true", help="continue the run checkpointed in --out")
+    tune.add_argument("--quiet", action="store_true", help="no progress lines")
+    tune.add_argument("--nthread", type=int, help="simulation threads (default: all cores)")
+    tune.set_defaults(func=_tune)
+
+    ev = sub.add_parser("evaluate", help="print ITSE, ISEX, ISEY of a gain set")
+    ev.add_argument("--gains", required=True, help="'untuned', 'table1' or a gains.json from `tune`")
+    ev.add_argument("--trajectory", default="all", choices=["circle", "butterfly", "all"])
+    ev.add_argument("--disturbance", action=argparse.BooleanOptionalAction, default=None,
+                    help="only with (--disturbance) or without (--no-disturbance); default both")
+    ev.set_defaults(func=_evaluate)
+
     args = parser.parse_args(argv)
-    args.func(args)
+    try:
+        args.func(args)
+    except ValueError as err:
+        parser.error(str(err))
 
 
 if __name__ == "__main__":

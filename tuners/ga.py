@@ -81,7 +81,7 @@ class GA:
         best_history = [float(scores.min())]
         n_elite = self.elite_count
         n_children = self.population - n_elite
-        n_xover = int(round(self.crossover_fraction * n_children))
+        n_xover = round(self.crossover_fraction * n_children)
         n_mut = n_children - n_xover
         while True:
             order = np.argsort(scores, kind="stable")

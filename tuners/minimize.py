@@ -51,6 +51,7 @@ def minimize(
     resume: bool = False,
     callback: Callable[[IterationRecord], bool | None] | None = None,
     quiet: bool = True,
+    identity: dict | None = None,
 ) -> Result:
     """Minimize a batch objective over a box.
 
@@ -67,6 +68,8 @@ def minimize(
             continues from it (see `tuners.problem`).
         callback: called with each iteration's record; returning True stops the run.
         quiet: no progress lines on stderr.
+        identity: what else defines the objective (stored in the checkpoint, so
+            a run never resumes from another problem's checkpoint).
     """
     if isinstance(method, str):
         method = make_method(method)
@@ -78,7 +81,7 @@ def minimize(
             raise ValueError(f"x0 must be a point of shape ({box.dim},) inside the box")
         x0_unit = box.to_unit(x0)
     settings = {"config": repr(method), "budget": dataclasses.asdict(budget),
-                "x0": None if x0 is None else x0.tolist()}
+                "x0": None if x0 is None else x0.tolist(), "identity": identity}
     problem = Problem(objective, box, budget, method=method.name, seed=seed, checkpoint=checkpoint,
                       resume=resume, callback=callback, quiet=quiet, settings=settings)
     extra: dict[str, Any] = {}
@@ -86,6 +89,8 @@ def minimize(
         method.run(problem, np.random.default_rng(seed), x0_unit)
     except Stop:
         pass
+    finally:
+        problem.close()
     switch = getattr(problem, "switch_iteration", None)
     if switch is not None:
         extra["switch_iteration"] = switch

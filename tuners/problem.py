@@ -11,13 +11,18 @@ unit-cube points (one engine call per generation or poll set) and
   driver returns the best so far);
 * writes a checkpoint after every iteration and replays one on resume.
 
-Checkpoints. A checkpoint holds the run's settings, its seed and every
-evaluation made so far (points and values, in order), written atomically
-(temporary file, then rename). Resuming re-runs the method from its seed
-against the recorded evaluations: each batch it asks for is checked bit for
-bit against the record and answered from it, without calling the objective,
-until the record is exhausted; from there the run continues live. Because
-each method is deterministic given its seed, the resumed run ends with the
+Checkpoints. A checkpoint file holds the run's settings and seed, then one
+record per finished iteration with that iteration's evaluations (points and
+values, in order) and the elapsed time. Each record is appended with a
+single write, so a process killed mid-write leaves at most a torn last
+record, which reading detects and drops: what is read is always the run up
+to a finished iteration (the file is atomic per iteration, and appending
+costs microseconds where rewriting a growing file would not). Resuming
+re-runs the method from its seed against the recorded evaluations: each
+batch it asks for is checked bit for bit against the record and answered
+from it, without calling the objective, until the record is exhausted; from
+there the run continues live, appending to the same file. Because each
+method is deterministic given its seed, the resumed run ends with the
 identical result of an uninterrupted one, and an interruption loses at most
 the iteration that was running. The same mechanism serves our own methods
 and CMA-ES and SciPy's optimizers, whose internal state cannot be saved.
@@ -134,7 +139,7 @@ class Problem:
         self.best_u: np.ndarray | None = None
         self.best_f = np.inf
         self.history: list[IterationRecord] = []
-        self._log: list[tuple[np.ndarray, np.ndarray]] = []
+        self._pending: list[tuple[np.ndarray, np.ndarray]] = []
         self._replay: list[tuple[np.ndarray, np.ndarray]] = []
         self._replay_times: list[float] = []
         self._iteration_values: list[np.ndarray] = []
@@ -142,6 +147,7 @@ class Problem:
         self._time_offset = 0.0
         self.message = "budget exhausted"
         self.stage_end: int | None = None
+        self._file = None
         if resume:
             self._load()
 
@@ -169,7 +175,7 @@ class Problem:
             if f.shape != (len(U),):
                 raise ValueError(f"the objective must return {len(U)} values, got shape {f.shape}")
             f = np.where(np.isnan(f), np.inf, f)
-        self._log.append((U.copy(), f.copy()))
+        self._pending.append((U.copy(), f.copy()))
         self._iteration_values.append(f)
         self.nfev += len(U)
         i = int(np.argmin(f))
@@ -193,7 +199,8 @@ class Problem:
         if not self.quiet and not replaying:
             self._progress(record)
         if self.checkpoint is not None and not replaying:
-            self._save()
+            self._append({"evaluations": self._pending, "wall_time": wall})
+        self._pending = []
         if self.callback is not None and self.callback(record):
             self.message = "stopped by callback"
             raise Stop
@@ -237,30 +244,55 @@ class Problem:
         print(f"{self.method} it {r.iteration:4d} | evals {r.nfev:6d} | best {r.best:.6g} | mean {r.mean:.6g} "
               f"| {rate:.1f} evals/s{left}", file=sys.stderr, flush=True)
 
-    def _save(self) -> None:
-        state = {"settings": self.settings, "log": self._log, "wall_time": self.elapsed(),
-                 "iteration_times": [r.wall_time for r in self.history]}
-        tmp = self.checkpoint.with_name(self.checkpoint.name + ".tmp")
-        self.checkpoint.parent.mkdir(parents=True, exist_ok=True)
-        with open(tmp, "wb") as fh:
-            pickle.dump(state, fh, protocol=pickle.HIGHEST_PROTOCOL)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, self.checkpoint)
+    def _append(self, record: dict) -> None:
+        if self._file is None:
+            self.checkpoint.parent.mkdir(parents=True, exist_ok=True)
+            self._file = open(self.checkpoint, "wb")  # kept open for the whole run
+            self._file.write(pickle.dumps({"settings": self.settings}, protocol=pickle.HIGHEST_PROTOCOL))
+        self._file.write(pickle.dumps(record, protocol=pickle.HIGHEST_PROTOCOL))
+        self._file.flush()
+
+    def close(self) -> None:
+        """Close the checkpoint file (the driver calls this when the run ends)."""
+        if self._file is not None:
+            self._file.close()
+            self._file = None
 
     def _load(self) -> None:
         if self.checkpoint is None:
             raise ValueError("resume needs a checkpoint path")
         if not self.checkpoint.exists():
             return
-        with open(self.checkpoint, "rb") as fh:
-            state = pickle.load(fh)
-        if state["settings"] != self.settings:
+        settings, iterations, good_bytes = read_checkpoint(self.checkpoint)
+        if settings is None:
+            return  # killed before its first iteration: start afresh
+        if settings != self.settings:
             raise CheckpointMismatch(f"the checkpoint {self.checkpoint} was written by a run with settings "
-                                     f"{state['settings']}, not {self.settings}")
-        self._replay = list(state["log"])
-        self._replay_times = list(state["iteration_times"])
-        self._time_offset = state["wall_time"]
+                                     f"{settings}, not {self.settings}")
+        for record in iterations:
+            self._replay.extend(record["evaluations"])
+            self._replay_times.append(record["wall_time"])
+        self._time_offset = self._replay_times[-1] if self._replay_times else 0.0
+        self._file = open(self.checkpoint, "r+b")  # kept open for the whole run
+        self._file.truncate(good_bytes)
+        self._file.seek(good_bytes)
+
+
+def read_checkpoint(path: str | os.PathLike) -> tuple[dict | None, list[dict], int]:
+    """(settings, finished iteration records, bytes of complete records) of a checkpoint file."""
+    settings, iterations, good = None, [], 0
+    with open(path, "rb") as fh:
+        while True:
+            try:
+                record = pickle.load(fh)
+            except (EOFError, pickle.UnpicklingError, ValueError, AttributeError, IndexError):
+                break
+            good = fh.tell()
+            if settings is None:
+                settings = record["settings"]
+            else:
+                iterations.append(record)
+    return settings, iterations, good
 
 
 def _duration(seconds: float) -> str:

@@ -72,15 +72,16 @@ class SA:
         f_unit = abs(f0) / self.initial_temperature if np.isfinite(f0) and f0 != 0 else 1.0 / self.initial_temperature
         iteration = 0
         while True:
-            T = np.full(self.chains, self.initial_temperature * self.cooling ** (iteration // self.iterations_per_temperature))
+            level = iteration // self.iterations_per_temperature
+            T = self.initial_temperature * self.cooling**level
             direction = rng.standard_normal((self.chains, d))
             direction /= np.linalg.norm(direction, axis=1, keepdims=True)
-            proposal = _honor_bounds(s, s + T[:, None] * direction, rng)
+            proposal = _honor_bounds(s, s + T * direction, rng)
             f_new = problem.evaluate(proposal / SCALE)
             n = len(f_new)
-            delta = f_new - f[:n]
             with np.errstate(invalid="ignore", over="ignore"):
-                accept = (delta <= 0) | (np.exp(-delta / (T[:n] * f_unit)) > rng.random(n))
+                delta = f_new - f[:n]
+                accept = (delta <= 0) | (np.exp(-delta / (T * f_unit)) > rng.random(n))
             accept &= np.isfinite(f_new)
             accept |= np.isinf(f[:n]) & np.isfinite(f_new)
             s[:n][accept] = proposal[:n][accept]

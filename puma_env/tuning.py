@@ -1,0 +1,168 @@
+"""Tuning the 18 PID gains: the episode engine as the tuners' black-box objective.
+
+The objective of a gain set is its episode's ITSE (eq. 7); a diverged episode
+scores inf, which every method treats as the worst possible value. The
+search box is the paper's [k0/3, 3·k0] mapped log-uniformly onto the unit
+cube (`tuners.space.Box(log=True)`), so u = 0.5 is the untuned k0 and every
+method starts from, or includes, k0 (`x0`).
+
+Budgets: by default every method gets the evaluations of the paper's GA
+protocol, `PAPER_EVALS` = 60 + 499·57 = 28,503 (500 generations of 60 with
+3 elites carried over unevaluated); the GA itself runs its 500 generations.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from puma_env.controller import TABLE1_GAINS, gain_bounds, untuned_gains
+from puma_env.engine import Episode
+from puma_env.figures import convergence_plot
+from puma_env.metrics import EpisodeResult
+from puma_env.pid import GAIN_NAMES, check_gains
+from tuners import Box, Result, make_method, minimize
+from tuners.ga import GA
+
+PAPER_GENERATIONS = 500
+PAPER_EVALS = GA().population + (PAPER_GENERATIONS - 1) * (GA().population - GA().elite_count)
+SCENARIOS = (("circle", False), ("circle", True), ("butterfly", False), ("butterfly", True))
+"""The paper's four test scenarios: (trajectory, disturbance)."""
+
+
+def scenario_name(trajectory: str, disturbance: bool) -> str:
+    return f"{trajectory}{'+D' if disturbance else ''}"
+
+
+def search_box() -> Box:
+    """The paper's box, log-scaled."""
+    lower, upper = gain_bounds()
+    return Box(lower, upper, log=True)
+
+
+class ITSEObjective:
+    """Batch objective: ITSE of each gain set (n, 18) on one episode."""
+
+    def __init__(self, episode: Episode, nthread: int | None = None):
+        self.episode = episode
+        self.nthread = nthread
+
+    def __call__(self, gains: np.ndarray) -> np.ndarray:
+        return self.episode.run(gains, nthread=self.nthread).itse
+
+
+@dataclass
+class TuningRun:
+    """A finished tuning run: the optimizer's result and the tuned gains' scores."""
+
+    result: Result
+    trajectory: str
+    disturbance: bool
+    scenarios: dict[str, EpisodeResult]
+
+
+def load_gains(spec: str) -> np.ndarray:
+    """Gains from 'untuned', 'table1' or a gains.json file written by `tune`."""
+    if spec == "untuned":
+        return untuned_gains()
+    if spec == "table1":
+        return TABLE1_GAINS.copy()
+    path = Path(spec)
+    if not path.exists():
+        raise ValueError(f"gains must be 'untuned', 'table1' or an existing gains.json file, got {spec!r}")
+    data = json.loads(path.read_text())
+    return check_gains(np.asarray(data["gains"], dtype=float))[0]
+
+
+def evaluate_scenarios(gains: np.ndarray, nthread: int | None = None, **options: object) -> dict[str, EpisodeResult]:
+    """The gains' scores on the paper's four scenarios."""
+    return {scenario_name(t, d): Episode(trajectory=t, disturbance=d, **options).run(gains, nthread=nthread)
+            for t, d in SCENARIOS}
+
+
+def tune(
+    method: str,
+    trajectory: str = "circle",
+    disturbance: bool = False,
+    *,
+    seed: int = 0,
+    max_evals: int | None = None,
+    generations: int | None = None,
+    out: str | Path | None = None,
+    resume: bool = False,
+    quiet: bool = False,
+    nthread: int | None = None,
+    **episode_options: object,
+) -> TuningRun:
+    """Tune the PID gains with one method and, with `out`, write the run's files.
+
+    Args:
+        method: a name from `tuners.METHODS` (ga, sa, gps, ga-sa, ga-gps, cma, de, dual-annealing).
+        trajectory, disturbance: the tuning scenario.
+        seed: the run's seed; same seed, same result at any thread count.
+        max_evals, generations: budgets (default: the paper's GA protocol, see module docs).
+        out: directory for gains.json, history.csv, convergence.png, scenarios.csv and the checkpoint.
+        resume: continue from `out`'s checkpoint.
+        quiet: no progress lines.
+    """
+    optimizer = make_method(method)
+    if max_evals is None and generations is None:
+        if method == "ga":
+            generations = PAPER_GENERATIONS
+        else:
+            max_evals = PAPER_EVALS
+    out_dir = Path(out) if out is not None else None
+    if resume and out_dir is None:
+        raise ValueError("resume needs the output directory of the run to continue")
+    episode = Episode(trajectory=trajectory, disturbance=disturbance, **episode_options)
+    result = minimize(
+        optimizer, ITSEObjective(episode, nthread), search_box(), seed=seed, x0=untuned_gains(),
+        max_evals=max_evals, max_iter=generations,
+        checkpoint=None if out_dir is None else out_dir / "checkpoint.pkl", resume=resume, quiet=quiet,
+        identity={"trajectory": trajectory, "disturbance": disturbance,
+                  "options": repr(sorted(episode_options.items()))})
+    scenarios = evaluate_scenarios(result.x, nthread=nthread, **episode_options)
+    run = TuningRun(result, trajectory, disturbance, scenarios)
+    if out_dir is not None:
+        write_run(run, out_dir)
+    return run
+
+
+def write_run(run: TuningRun, out_dir: Path) -> None:
+    """gains.json, history.csv, scenarios.csv and convergence.png of a run."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    r = run.result
+    summary = {
+        "gains": [float(g) for g in r.x],
+        "gain_names": list(GAIN_NAMES),
+        "itse": float(r.fun),
+        "method": r.method,
+        "seed": r.seed,
+        "trajectory": run.trajectory,
+        "disturbance": run.disturbance,
+        "nfev": r.nfev,
+        "nit": r.nit,
+        "wall_time": r.wall_time,
+        "message": r.message,
+        "scenarios": {name: {"itse": float(s.itse[0]), "isex": float(s.isex[0]), "isey": float(s.isey[0]),
+                             "diverged": bool(s.diverged[0])} for name, s in run.scenarios.items()},
+    }
+    (out_dir / "gains.json").write_text(json.dumps(summary, indent=2) + "\n")
+    with open(out_dir / "history.csv", "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["iteration", "nfev", "best_itse", "mean_itse", "wall_time_s"])
+        for h in r.history:
+            writer.writerow([h.iteration, h.nfev, repr(h.best), repr(h.mean), f"{h.wall_time:.3f}"])
+    with open(out_dir / "scenarios.csv", "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["scenario", "itse", "isex", "isey", "diverged"])
+        for name, s in run.scenarios.items():
+            writer.writerow([name, repr(float(s.itse[0])), repr(float(s.isex[0])), repr(float(s.isey[0])),
+                             bool(s.diverged[0])])
+    convergence_plot(r, out_dir / "convergence.png",
+                     title=f"{r.method} on {scenario_name(run.trajectory, run.disturbance)}: "
+                           f"best ITSE {r.fun:.4g} after {r.nfev} episodes")

@@ -1,0 +1,124 @@
+"""Tuning the PUMA's gains: improvement on the circle, thread independence, resume after a kill, commands."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from puma_env.controller import untuned_gains
+from puma_env.engine import Episode
+from puma_env.tuning import ITSEObjective, search_box, tune
+from tuners import METHODS, CheckpointMismatch, minimize
+from tuners.problem import read_checkpoint
+
+
+def _untuned_circle_itse():
+    return Episode(trajectory="circle").run(untuned_gains()).itse[0]
+
+
+@pytest.mark.parametrize("method", list(METHODS))
+def test_every_method_improves_on_the_untuned_gains_within_600_episodes(method):
+    run = tune(method, "circle", seed=0, max_evals=600, quiet=True)
+    assert run.result.nfev <= 600
+    assert run.result.fun < _untuned_circle_itse()
+    assert run.scenarios["circle"].itse[0] == pytest.approx(run.result.fun, rel=1e-12)
+
+
+def test_tuning_is_bit_identical_at_any_thread_count():
+    one = tune("ga", "circle", seed=5, generations=3, quiet=True, nthread=1, duration=1.0)
+    two = tune("ga", "circle", seed=5, generations=3, quiet=True, nthread=2, duration=1.0)
+    np.testing.assert_array_equal(one.result.x, two.result.x)
+    assert [h.best for h in one.result.history] == [h.best for h in two.result.history]
+
+
+_KILLABLE = """
+import sys, numpy as np
+from puma_env.engine import Episode
+from puma_env.tuning import ITSEObjective, search_box
+from puma_env.controller import untuned_gains
+from tuners import minimize
+method, checkpoint = sys.argv[1], sys.argv[2]
+objective = ITSEObjective(Episode(trajectory="circle", duration=0.6))
+minimize(method, objective, search_box(), seed=11, x0=untuned_gains(), max_evals=2000, checkpoint=checkpoint)
+"""
+
+
+def _iterations_in(checkpoint: Path) -> int:
+    if not checkpoint.exists():
+        return 0
+    return len(read_checkpoint(checkpoint)[1])
+
+
+@pytest.mark.parametrize("method", ["ga-gps", "sa", "cma", "de"])
+def test_a_killed_run_resumes_to_the_identical_result(method, tmp_path):
+    checkpoint = tmp_path / "checkpoint.pkl"
+    proc = subprocess.Popen([sys.executable, "-c", _KILLABLE, method, str(checkpoint)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 120
+    while _iterations_in(checkpoint) < 3 and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.05)
+    assert proc.poll() is None, "the run ended before it could be killed"
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    done_before_kill = _iterations_in(checkpoint)
+    assert done_before_kill >= 3
+
+    objective = ITSEObjective(Episode(trajectory="circle", duration=0.6))
+    calls = []
+
+    def counted(gains):
+        calls.append(len(gains))
+        return objective(gains)
+
+    resumed = minimize(method, counted, search_box(), seed=11, x0=untuned_gains(), max_evals=2000,
+                       checkpoint=checkpoint, resume=True)
+    uninterrupted = minimize(method, objective, search_box(), seed=11, x0=untuned_gains(), max_evals=2000)
+    np.testing.assert_array_equal(resumed.x, uninterrupted.x)
+    assert resumed.fun == uninterrupted.fun
+    assert (resumed.nfev, resumed.nit) == (uninterrupted.nfev, uninterrupted.nit)
+    assert [(h.nfev, h.best, h.mean) for h in resumed.history] == \
+        [(h.nfev, h.best, h.mean) for h in uninterrupted.history]
+    replayed = uninterrupted.history[done_before_kill - 1].nfev
+    assert sum(calls) == uninterrupted.nfev - replayed, "recorded episodes must not be simulated again"
+
+
+def test_resume_refuses_another_problems_checkpoint(tmp_path):
+    tune("gps", "circle", seed=0, max_evals=40, out=tmp_path, quiet=True, duration=0.3)
+    with pytest.raises(CheckpointMismatch):
+        tune("gps", "butterfly", seed=0, max_evals=40, out=tmp_path, resume=True, quiet=True, duration=0.3)
+
+
+def test_tune_and_evaluate_commands_write_and_read_the_run(tmp_path):
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    out = tmp_path / "run"
+    done = subprocess.run([sys.executable, "-m", "puma_env.cli", "tune", "--method", "ga", "--generations", "2",
+                           "--seed", "3", "--out", str(out)], capture_output=True, text=True, env=env, check=True)
+    assert "ga it    2" in done.stderr, "progress lines: one per generation"
+    summary = json.loads((out / "gains.json").read_text())
+    assert len(summary["gains"]) == 18 and summary["method"] == "ga" and summary["seed"] == 3
+    assert set(summary["scenarios"]) == {"circle", "circle+D", "butterfly", "butterfly+D"}
+    history = (out / "history.csv").read_text().splitlines()
+    assert history[0].startswith("iteration,nfev,best_itse,mean_itse") and len(history) == 3
+    assert (out / "convergence.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    quiet = subprocess.run([sys.executable, "-m", "puma_env.cli", "tune", "--method", "ga", "--generations", "2",
+                            "--seed", "3", "--out", str(tmp_path / "q"), "--quiet"],
+                           capture_output=True, text=True, env=env, check=True)
+    assert quiet.stderr == ""
+    shown = subprocess.run([sys.executable, "-m", "puma_env.cli", "evaluate", "--gains", str(out / "gains.json"),
+                            "--trajectory", "circle", "--no-disturbance"],
+                           capture_output=True, text=True, env=env, check=True)
+    itse = float(shown.stdout.splitlines()[2].split()[1])
+    assert itse == pytest.approx(summary["scenarios"]["circle"]["itse"], rel=1e-5)
+
+
+def test_evaluate_command_rejects_unknown_gains():
+    bad = subprocess.run([sys.executable, "-m", "puma_env.cli", "evaluate", "--gains", "nonsense"],
+                         capture_output=True, text=True)
+    assert bad.returncode == 2
+    assert "gains must be 'untuned', 'table1' or an existing gains.json file" in bad.stderr
