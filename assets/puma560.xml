@@ -25,7 +25,7 @@
     <light name="key" pos="1.5 -1.5 3" dir="-0.5 0.5 -1" diffuse="0.7 0.7 0.7" />
     <geom name="floor" type="plane" size="2 2 0.05" material="floor" contype="0" conaffinity="0" />
     <geom name="pedestal" class="visual" type="cylinder" size="0.12" fromto="0.0 0.0 0.0 0.0 0.0 0.54183" material="joint" />
-    <camera name="workspace" pos="1.55 -1.25 1.35" xyaxes="0.707107 0.707107 0.0 -0.219382 0.219382 0.950654" />
+    <camera name="workspace" pos="1.45 -0.95 1.05" xyaxes="0.681183 0.732113 0.0 -0.272527 0.253568 0.928134" />
     <body name="link1" pos="0.0 0.0 0.67183" quat="0.7071067811865476 0.7071067811865475 0.0 0.0">
       <joint name="joint1" pos="0.0 -0.67183 0.0" axis="0.0 1.0 0.0" range="-2.792526803190927 2.792526803190927" armature="0.7725004999999999" damping="5.7905036999999995" frictionloss="25.95825" solimpfriction="0.9999 0.9999 0.001" />
       <inertial pos="0.0 0.0 0.0" mass="1e-06" diaginertia="0.35 0.35 0.35" />

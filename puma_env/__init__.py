@@ -6,6 +6,16 @@
 >>> result.itse
 """
 
+import os
+import sys
+
+if "MUJOCO_GL" not in os.environ and sys.platform.startswith("linux") and not (
+        os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+    # Headless Linux: render off-screen through EGL unless told otherwise (must precede importing mujoco).
+    os.environ["MUJOCO_GL"] = "egl"
+
+import gymnasium as gym
+
 from puma_env import kinematics, params
 from puma_env.controller import TABLE1_GAINS, gain_bounds, untuned_gains
 from puma_env.engine import Episode, evaluate
@@ -24,3 +34,10 @@ __all__ = [
     "untuned_gains",
 ]
 __version__ = "0.1.0"
+
+if "Puma560Track-v0" not in gym.registry:
+    gym.register(
+        id="Puma560Track-v0",
+        entry_point="puma_env.env:Puma560TrackEnv",
+        vector_entry_point="puma_env.vector_env:Puma560TrackVectorEnv",
+    )

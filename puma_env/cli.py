@@ -1,4 +1,4 @@
-"""The `puma560` command: info, tune, evaluate."""
+"""The `puma560` command: info, tune, evaluate, render, train."""
 
 from __future__ import annotations
 
@@ -68,6 +68,16 @@ def _evaluate(args: argparse.Namespace) -> None:
     _print_scores(f"gains {args.gains}:", scores)
 
 
+def _render(args: argparse.Namespace) -> None:
+    from puma_env.tuning import load_gains
+    from puma_env.video import render_episode
+
+    info = render_episode(args.out, load_gains(args.gains), args.trajectory, args.disturbance, width=args.width,
+                          height=args.height, fps=args.fps, camera=args.camera)
+    print(f"wrote {args.out}: {info['frames']} frames; ITSE {info['itse']:.6g}, ISEX {info['isex']:.5g}, "
+          f"ISEY {info['isey']:.5g}")
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the `puma560` console script."""
     from tuners import METHODS
@@ -96,6 +106,17 @@ def main(argv: list[str] | None = None) -> None:
     ev.add_argument("--disturbance", action=argparse.BooleanOptionalAction, default=None,
                     help="only with (--disturbance) or without (--no-disturbance); default both")
     ev.set_defaults(func=_evaluate)
+
+    render = sub.add_parser("render", help="write an MP4 of an episode (desired path drawn, tool trace)")
+    render.add_argument("--gains", default="untuned", help="'untuned', 'table1' or a gains.json from `tune`")
+    render.add_argument("--trajectory", default="circle", choices=["circle", "butterfly"])
+    render.add_argument("--disturbance", action="store_true")
+    render.add_argument("--out", default="episode.mp4", help="the MP4 to write")
+    render.add_argument("--width", type=int, default=640)
+    render.add_argument("--height", type=int, default=480)
+    render.add_argument("--fps", type=int, default=30)
+    render.add_argument("--camera", default="workspace")
+    render.set_defaults(func=_render)
 
     args = parser.parse_args(argv)
     try:

@@ -63,27 +63,35 @@ class MetricsAccumulator:
         self.last_time = np.full(n, -np.inf)
 
     def add(self, time: np.ndarray, q: np.ndarray, qvel: np.ndarray, t: np.ndarray,
-            q_ref: np.ndarray, p_ref: np.ndarray) -> None:
-        """One chunk: simulated time, joints and velocities (n, m[, 6]); reference at t (m,)."""
+            q_ref: np.ndarray, p_ref: np.ndarray, rows: np.ndarray | slice = slice(None)) -> None:
+        """One chunk: simulated time, joints and velocities (k, m[, 6]) of episodes `rows`; reference at t (m,)."""
         with np.errstate(invalid="ignore", over="ignore"):
             finite = np.isfinite(q).all(axis=(1, 2)) & np.isfinite(qvel).all(axis=(1, 2))
             runaway = np.abs(qvel).max(axis=(1, 2)) > self.max_speed
-            stalled = (np.diff(time, axis=1, prepend=self.last_time[:, None]) <= 0).any(axis=1)
-            self.diverged |= ~finite | runaway | stalled
-            self.last_time = time[:, -1].copy()
+            stalled = (np.diff(time, axis=1, prepend=self.last_time[rows, None]) <= 0).any(axis=1)
+            self.diverged[rows] |= ~finite | runaway | stalled
+            self.last_time[rows] = time[:, -1]
 
             e = q_ref[None] - q
             e2 = e**2
-            self.itse += np.einsum("nmj,m->nj", e2, t**2)
-            self.ise += self.h * e2.sum(axis=(1, 2))
+            self.itse[rows] += np.einsum("nmj,m->nj", e2, t**2)
+            self.ise[rows] += self.h * e2.sum(axis=(1, 2))
             d = p_ref[None] - tool_position(q)
-            self.isex += (d[..., 0] ** 2).sum(axis=1)
-            self.isey += (d[..., 1] ** 2).sum(axis=1)
+            self.isex[rows] += (d[..., 0] ** 2).sum(axis=1)
+            self.isey[rows] += (d[..., 1] ** 2).sum(axis=1)
             late = t >= self.settle_time
             if late.any():
-                self.max_joint = np.maximum(self.max_joint, np.abs(e[:, late]).max(axis=1))
-                self.max_cart = np.maximum(self.max_cart, np.linalg.norm(d[:, late], axis=-1).max(axis=1))
+                self.max_joint[rows] = np.maximum(self.max_joint[rows], np.abs(e[:, late]).max(axis=1))
+                self.max_cart[rows] = np.maximum(self.max_cart[rows],
+                                                 np.linalg.norm(d[:, late], axis=-1).max(axis=1))
         self.nsteps += len(t)
+
+    def restart(self, rows: np.ndarray) -> None:
+        """Zero the scores of episodes `rows` (bool mask or indices) for a new episode."""
+        for scores in (self.itse, self.ise, self.isex, self.isey, self.max_joint, self.max_cart):
+            scores[rows] = 0.0
+        self.diverged[rows] = False
+        self.last_time[rows] = -np.inf
 
     def result(self) -> EpisodeResult:
         bad = self.diverged

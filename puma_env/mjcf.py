@@ -53,8 +53,8 @@ def _dh_placement(row: params.DHRow) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return pos, quat, -rot_t @ pos, rot_t @ np.array([0.0, 0.0, 1.0])
 
 
-CAMERA_POS = np.array([1.55, -1.25, 1.35])
-CAMERA_TARGET = np.array([0.25, 0.05, 0.75])
+CAMERA_POS = np.array([1.45, -0.95, 1.05])
+CAMERA_TARGET = np.array([0.3, 0.12, 0.42])
 """The `workspace` camera looks from the front right at the region the paper's
 circle and butterfly trajectories (x = 0.2..0.5 m, y = 0.05..0.35 m) sweep."""
 

@@ -1,0 +1,184 @@
+"""`Puma560Track-v0`: one PUMA 560 tracking episode as a Gymnasium environment."""
+
+from __future__ import annotations
+
+import os
+import sys
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from puma_env.render import SceneRenderer, check_frame_size
+from puma_env.tracking import DEFAULT_CONTROL_DT, DEFAULT_VOLTAGE_SCALE, DIVERGENCE_PENALTY, OBS_SIZE, TrackingBatch
+
+HUMAN_MODES = ["human"] if (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+                            or sys.platform in ("darwin", "win32")) else []
+""""human" rendering opens MuJoCo's viewer window, so it is offered only where a display exists."""
+
+
+class Puma560TrackEnv(gym.Env):
+    """Track the paper's circle or butterfly with a PUMA 560 driven by DC motors.
+
+    ## Description
+
+    The arm starts at rest at q = 0 and must follow a Cartesian path whose
+    joint reference comes from closed-form inverse kinematics; physics run
+    at 1 kHz with armature-voltage DC motors (inductance, gears, friction).
+    One episode is one tracking run of `puma_env.evaluate`, stepped every
+    `control_dt`: a constant "gains" action scores exactly the engine's ITSE.
+
+    ## Action space
+
+    `Box(-1, 1, (n,), float32)`; values outside are clipped.
+
+    | action_mode | n | meaning |
+    |---|---|---|
+    | "gains" (default) | 18 | PID gains k0·3^a, [kp1..kp6, ki1..ki6, kd1..kd6]: a = 0 is k0, ±1 the box's edges |
+    | "voltage" | 6 | armature voltages a·`voltage_scale` (V); no PID |
+    | "residual" | 6 | voltages a·`voltage_scale` added to the output of the PID at fixed `gains` (default k0) |
+
+    ## Observation space
+
+    `Box(-inf, inf, (37,), float64)`:
+
+    | index | observation | unit |
+    |---|---|---|
+    | 0-5 | joint angles q | rad |
+    | 6-11 | joint velocities q̇ | rad/s |
+    | 12-17 | reference q_ref at the current time | rad |
+    | 18-23 | reference velocities q̇_ref | rad/s |
+    | 24-29 | joint errors e = q_ref - q | rad |
+    | 30-35 | integral of the errors ∫e dt since t = 0 (rectangle rule, unclamped) | rad·s |
+    | 36 | phase of the trajectory t / duration | 1 |
+
+    ## Rewards
+
+    Minus the ITSE accrued during the step: -Σ_j Σ_k e_j(k)²·t_k² over the
+    step's 1 ms samples (the paper's eq. 7), so the undiscounted return of an
+    episode is exactly -ITSE. A step in which the state diverges earns
+    -`DIVERGENCE_PENALTY` (-1e4) instead. `info` carries the running "itse",
+    "isex", "isey", the "tool_position" and "reference_position" (m), the
+    "time" (s) and "diverged".
+
+    ## Starting state
+
+    At rest at `initial_q` (default q = 0), motor currents and integrators
+    zero; with `initial_noise` > 0 each joint is offset uniformly within
+    ±`initial_noise` rad, drawn from the environment's `np_random`.
+
+    ## Episode end
+
+    Truncation at the end of the trajectory (π s for the circle, 2π s for the
+    butterfly by default: 315 or 629 steps at the default `control_dt`);
+    termination if the state diverges (non-finite, a joint above 1000 rad/s,
+    or MuJoCo's own divergence handling).
+
+    ## Arguments
+
+    `gym.make("Puma560Track-v0", trajectory="circle", disturbance=False,
+    action_mode="gains", control_dt=0.01, render_mode=None, width=640,
+    height=480, camera="workspace", voltage_scale=40.0, gains=None,
+    initial_noise=0.0, **options)`, where `options` are the engine's episode
+    options (`puma_env.engine.EpisodeOptions`: `duration`, `height`,
+    `rotation`, `config`, `initial_q`, `friction`, `coulomb`, `payload`,
+    `disturbance_joints`, `voltage_limit`, `integral_limit`, ...). Defaults
+    equal the engine's. `control_dt` is a multiple of the 1 ms timestep
+    (default 10 ms: the agent acts at 100 Hz).
+
+    ## Version history
+
+    * v0: first release.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": [*HUMAN_MODES, "rgb_array"], "render_fps": 100}
+
+    def __init__(
+        self,
+        trajectory: Any = "circle",
+        disturbance: Any = False,
+        action_mode: str = "gains",
+        control_dt: float = DEFAULT_CONTROL_DT,
+        render_mode: str | None = None,
+        width: int = 640,
+        height: int = 480,
+        camera: str = "workspace",
+        voltage_scale: float = DEFAULT_VOLTAGE_SCALE,
+        gains: np.ndarray | None = None,
+        initial_noise: float = 0.0,
+        **options: Any,
+    ):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, "
+                             f"got {render_mode!r}")
+        self.batch = TrackingBatch(1, action_mode=action_mode, control_dt=control_dt, voltage_scale=voltage_scale,
+                                   gains=gains, initial_noise=initial_noise, nthread=1, trajectory=trajectory,
+                                   disturbance=disturbance, **options)
+        self.metadata = {**self.metadata, "render_fps": round(1 / self.batch.control_dt)}
+        self.render_mode = render_mode
+        self.action_space = spaces.Box(-1.0, 1.0, (self.batch.action_size,), np.float32)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float64)
+        self._renderer = None
+        self._viewer = None
+        self._size = (width, height)
+        self._camera = camera
+        check_frame_size(width, height)
+        self._trace: list[np.ndarray] = []
+        self._done = True
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        super().reset(seed=seed)
+        b = self.batch
+        b.reset(np.ones(1, bool), b.initial_state(self.np_random)[None])
+        self._done = False
+        self._trace = [b.info(0)["tool_position"]]
+        return b.observations()[0], b.info(0)
+
+    def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
+        if self._done:
+            raise RuntimeError("the episode has ended: call reset() before step()")
+        b = self.batch
+        reward, diverged, finished = b.step(np.asarray(action, dtype=float).reshape(1, -1), np.ones(1, bool))
+        terminated = bool(diverged[0])
+        truncated = bool(finished[0]) and not terminated
+        self._done = terminated or truncated
+        info = b.info(0)
+        self._trace.append(info["tool_position"])
+        if self.render_mode == "human":
+            self.render()
+        return b.observations()[0], float(reward[0]), terminated, truncated, info
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' to gym.make")
+            return None
+        if self.render_mode == "human":
+            return self._render_human()
+        if self._renderer is None:
+            self._renderer = SceneRenderer(self.batch.model, *self._size, camera=self._camera)
+        return self._renderer.render(self.batch.state[0], self.batch.reference.position, np.array(self._trace))
+
+    def _render_human(self) -> None:
+        import mujoco
+        import mujoco.viewer
+
+        if self._viewer is None:
+            self._viewer_data = mujoco.MjData(self.batch.model)
+            self._viewer = mujoco.viewer.launch_passive(self.batch.model, self._viewer_data)
+        mujoco.mj_setState(self.batch.model, self._viewer_data, self.batch.state[0],
+                           mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        mujoco.mj_forward(self.batch.model, self._viewer_data)
+        self._viewer.sync()
+
+    def close(self) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
+        self.batch.close()
+
+
+__all__ = ["DIVERGENCE_PENALTY", "Puma560TrackEnv"]

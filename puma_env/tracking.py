@@ -1,0 +1,258 @@
+"""Step-wise tracking episodes for N arms at once: the core of the Gymnasium views.
+
+The engine (`puma_env.engine`) runs whole episodes; this runs the same
+episodes `control_dt` at a time so that an agent can act in between. N arms
+advance together through one `mujoco.rollout` call per control step (one
+model per arm, on a thread pool), with exactly the engine's physics,
+reference, disturbance and scoring, so a constant "gains" action scores the
+engine's ITSE.
+
+Action modes (each action component in [-1, 1], clipped):
+
+* "gains": 18 numbers a mapped log-uniformly onto the paper's box,
+  gains = k0·3^a (a = 0 is k0, ±1 the box's corners); the on-board PID runs
+  with them until the next action, so a constant action is a static tuning
+  and a changing one gain scheduling;
+* "voltage": six armature voltages a·`voltage_scale`, no PID;
+* "residual": six voltages a·`voltage_scale` added to the output of the PID
+  at fixed `gains` (default k0).
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+from dataclasses import fields
+
+import mujoco
+import numpy as np
+from mujoco import rollout
+
+from puma_env import params
+from puma_env.controller import BOX_FACTOR, untuned_gains
+from puma_env.disturbance import joint_torques
+from puma_env.engine import EpisodeOptions
+from puma_env.kinematics import tool_position
+from puma_env.metrics import MetricsAccumulator
+from puma_env.model import load_model
+from puma_env.pid import SETPOINTS_PER_MOTOR, controller_settings, set_model_gains, setpoint_controls
+from puma_env.trajectories import joint_reference
+
+ACTION_MODES = ("gains", "voltage", "residual")
+DEFAULT_CONTROL_DT = 0.01
+"""The agent acts every 10 ms (10 physics steps): 100 Hz, the rate of a PUMA's
+supervisory controller, and short enough for gain scheduling within the
+paper's 0.3 m/s paths."""
+DEFAULT_VOLTAGE_SCALE = 40.0
+"""Volts per unit of a voltage action: ±40 V, twenty times what holding the arm
+against gravity takes, well within what the untuned PID commands in transients."""
+DIVERGENCE_PENALTY = 1e4
+"""Reward of the step in which an arm's state blows up (the episode then
+terminates); far below minus any ITSE of a stable episode in this benchmark."""
+OBS_SIZE = 6 * params.NJOINTS + 1
+
+_STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
+_CONTROL = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_APPLIED
+_INPUTS = {"gains": "pid", "voltage": "voltage", "residual": "pid+voltage"}
+
+
+def episode_options(**kwargs: object) -> tuple[EpisodeOptions, dict]:
+    """Split keyword arguments into `EpisodeOptions` and the rest."""
+    names = {f.name for f in fields(EpisodeOptions)}
+    return EpisodeOptions(**{k: v for k, v in kwargs.items() if k in names}), {
+        k: v for k, v in kwargs.items() if k not in names}
+
+
+class TrackingBatch:
+    """N tracking episodes stepped together (see the module docstring)."""
+
+    def __init__(
+        self,
+        num: int,
+        *,
+        action_mode: str = "gains",
+        control_dt: float = DEFAULT_CONTROL_DT,
+        voltage_scale: float = DEFAULT_VOLTAGE_SCALE,
+        gains: np.ndarray | None = None,
+        initial_noise: float = 0.0,
+        nthread: int | None = None,
+        **options: object,
+    ):
+        if action_mode not in ACTION_MODES:
+            raise ValueError(f"action_mode must be one of {', '.join(ACTION_MODES)}, got {action_mode!r}")
+        if int(num) != num or num < 1:
+            raise ValueError(f"the number of environments must be a positive integer, got {num!r}")
+        self.options, unknown = episode_options(**options)
+        if unknown:
+            raise TypeError(f"unknown options: {', '.join(sorted(unknown))}")
+        o = self.options
+        self.num = int(num)
+        self.action_mode = action_mode
+        self.substeps = round(control_dt / o.timestep) if np.isfinite(control_dt) else 0
+        if self.substeps < 1 or abs(self.substeps * o.timestep - control_dt) > 1e-12:
+            raise ValueError(f"control_dt must be a positive multiple of the timestep {o.timestep} s, "
+                             f"got {control_dt!r}")
+        if not (np.isfinite(voltage_scale) and voltage_scale > 0):
+            raise ValueError(f"voltage_scale must be a positive number of volts, got {voltage_scale!r}")
+        if not (np.isfinite(initial_noise) and initial_noise >= 0):
+            raise ValueError(f"initial_noise must be a non-negative angle in rad, got {initial_noise!r}")
+        self.control_dt = self.substeps * o.timestep
+        self.voltage_scale = float(voltage_scale)
+        self.initial_noise = float(initial_noise)
+        self.k0 = untuned_gains()
+        self.fixed_gains = self.k0 if gains is None else np.asarray(gains, dtype=float)
+
+        self.reference = joint_reference(o.trajectory, duration=o.duration, height=o.height, rotation=o.rotation,
+                                         config=o.config, timestep=o.timestep)
+        ref = self.reference
+        self.torques = joint_torques(o.disturbance, ref.t[:-1], o.disturbance_joints)
+        self.setpoints = setpoint_controls(ref.q[:-1], ref.qd[:-1]).reshape(-1, params.NJOINTS, SETPOINTS_PER_MOTOR)
+        settings = None
+        if action_mode != "voltage":
+            settings = controller_settings(self.fixed_gains, o.voltage_limit, o.integral_limit)[0]
+        self.model = load_model(friction=o.friction, coulomb=o.coulomb, payload=o.payload, timestep=o.timestep,
+                                inductance=o.inductance, inputs=_INPUTS[action_mode],
+                                gains=None if settings is None else self.fixed_gains,
+                                voltage_limit=o.voltage_limit, integral_limit=o.integral_limit)
+        self.models = [copy.copy(self.model) for _ in range(self.num)]
+        self.nthread = min(os.cpu_count() or 1, self.num) if nthread is None else int(nthread)
+        self._pool = rollout.Rollout(nthread=self.nthread if self.nthread > 1 else 0)
+        self._datas = [mujoco.MjData(self.model) for _ in range(self.nthread)]
+        self._scratch = mujoco.MjData(self.model)
+        self.nstate = mujoco.mj_stateSize(self.model, _STATE)
+        self.initial_q = np.asarray(o.initial_q, dtype=float)
+        self.state = np.zeros((self.num, self.nstate))
+        self.step_index = np.zeros(self.num, dtype=int)
+        self.integral = np.zeros((self.num, params.NJOINTS))
+        self._last_action = np.full((self.num, self.action_size), np.nan)
+        self.metrics = MetricsAccumulator(self.num, o.timestep, o.settle_time, o.max_speed)
+        qpos = slice(1, 1 + self.model.nq)
+        self._qpos, self._qvel = qpos, slice(qpos.stop, qpos.stop + self.model.nv)
+
+    @property
+    def action_size(self) -> int:
+        return 3 * params.NJOINTS if self.action_mode == "gains" else params.NJOINTS
+
+    @property
+    def nsteps(self) -> int:
+        return self.reference.nsteps
+
+    def initial_state(self, rng: np.random.Generator | None) -> np.ndarray:
+        """A full physics state at rest at `initial_q` (plus noise drawn from rng, if any)."""
+        q = self.initial_q.copy()
+        if self.initial_noise > 0 and rng is not None:
+            q = np.clip(q + rng.uniform(-self.initial_noise, self.initial_noise, q.shape), params.QMIN, params.QMAX)
+        mujoco.mj_resetData(self.model, self._scratch)
+        self._scratch.qpos[:] = q
+        state = np.empty(self.nstate)
+        mujoco.mj_getState(self.model, self._scratch, state, _STATE)
+        return state
+
+    def reset(self, which: np.ndarray, states: np.ndarray) -> None:
+        """Restart the episodes `which` (bool mask (N,)) from `states` (k, nstate)."""
+        self.state[which] = states
+        self.step_index[which] = 0
+        self.integral[which] = 0.0
+        self.metrics.restart(which)
+
+    def check_actions(self, actions: np.ndarray) -> np.ndarray:
+        a = np.asarray(actions, dtype=float)
+        if a.shape != (self.num, self.action_size):
+            raise ValueError(f"actions must have shape {(self.num, self.action_size)} for action_mode "
+                             f"{self.action_mode!r}, got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"actions must be finite, got {a[~np.isfinite(a)][0]}")
+        return np.clip(a, -1.0, 1.0)
+
+    def gains_of(self, actions: np.ndarray) -> np.ndarray:
+        """The PID gains a "gains" action stands for: k0·3^a."""
+        return self.k0 * BOX_FACTOR ** np.clip(actions, -1.0, 1.0)
+
+    def step(self, actions: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Advance the `active` episodes one control step.
+
+        Returns (reward, diverged now, finished) per episode (zeros for inactive ones).
+        """
+        a = self.check_actions(actions)
+        idx = np.flatnonzero(active)
+        reward = np.zeros(self.num)
+        if idx.size == 0:
+            return reward, np.zeros(self.num, bool), np.zeros(self.num, bool)
+        o = self.options
+        start = self.step_index[idx]
+        length = np.minimum(self.substeps, self.nsteps - start)
+        n = int(length.max())
+        if self.action_mode == "gains":
+            changed = idx[np.any(a[idx] != self._last_action[idx], axis=1)]
+            if changed.size:
+                settings = controller_settings(self.gains_of(a[changed]), o.voltage_limit, o.integral_limit)
+                for i, s in zip(changed, settings, strict=True):
+                    set_model_gains(self.models[i], s)
+                self._last_action[changed] = a[changed]
+        controls = np.ascontiguousarray(self._controls(idx, a, start, n))
+        states = np.empty((idx.size, n, self.nstate))
+        # Shapes, types and layout are ours and fixed, so rollout's Python-side checks are skipped.
+        self._pool.rollout([self.models[i] for i in idx], self._datas, self.state[idx], controls,
+                           control_spec=_CONTROL, nstep=n, state=states, skip_checks=True)
+        before = self.metrics.itse[idx].sum(axis=1)
+        ref = self.reference
+        # Episodes that are at the same sample share the reference slice (and the chunk length).
+        for k0 in (start[:1] if np.all(start == start[0]) else np.unique(start)):
+            group = start == k0
+            g = idx[group]
+            m = int(length[group][0])
+            k0 = int(k0)
+            chunk = states[group, :m]
+            self.metrics.add(chunk[..., 0], chunk[..., self._qpos], chunk[..., self._qvel], ref.t[k0 + 1: k0 + m + 1],
+                             ref.q[k0 + 1: k0 + m + 1], ref.position[k0 + 1: k0 + m + 1], rows=g)
+            q_prev = np.concatenate([self.state[g][:, None, self._qpos], chunk[:, : m - 1, self._qpos]], axis=1)
+            self.integral[g] += o.timestep * (ref.q[k0: k0 + m][None] - q_prev).sum(axis=1)
+            self.state[g] = chunk[:, m - 1]
+        self.step_index[idx] += length
+        after = self.metrics.itse[idx].sum(axis=1)
+        diverged = self.metrics.diverged[idx]
+        reward[idx] = np.where(diverged, -DIVERGENCE_PENALTY, -(after - before))
+        now_diverged = np.zeros(self.num, bool)
+        now_diverged[idx] = diverged
+        finished = np.zeros(self.num, bool)
+        finished[idx] = self.step_index[idx] >= self.nsteps
+        return reward, now_diverged, finished
+
+    def _controls(self, idx: np.ndarray, a: np.ndarray, start: np.ndarray, n: int) -> np.ndarray:
+        """Open-loop controls (k, n, ncontrol) of one control step; past an episode's end its last row repeats."""
+        steps = np.minimum(start[:, None] + np.arange(n)[None], self.nsteps - 1)
+        torques = self.torques[steps]
+        if self.action_mode == "voltage":
+            volts = np.broadcast_to((a[idx] * self.voltage_scale)[:, None, :], (idx.size, n, params.NJOINTS))
+            return np.concatenate([volts, torques], axis=2)
+        setpoints = self.setpoints[steps]
+        if self.action_mode == "residual":
+            volts = np.broadcast_to((a[idx] * self.voltage_scale)[:, None, :, None], (idx.size, n, params.NJOINTS, 1))
+            setpoints = np.concatenate([setpoints, volts], axis=3)
+        return np.concatenate([setpoints.reshape(idx.size, n, -1), torques], axis=2)
+
+    def observations(self) -> np.ndarray:
+        """(N, 37): q, q̇, q_ref, q̇_ref, e, ∫e dt (rad, rad/s, rad·s), then t/duration."""
+        k = np.minimum(self.step_index, self.nsteps)
+        q = self.state[:, self._qpos]
+        qd = self.state[:, self._qvel]
+        q_ref, qd_ref = self.reference.q[k], self.reference.qd[k]
+        phase = (k / self.nsteps)[:, None]
+        return np.concatenate([q, qd, q_ref, qd_ref, q_ref - q, self.integral, phase], axis=1)
+
+    def info(self, i: int) -> dict:
+        """Running scores and positions of episode i."""
+        m = self.metrics
+        k = min(int(self.step_index[i]), self.nsteps)
+        return {
+            "itse": float(m.itse[i].sum()),
+            "isex": float(m.isex[i]),
+            "isey": float(m.isey[i]),
+            "time": k * self.options.timestep,
+            "tool_position": tool_position(self.state[i, self._qpos]),
+            "reference_position": self.reference.position[k].copy(),
+            "diverged": bool(m.diverged[i]),
+        }
+
+    def close(self) -> None:
+        self._pool.close()
