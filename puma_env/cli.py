@@ -78,6 +78,19 @@ def _render(args: argparse.Namespace) -> None:
           f"ISEY {info['isey']:.5g}")
 
 
+def _train(args: argparse.Namespace) -> None:
+    from puma_env.train import train
+
+    summary = train(args.algo, args.action_mode, args.timesteps, trajectory=args.trajectory,
+                    disturbance=args.disturbance, seed=args.seed, out=args.out, tuned_gains=args.tuned_gains,
+                    quiet=args.quiet)
+    print(f"{'controller':34s} {'ITSE':>12s} {'ISEX':>10s} {'ISEY':>10s}")
+    for label, s in summary["scores"].items():
+        flag = "  diverged" if s["diverged"] else ""
+        print(f"{label:34s} {s['itse']:12.6g} {s['isex']:10.5g} {s['isey']:10.5g}{flag}")
+    print(f"wrote {args.out}/policy.zip and evaluation.json")
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the `puma560` console script."""
     from tuners import METHODS
@@ -118,10 +131,22 @@ def main(argv: list[str] | None = None) -> None:
     render.add_argument("--camera", default="workspace")
     render.set_defaults(func=_render)
 
+    tr = sub.add_parser("train", help="train a Stable-Baselines3 policy (needs the 'rl' extra)")
+    tr.add_argument("--algo", default="ppo", choices=["ppo", "sac"])
+    tr.add_argument("--action-mode", default="gains", choices=["gains", "voltage", "residual"])
+    tr.add_argument("--timesteps", type=int, default=100_000)
+    tr.add_argument("--trajectory", default="circle", choices=["circle", "butterfly"])
+    tr.add_argument("--disturbance", action="store_true")
+    tr.add_argument("--seed", type=int, default=0)
+    tr.add_argument("--out", default="runs/sb3")
+    tr.add_argument("--tuned-gains", default="table1", help="the tuned PID to compare with (gains.json or table1)")
+    tr.add_argument("--quiet", action="store_true")
+    tr.set_defaults(func=_train)
+
     args = parser.parse_args(argv)
     try:
         args.func(args)
-    except ValueError as err:
+    except (ValueError, RuntimeError) as err:
         parser.error(str(err))
 
 

@@ -132,8 +132,9 @@ class Puma560TrackEnv(gym.Env):
         b = self.batch
         b.reset(np.ones(1, bool), b.initial_state(self.np_random)[None])
         self._done = False
-        self._trace = [b.info(0)["tool_position"]]
-        return b.observations()[0], b.info(0)
+        info = self._info()
+        self._trace = [info["tool_position"]]
+        return b.observations()[0], info
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict]:
         if self._done:
@@ -143,11 +144,18 @@ class Puma560TrackEnv(gym.Env):
         terminated = bool(diverged[0])
         truncated = bool(finished[0]) and not terminated
         self._done = terminated or truncated
-        info = b.info(0)
+        info = self._info()
         self._trace.append(info["tool_position"])
         if self.render_mode == "human":
             self.render()
         return b.observations()[0], float(reward[0]), terminated, truncated, info
+
+    def _info(self) -> dict:
+        info = {key: value[0] for key, value in self.batch.infos().items()}
+        for key in ("itse", "isex", "isey", "time"):
+            info[key] = float(info[key])
+        info["diverged"] = bool(info["diverged"])
+        return info
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:

@@ -240,18 +240,18 @@ class TrackingBatch:
         phase = (k / self.nsteps)[:, None]
         return np.concatenate([q, qd, q_ref, qd_ref, q_ref - q, self.integral, phase], axis=1)
 
-    def info(self, i: int) -> dict:
-        """Running scores and positions of episode i."""
+    def infos(self) -> dict[str, np.ndarray]:
+        """Running scores and positions of every episode: arrays with leading dimension N."""
         m = self.metrics
-        k = min(int(self.step_index[i]), self.nsteps)
+        k = np.minimum(self.step_index, self.nsteps)
         return {
-            "itse": float(m.itse[i].sum()),
-            "isex": float(m.isex[i]),
-            "isey": float(m.isey[i]),
+            "itse": m.itse.sum(axis=1),
+            "isex": m.isex.copy(),
+            "isey": m.isey.copy(),
             "time": k * self.options.timestep,
-            "tool_position": tool_position(self.state[i, self._qpos]),
-            "reference_position": self.reference.position[k].copy(),
-            "diverged": bool(m.diverged[i]),
+            "tool_position": tool_position(self.state[:, self._qpos]),
+            "reference_position": self.reference.position[k],
+            "diverged": m.diverged.copy(),
         }
 
     def close(self) -> None:

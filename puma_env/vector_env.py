@@ -84,12 +84,9 @@ class Puma560TrackVectorEnv(VectorEnv):
         self.batch.reset(which, states)
 
     def _infos(self) -> dict:
-        per_env = [self.batch.info(i) for i in range(self.num_envs)]
-        infos: dict[str, np.ndarray] = {}
-        for key in per_env[0]:
-            infos[key] = np.array([info[key] for info in per_env])
-            infos[f"_{key}"] = np.ones(self.num_envs, bool)
-        return infos
+        infos = self.batch.infos()
+        mask = np.ones(self.num_envs, bool)
+        return {**infos, **{f"_{key}": mask for key in infos}}
 
     def close_extras(self, **kwargs: Any) -> None:
         self.batch.close()
