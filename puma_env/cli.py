@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 import mujoco
 import numpy as np
@@ -91,6 +92,14 @@ def _train(args: argparse.Namespace) -> None:
     print(f"wrote {args.out}/policy.zip and evaluation.json")
 
 
+def _reproduce(args: argparse.Namespace) -> None:
+    from puma_env.reproduce import reproduce
+
+    reproduce(args.out, quick=not args.full, seeds=args.seeds, tune_on=args.tune_on, resume=args.resume,
+              quiet=args.quiet, nthread=args.nthread, command=args.command_line)
+    print(f"wrote {args.out}/REPORT.md with its tables, figures and videos")
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the `puma560` console script."""
     from tuners import METHODS
@@ -143,7 +152,20 @@ def main(argv: list[str] | None = None) -> None:
     tr.add_argument("--quiet", action="store_true")
     tr.set_defaults(func=_train)
 
+    rp = sub.add_parser("reproduce", help="the paper's tables and figures in this model, beside the paper's")
+    mode = rp.add_mutually_exclusive_group()
+    mode.add_argument("--quick", action="store_true", help="minutes: small budgets, 2 seeds (the default)")
+    mode.add_argument("--full", action="store_true", help="the paper's protocol: 500 GA generations, 5 seeds")
+    rp.add_argument("--seeds", type=int, help="seeds per method (default: 2 quick, 5 full)")
+    rp.add_argument("--tune-on", default="circle", choices=["circle", "circle+D", "butterfly", "butterfly+D"])
+    rp.add_argument("--out", default="results")
+    rp.add_argument("--resume", action="store_true", help="keep finished runs in --out, continue interrupted ones")
+    rp.add_argument("--quiet", action="store_true")
+    rp.add_argument("--nthread", type=int)
+    rp.set_defaults(func=_reproduce)
+
     args = parser.parse_args(argv)
+    args.command_line = " ".join(["puma560", *(sys.argv[1:] if argv is None else argv)])
     try:
         args.func(args)
     except (ValueError, RuntimeError) as err:

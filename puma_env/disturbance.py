@@ -32,6 +32,18 @@ def paper_disturbance(t: np.ndarray) -> np.ndarray:
     return 7.5 * np.sin(4.3575 * t) + 3.5 * np.sin(9.825 * t) + 3.5 * np.sin(2.7075 * t) - 4.5
 
 
+def load_step_and_chirp(t: np.ndarray) -> np.ndarray:
+    """N·m: a 6 N·m load step at t = 1 s plus a 3 N·m chirp sweeping 0.5 -> 8 Hz over 6 s.
+
+    Unlike the paper's D(t) (three fixed sines around a -4.5 N·m offset) it
+    hits the loops with a sudden load and a sweep through their bandwidth.
+    """
+    t = np.asarray(t, dtype=float)
+    f0, f1, span = 0.5, 8.0, 6.0
+    phase = 2 * np.pi * (f0 * t + (f1 - f0) * t**2 / (2 * span))
+    return 6.0 * (t >= 1.0) + 3.0 * np.sin(phase)
+
+
 def joint_torques(disturbance: Disturbance, t: np.ndarray, joints: Sequence[int] = DEFAULT_JOINTS) -> np.ndarray:
     """Disturbance torques (n, 6), N·m, at times t (n,).
 

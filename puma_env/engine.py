@@ -32,6 +32,7 @@ from mujoco import rollout
 
 from puma_env import params
 from puma_env.disturbance import DEFAULT_JOINTS, Disturbance, joint_torques
+from puma_env.kinematics import tool_position
 from puma_env.metrics import EpisodeResult, MetricsAccumulator
 from puma_env.model import load_model
 from puma_env.pid import controller_settings, set_model_gains, setpoint_controls
@@ -64,6 +65,8 @@ class EpisodeOptions:
     friction: bool = True
     coulomb: bool = True
     payload: float = 0.0
+    mass_scale: float = 1.0
+    friction_scale: float = 1.0
     inductance: bool = True
     timestep: float = params.TIMESTEP
     voltage_limit: float | None = None
@@ -93,7 +96,8 @@ class Episode:
         self.disturbance_torque = torques
         self.controls = np.concatenate([setpoint_controls(ref.q[:-1], ref.qd[:-1]), torques], axis=1)[None]
         self.base_model = load_model(friction=o.friction, coulomb=o.coulomb, payload=o.payload,
-                                     timestep=o.timestep, inductance=o.inductance, inputs="pid")
+                                     timestep=o.timestep, inductance=o.inductance, inputs="pid",
+                                     mass_scale=o.mass_scale, friction_scale=o.friction_scale)
         initial_q = np.asarray(o.initial_q, dtype=float)
         if initial_q.shape != (params.NJOINTS,) or not np.all(np.isfinite(initial_q)):
             raise ValueError(f"initial_q must be 6 finite joint angles, got {o.initial_q!r}")
@@ -165,6 +169,28 @@ class Episode:
             scored = (start, stop, out)
         self._score(metrics, *scored, qpos, qvel)
         return metrics.result()
+
+
+@dataclass(frozen=True)
+class EpisodeTrace:
+    """One episode sample by sample (for figures): times (n,), joints (n, 6), tool positions (n, 3)."""
+
+    t: np.ndarray
+    q: np.ndarray
+    q_ref: np.ndarray
+    tool: np.ndarray
+    tool_ref: np.ndarray
+
+
+def trace(episode: Episode, gains: np.ndarray) -> EpisodeTrace:
+    """Simulate one gain set and keep every sample, including t = 0 (not for batches: memory grows with n)."""
+    model = episode.candidate_models(np.atleast_2d(gains)[:1])[0]
+    ref = episode.reference
+    states, _ = rollout.rollout(model, mujoco.MjData(model), episode.initial_state[None], episode.controls,
+                                control_spec=CONTROL_SPEC)
+    qpos = slice(1, 1 + model.nq)
+    q = np.vstack([episode.initial_state[qpos], states[0, :, qpos]])
+    return EpisodeTrace(ref.t, q, ref.q, tool_position(q), ref.position)
 
 
 def evaluate(

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import matplotlib
@@ -32,6 +33,109 @@ def convergence_plot(result: Result, path: str | Path, title: str | None = None)
     ax.set_title(title or f"{result.method}: best ITSE {result.fun:.4g} after {result.nfev} evaluations")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def convergence_over_seeds(runs: dict[str, list[Result]], path: str | Path, scenario: str) -> None:
+    """Median best ITSE over seeds against episodes, min-max band, one panel per method (Figs. 4-8)."""
+    names = list(runs)
+    cols = 3
+    rows = int(np.ceil(len(names) / cols))
+    fig, axes = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), dpi=110, squeeze=False)
+    for ax, name in zip(axes.flat, names, strict=False):
+        grid = np.linspace(1, max(r.nfev for r in runs[name]), 200)
+        curves = []
+        for r in runs[name]:
+            nfev = np.array([h.nfev for h in r.history])
+            best = np.array([h.best for h in r.history])
+            idx = np.clip(np.searchsorted(nfev, grid, side="right") - 1, 0, len(best) - 1)
+            curves.append(np.where(grid >= nfev[0], best[idx], np.nan))
+        curves = np.array(curves)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # columns before a run's first record are all NaN
+            ax.fill_between(grid, np.nanmin(curves, axis=0), np.nanmax(curves, axis=0), alpha=0.25,
+                            color="tab:blue", label=f"min-max over {len(curves)} seeds")
+            ax.plot(grid, np.nanmedian(curves, axis=0), color="tab:blue", lw=1.6, label="median best")
+        ax.set_yscale("log")
+        ax.set_title(name)
+        ax.set_xlabel("episodes")
+        ax.set_ylabel(f"best ITSE ({scenario})")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=7)
+    for ax in list(axes.flat)[len(names):]:
+        ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def joint_tracking(traces: dict[str, object], path: str | Path, title: str) -> None:
+    """Desired and actual joint angles of several controllers, one panel per joint (Figs. 9-12)."""
+    first = next(iter(traces.values()))
+    fig, axes = plt.subplots(3, 2, figsize=(11, 8), dpi=110, sharex=True)
+    for j, ax in enumerate(axes.flat):
+        ax.plot(first.t, np.rad2deg(first.q_ref[:, j]), color="black", lw=1.2, label="desired")
+        for (label, tr), color in zip(traces.items(), ("tab:red", "tab:blue", "tab:green"), strict=False):
+            ax.plot(tr.t, np.rad2deg(tr.q[:, j]), color=color, lw=1.0, ls="--", label=label)
+        ax.set_ylabel(f"q{j + 1} (deg)")
+        ax.grid(True, alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("t (s)")
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def cartesian_tracking(traces: dict[str, object], path: str | Path, title: str) -> None:
+    """Desired and actual x-y path (Fig. 13) and the x, y errors over time (Fig. 14), per controller."""
+    n = len(traces)
+    fig, axes = plt.subplots(2, n, figsize=(4.4 * n, 7.5), dpi=110, squeeze=False)
+    for k, (label, tr) in enumerate(traces.items()):
+        ax = axes[0, k]
+        ax.plot(tr.tool_ref[:, 0], tr.tool_ref[:, 1], color="black", lw=1.2, label="desired")
+        ax.plot(tr.tool[:, 0], tr.tool[:, 1], color="tab:orange", lw=1.0, label="actual")
+        ax.set_xlim(0.15, 0.55)
+        ax.set_ylim(0.0, 0.4)
+        ax.set_aspect("equal")
+        ax.set_title(label)
+        ax.set_xlabel("x (m)")
+        ax.set_ylabel("y (m)")
+        ax.legend(fontsize=8)
+        ax.grid(True, alpha=0.3)
+        err = axes[1, k]
+        err.plot(tr.t, tr.tool_ref[:, 0] - tr.tool[:, 0], lw=1.0, label="dx")
+        err.plot(tr.t, tr.tool_ref[:, 1] - tr.tool[:, 1], lw=1.0, label="dy")
+        err.set_ylim(-0.1, 0.1)
+        err.set_xlabel("t (s)")
+        err.set_ylabel("error (m)")
+        err.legend(fontsize=8)
+        err.grid(True, alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def itse_bars(ours: dict[str, list[float]], paper: dict[str, tuple[float, ...]], scenarios: tuple[str, ...],
+              path: str | Path) -> None:
+    """Table II as grouped bars, ours (median over seeds) beside the paper's, log scale."""
+    methods = list(ours)
+    fig, axes = plt.subplots(1, len(scenarios), figsize=(4.0 * len(scenarios), 3.8), dpi=110)
+    x = np.arange(len(methods))
+    for s, ax in enumerate(axes):
+        ax.bar(x - 0.2, [ours[m][s] for m in methods], 0.4, label="this model (median)", color="tab:blue")
+        ax.bar(x + 0.2, [paper.get(m, (np.nan,) * len(scenarios))[s] for m in methods], 0.4, label="paper",
+               color="tab:gray")
+        ax.set_xticks(x, methods, rotation=45, ha="right", fontsize=8)
+        ax.set_yscale("log")
+        ax.set_title(scenarios[s])
+        ax.grid(True, axis="y", which="both", alpha=0.3)
+    axes[0].set_ylabel("ITSE")
+    axes[0].legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

@@ -96,6 +96,8 @@ def build_mjcf(
     inductance: bool = True,
     inputs: str = "voltage",
     controller: np.ndarray | None = None,
+    mass_scale: float = 1.0,
+    friction_scale: float = 1.0,
 ) -> str:
     """The MJCF text of the PUMA 560 with voltage-driven DC motors.
 
@@ -110,11 +112,16 @@ def build_mjcf(
         inputs: the motors' control inputs, one of `puma_env.pid.INPUTS`.
         controller: with a PID in `inputs`, MuJoCo `controller` values per
             joint, (6, 6), from `puma_env.pid.controller_settings`.
+        mass_scale: factor on every link's mass and inertia (rotors unchanged), for robustness studies.
+        friction_scale: factor on every friction term (viscous, Coulomb, its offset).
     """
     if not np.isfinite(timestep) or timestep <= 0:
         raise ValueError(f"timestep must be a positive number of seconds, got {timestep!r}")
     if not np.isfinite(payload) or payload < 0:
         raise ValueError(f"payload must be a non-negative mass in kg, got {payload!r}")
+    for name, value in (("mass_scale", mass_scale), ("friction_scale", friction_scale)):
+        if not (np.isfinite(value) and value > 0):
+            raise ValueError(f"{name} must be a positive factor, got {value!r}")
     if inputs not in DCMOTOR_INPUT:
         raise ValueError(f"inputs must be one of {', '.join(map(repr, DCMOTOR_INPUT))}, got {inputs!r}")
     has_pid = inputs != "voltage"
@@ -171,12 +178,13 @@ def build_mjcf(
             "armature": _fmt(armature[j]),
         }
         if friction:
-            joint_attrib["damping"] = _fmt(params.VISCOUS[j])
+            joint_attrib["damping"] = _fmt(friction_scale * params.VISCOUS[j])
             if coulomb:
-                joint_attrib["frictionloss"] = _fmt(dcmotor_settings(params.MOTORS[j]).frictionloss)
+                joint_attrib["frictionloss"] = _fmt(friction_scale * dcmotor_settings(params.MOTORS[j]).frictionloss)
                 joint_attrib["solimpfriction"] = FRICTION_SOLIMP
         _sub(body, "joint", **joint_attrib)
-        _sub(body, "inertial", pos=_fmt(*link.com), mass=_fmt(link.mass), diaginertia=_fmt(*link.inertia))
+        _sub(body, "inertial", pos=_fmt(*link.com), mass=_fmt(mass_scale * link.mass),
+             diaginertia=_fmt(*(mass_scale * np.asarray(link.inertia))))
         for k, (gtype, size, fromto) in enumerate(visuals):
             _sub(body, "geom", name=f"link{j + 1}_visual{k}", class_="visual", type=gtype, size=size,
                  fromto=fromto, material="joint" if k else "arm")
@@ -201,7 +209,7 @@ def build_mjcf(
         if inductance:
             attrib["inductance"] = _fmt(s.inductance, 0)
         if friction and coulomb and s.coulomb_offset != 0:
-            attrib["cogging"] = _fmt(s.coulomb_offset, 0, np.pi / 2)
+            attrib["cogging"] = _fmt(friction_scale * s.coulomb_offset, 0, np.pi / 2)
         if has_pid:
             attrib["input"] = DCMOTOR_INPUT[inputs]
             attrib["controller"] = _fmt(*controller[j])

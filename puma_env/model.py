@@ -31,6 +31,8 @@ def load_model(
     gains: np.ndarray | None = None,
     voltage_limit: float | None = None,
     integral_limit: float | None = None,
+    mass_scale: float = 1.0,
+    friction_scale: float = 1.0,
 ) -> mujoco.MjModel:
     """The compiled MJCF of `assets/puma560.xml`, with options applied.
 
@@ -51,6 +53,8 @@ def load_model(
         gains: the PID's 18 gains (default: `untuned_gains()`); PID inputs only.
         voltage_limit: clamp of the PID's voltage, V (default none).
         integral_limit: anti-windup clamp of ∫e dt, rad·s (default none).
+        mass_scale: factor on the links' masses and inertias (robustness studies).
+        friction_scale: factor on all joint friction (robustness studies).
     """
     controller = None
     if inputs != "voltage":
@@ -60,5 +64,6 @@ def load_model(
         raise ValueError("gains, voltage_limit and integral_limit need a PID: pass inputs='pid' or 'pid+voltage'")
     return mujoco.MjModel.from_xml_string(
         build_mjcf(friction=friction, coulomb=coulomb, payload=payload, timestep=timestep,
-                   inductance=inductance, inputs=inputs, controller=controller)
+                   inductance=inductance, inputs=inputs, controller=controller, mass_scale=mass_scale,
+                   friction_scale=friction_scale)
     )

@@ -113,7 +113,8 @@ class TrackingBatch:
         self.model = load_model(friction=o.friction, coulomb=o.coulomb, payload=o.payload, timestep=o.timestep,
                                 inductance=o.inductance, inputs=_INPUTS[action_mode],
                                 gains=None if settings is None else self.fixed_gains,
-                                voltage_limit=o.voltage_limit, integral_limit=o.integral_limit)
+                                voltage_limit=o.voltage_limit, integral_limit=o.integral_limit,
+                                mass_scale=o.mass_scale, friction_scale=o.friction_scale)
         self.models = [copy.copy(self.model) for _ in range(self.num)]
         self.nthread = min(os.cpu_count() or 1, self.num) if nthread is None else int(nthread)
         self._pool = rollout.Rollout(nthread=self.nthread if self.nthread > 1 else 0)

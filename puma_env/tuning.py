@@ -85,7 +85,7 @@ def evaluate_scenarios(gains: np.ndarray, nthread: int | None = None, **options:
 
 
 def tune(
-    method: str,
+    method: str | object,
     trajectory: str = "circle",
     disturbance: bool = False,
     *,
@@ -101,7 +101,8 @@ def tune(
     """Tune the PID gains with one method and, with `out`, write the run's files.
 
     Args:
-        method: a name from `tuners.METHODS` (ga, sa, gps, ga-sa, ga-gps, cma, de, dual-annealing).
+        method: a name from `tuners.METHODS` (ga, sa, gps, ga-sa, ga-gps, cma, de, dual-annealing)
+            or a configured method object (e.g. `Hybrid(GA(), GPS(), first_iterations=5)`).
         trajectory, disturbance: the tuning scenario.
         seed: the run's seed; same seed, same result at any thread count.
         max_evals, generations: budgets (default: the paper's GA protocol, see module docs).
@@ -109,9 +110,9 @@ def tune(
         resume: continue from `out`'s checkpoint.
         quiet: no progress lines.
     """
-    optimizer = make_method(method)
+    optimizer = make_method(method) if isinstance(method, str) else method
     if max_evals is None and generations is None:
-        if method == "ga":
+        if optimizer.name == "ga":
             generations = PAPER_GENERATIONS
         else:
             max_evals = PAPER_EVALS

@@ -1,0 +1,207 @@
+"""Reproduce the paper: tune with every method over seeds, score, compare with the paper, write a report.
+
+`reproduce(out, quick=...)` runs, for each method of the paper (GA, SA, GPS,
+GA-SA, GA-GPS) and CMA-ES, one tuning run per seed on the tuning scenario
+(default: the circle without disturbance; the paper does not say which it
+used), scores every tuned gain set (and the untuned k0 and the paper's
+Table I gains) on the four scenarios, runs a robustness study, and writes
+`REPORT.md` with CSV tables, PNG figures and MP4 videos (`puma_env.report`).
+Each tuning run keeps its own directory and checkpoint under `out/runs`, so
+`resume=True` picks up finished runs and continues interrupted ones.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from puma_env.controller import TABLE1_GAINS, untuned_gains
+from puma_env.disturbance import load_step_and_chirp
+from puma_env.engine import Episode
+from puma_env.metrics import EpisodeResult
+from puma_env.tuning import PAPER_EVALS, PAPER_GENERATIONS, SCENARIOS, scenario_name, tune
+from tuners import CMAES, GA, GPS, SA, Hybrid, Result
+
+TUNED_METHODS = ("ga", "sa", "gps", "ga-sa", "ga-gps", "cma")
+"""Methods that tune; "untuned" (k0) and "table1" (the paper's GA-GPS gains) are scored beside them."""
+PAPER_HYBRID_GENERATIONS = 50
+
+
+@dataclass(frozen=True)
+class Protocol:
+    """Budgets of a reproduction run."""
+
+    name: str
+    seeds: int
+    ga_generations: int
+    hybrid_generations: int
+    evals: int
+    video_size: tuple[int, int]
+    video_fps: int
+
+    def method(self, name: str) -> object:
+        """The configured optimizer of a method under this protocol."""
+        return {
+            "ga": GA(),
+            "sa": SA(),
+            "gps": GPS(),
+            "ga-sa": Hybrid(GA(), SA(), first_iterations=self.hybrid_generations),
+            "ga-gps": Hybrid(GA(), GPS(), first_iterations=self.hybrid_generations),
+            "cma": CMAES(),
+        }[name]
+
+    def budget(self, name: str) -> dict:
+        return {"generations": self.ga_generations} if name == "ga" else {"max_evals": self.evals}
+
+
+FULL = Protocol("full", seeds=5, ga_generations=PAPER_GENERATIONS, hybrid_generations=PAPER_HYBRID_GENERATIONS,
+                evals=PAPER_EVALS, video_size=(640, 480), video_fps=30)
+"""The paper's settings: GA 500 generations of 60, hybrids 50 GA generations then SA/GPS, every other
+method the GA's 28,503 episodes; five seeds."""
+QUICK = Protocol("quick", seeds=2, ga_generations=10, hybrid_generations=5, evals=600, video_size=(480, 360),
+                 video_fps=20)
+"""Minutes on a laptop: GA 10 generations, hybrids 5 GA generations, 600 episodes per method, two seeds."""
+
+ROBUSTNESS_VARIANTS: dict[str, dict] = {
+    "nominal": {},
+    "payload 1 kg": {"payload": 1.0},
+    "payload 2.5 kg": {"payload": 2.5},
+    "link masses -20%": {"mass_scale": 0.8},
+    "link masses +20%": {"mass_scale": 1.2},
+    "friction -20%": {"friction_scale": 0.8},
+    "friction +20%": {"friction_scale": 1.2},
+    "step + chirp disturbance": {"disturbance": load_step_and_chirp},
+}
+"""Conditions beyond the paper under which the tuned gains are scored (the PUMA's rated payload is 2.5 kg)."""
+
+
+@dataclass
+class Reproduction:
+    """Everything the report needs."""
+
+    protocol: Protocol
+    tune_on: tuple[str, bool]
+    runs: dict[str, list[Result]] = field(default_factory=dict)
+    gains: dict[str, list[np.ndarray]] = field(default_factory=dict)
+    scores: dict[str, dict[str, list[EpisodeResult]]] = field(default_factory=dict)
+    robustness: dict[str, dict[str, list[float]]] = field(default_factory=dict)
+    wall_time: dict[str, list[float]] = field(default_factory=dict)
+    total_time: float = 0.0
+    command: str = "puma_env.reproduce.reproduce(...)"
+
+
+def _load_run(run_dir: Path) -> tuple[np.ndarray, Result] | None:
+    summary_path = run_dir / "gains.json"
+    result_path = run_dir / "result.json"
+    if not (summary_path.exists() and result_path.exists()):
+        return None
+    from tuners.problem import IterationRecord
+
+    r = json.loads(result_path.read_text())
+    result = Result(x=np.asarray(r["x"]), fun=r["fun"], nfev=r["nfev"], nit=r["nit"],
+                    history=[IterationRecord(**h) for h in r["history"]], wall_time=r["wall_time"],
+                    message=r["message"], method=r["method"], seed=r["seed"], extra=r["extra"])
+    return result.x, result
+
+
+def _save_result(run_dir: Path, result: Result) -> None:
+    data = {"x": [float(v) for v in result.x], "fun": result.fun, "nfev": result.nfev, "nit": result.nit,
+            "history": [h.__dict__ for h in result.history], "wall_time": result.wall_time,
+            "message": result.message, "method": result.method, "seed": result.seed, "extra": result.extra}
+    (run_dir / "result.json").write_text(json.dumps(data) + "\n")
+
+
+def projected_seconds(protocol: Protocol, tune_on: tuple[str, bool], nthread: int | None = None) -> float:
+    """Wall time the tuning runs should take, from a measured batch of 60 episodes."""
+    episode = Episode(trajectory=tune_on[0], disturbance=tune_on[1])
+    start = time.perf_counter()
+    episode.run(np.tile(untuned_gains(), (60, 1)), nthread=nthread)
+    per_episode = (time.perf_counter() - start) / 60
+    ga_evals = 60 + (protocol.ga_generations - 1) * 57
+    episodes = protocol.seeds * (ga_evals + (len(TUNED_METHODS) - 1) * protocol.evals)
+    return episodes * per_episode
+
+
+def reproduce(
+    out: str | Path,
+    *,
+    quick: bool = False,
+    protocol: Protocol | None = None,
+    seeds: int | None = None,
+    tune_on: str = "circle",
+    resume: bool = False,
+    quiet: bool = False,
+    nthread: int | None = None,
+    methods: tuple[str, ...] = TUNED_METHODS,
+    robustness: bool = True,
+    videos: bool = True,
+    command: str | None = None,
+) -> Reproduction:
+    """Run the reproduction and write its report into `out` (see the module docstring)."""
+    from puma_env.report import write_report
+
+    protocol = protocol or (QUICK if quick else FULL)
+    if seeds is not None:
+        if int(seeds) != seeds or seeds < 1:
+            raise ValueError(f"seeds must be a positive integer, got {seeds!r}")
+        protocol = Protocol(**{**protocol.__dict__, "seeds": int(seeds)})
+    names = {scenario_name(t, d): (t, d) for t, d in SCENARIOS}
+    if tune_on not in names:
+        raise ValueError(f"tune_on must be one of {', '.join(names)}, got {tune_on!r}")
+    unknown = [m for m in methods if m not in TUNED_METHODS]
+    if unknown:
+        raise ValueError(f"unknown methods {unknown}; valid: {', '.join(TUNED_METHODS)}")
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    rep = Reproduction(protocol, names[tune_on])
+    if command is not None:
+        rep.command = command
+    start = time.perf_counter()
+    if not quiet:
+        eta = projected_seconds(protocol, rep.tune_on, nthread)
+        print(f"reproduce ({protocol.name}): {len(methods)} methods x {protocol.seeds} seeds on {tune_on}; "
+              f"projected tuning time {eta / 60:.1f} min on {os.cpu_count()} cores", flush=True)
+
+    for name in methods:
+        rep.runs[name], rep.gains[name], rep.wall_time[name] = [], [], []
+        for seed in range(protocol.seeds):
+            run_dir = out / "runs" / f"{name}-seed{seed}"
+            loaded = _load_run(run_dir) if resume else None
+            if loaded is None:
+                if not quiet:
+                    print(f"-- {name}, seed {seed}", flush=True)
+                run = tune(protocol.method(name), *rep.tune_on, seed=seed, out=run_dir, resume=resume,
+                           quiet=quiet, nthread=nthread, **protocol.budget(name))
+                _save_result(run_dir, run.result)
+                loaded = (run.result.x, run.result)
+            rep.gains[name].append(loaded[0])
+            rep.runs[name].append(loaded[1])
+            rep.wall_time[name].append(loaded[1].wall_time)
+
+    rep.gains["untuned"] = [untuned_gains()]
+    rep.gains["table1"] = [TABLE1_GAINS.copy()]
+    for label, gain_sets in rep.gains.items():
+        batch = np.stack(gain_sets)
+        rep.scores[label] = {}
+        for scenario, (trajectory, disturbance) in names.items():
+            r = Episode(trajectory=trajectory, disturbance=disturbance).run(batch, nthread=nthread)
+            rep.scores[label][scenario] = [_pick(r, i) for i in range(len(batch))]
+    if robustness:
+        for variant, options in ROBUSTNESS_VARIANTS.items():
+            opts = {"trajectory": rep.tune_on[0], "disturbance": rep.tune_on[1], **options}
+            episode = Episode(**opts)
+            rep.robustness[variant] = {label: list(episode.run(np.stack(g), nthread=nthread).itse)
+                                       for label, g in rep.gains.items()}
+    rep.total_time = time.perf_counter() - start
+    write_report(rep, out, videos=videos)
+    return rep
+
+
+def _pick(result: EpisodeResult, i: int) -> EpisodeResult:
+    """Row i of a batched result as a one-episode result."""
+    return EpisodeResult(**{k: (v if k == "nsteps" else v[i: i + 1]) for k, v in result.__dict__.items()})
