@@ -15,7 +15,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import time
+from functools import partial
 from pathlib import Path
 
 import mujoco
@@ -27,19 +27,12 @@ from puma_env.engine import CONTROL_SPEC, Episode
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from reference import paper_loop
+from timing import best_of
 
 POPULATION = 60
 GENERATIONS = 500
 REPEATS = 3
-
-
-def _best(fn) -> float:
-    best = np.inf
-    for _ in range(REPEATS):
-        start = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - start)
-    return best
+_timed = partial(best_of, repeats=REPEATS)
 
 
 def _population(seed: int = 0) -> np.ndarray:
@@ -65,16 +58,16 @@ def _bench(trajectory: str, gains: np.ndarray) -> None:
     episode = Episode(trajectory=trajectory, disturbance=True)
     steps = POPULATION * episode.nsteps
     episode.run(gains)  # builds the per-candidate models once, as a tuner would
-    engine = {n: _best(lambda n=n: episode.run(gains, nthread=n)) for n in (1, 2)}
+    engine = {n: _timed(lambda n=n: episode.run(gains, nthread=n)) for n in (1, 2)}
     models = episode.candidate_models(gains)
     datas = [mujoco.MjData(episode.base_model) for _ in range(2)]
     state0 = np.tile(episode.initial_state, (POPULATION, 1))
     floor = {}
     for n in (1, 2):
         with rollout.Rollout(nthread=n if n > 1 else 0) as pool:
-            floor[n] = _best(lambda pool=pool, n=n: pool.rollout(
+            floor[n] = _timed(lambda pool=pool, n=n: pool.rollout(
                 models, datas[:n], state0, episode.controls, control_spec=CONTROL_SPEC))
-    python_loop = _best(lambda: paper_loop.run(gains[0], episode.reference, episode.disturbance_torque))
+    python_loop = _timed(lambda: paper_loop.run(gains[0], episode.reference, episode.disturbance_torque))
     us = {k: v / steps * 1e6 for k, v in engine.items()}
     floor_us = {k: v / steps * 1e6 for k, v in floor.items()}
     loop_us = python_loop / episode.nsteps * 1e6

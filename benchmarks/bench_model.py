@@ -9,11 +9,12 @@ for a vectorized batch. Run: python benchmarks/bench_model.py
 
 from __future__ import annotations
 
-import time
+from functools import partial
 
 import mujoco
 import numpy as np
 from mujoco import rollout
+from timing import best_of
 
 from puma_env import load_model, params
 from puma_env.kinematics import arm_config, fkine, ikine
@@ -21,6 +22,7 @@ from puma_env.mjcf import build_mjcf
 
 NSTEP = 20_000
 REPEATS = 5
+_timed = partial(best_of, repeats=REPEATS)
 
 
 def _bare_arm() -> mujoco.MjModel:
@@ -29,15 +31,6 @@ def _bare_arm() -> mujoco.MjModel:
     for actuator in list(spec.actuators):
         spec.delete(actuator)
     return spec.compile()
-
-
-def _best_of(fn) -> float:
-    best = np.inf
-    for _ in range(REPEATS):
-        start = time.perf_counter()
-        fn()
-        best = min(best, time.perf_counter() - start)
-    return best
 
 
 def _step_costs(model: mujoco.MjModel) -> tuple[float, float]:
@@ -49,7 +42,7 @@ def _step_costs(model: mujoco.MjModel) -> tuple[float, float]:
     mujoco.mj_getState(model, data, state0, spec)
     rng = np.random.default_rng(0)
     control = rng.uniform(-5, 5, size=(1, NSTEP, max(model.nu, 1)))[..., : model.nu]
-    rollout_time = _best_of(lambda: rollout.rollout(model, data, state0[None], control, nstep=NSTEP))
+    rollout_time = _timed(lambda: rollout.rollout(model, data, state0[None], control, nstep=NSTEP))
 
     def python_loop() -> None:
         mujoco.mj_setState(model, data, state0, spec)
@@ -57,7 +50,7 @@ def _step_costs(model: mujoco.MjModel) -> tuple[float, float]:
             data.ctrl[:] = control[0, k]
             mujoco.mj_step(model, data)
 
-    return rollout_time / NSTEP * 1e6, _best_of(python_loop) / NSTEP * 1e6
+    return rollout_time / NSTEP * 1e6, _timed(python_loop) / NSTEP * 1e6
 
 
 def main() -> None:
@@ -81,13 +74,13 @@ def main() -> None:
     q = q[np.abs(np.sin(q[:, 4])) > 0.05]
     T = fkine(q)
     k = arm_config(q)
-    fk_time = _best_of(lambda: fkine(q))
-    ik_time = _best_of(lambda: ikine(T, *k))
+    fk_time = _timed(lambda: fkine(q))
+    ik_time = _timed(lambda: ikine(T, *k))
     print(f"fkine: {len(q) / fk_time:,.0f} poses/s; ikine: {len(q) / ik_time:,.0f} poses/s "
           f"(batch of {len(q)}, vectorized numpy)")
     single = T[0]
     config = [int(kk[0]) for kk in k]
-    one_time = _best_of(lambda: [ikine(single, *config) for _ in range(1000)]) / 1000
+    one_time = _timed(lambda: [ikine(single, *config) for _ in range(1000)]) / 1000
     print(f"ikine of a single pose: {one_time * 1e6:.1f} us per call")
 
 
