@@ -271,7 +271,8 @@ def write_report(rep: Reproduction, out: Path, *, videos: bool = True) -> Path:
         f"{p.hybrid_generations} GA generations then SA/GPS; SA, GPS, hybrids and CMA-ES {p.evals} episodes each"
         + ("" if p.name == "full" else " (the paper's protocol is `--full`: 500 generations, 5 seeds)"),
         f"* Tuning scenario: **{scenario_name(*rep.tune_on)}** (the paper does not say; option `--tune-on`). "
-        "Every tuned gain set is then scored on all four scenarios.",
+        "Every tuned gain set is then scored on all four scenarios. GPS draws no random numbers, so one run "
+        "stands for all its seeds (its spread is zero).",
         "",
         "What the paper leaves open and how this model chose (path height 0.15 m, tool 45° down, u = t, "
         "one closed path each; D on all six joints; untuned gains by pole placement; start at q = 0) is in "

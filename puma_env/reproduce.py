@@ -123,7 +123,7 @@ def projected_seconds(protocol: Protocol, tune_on: tuple[str, bool], nthread: in
     episode.run(np.tile(untuned_gains(), (60, 1)), nthread=nthread)
     per_episode = (time.perf_counter() - start) / 60
     ga_evals = 60 + (protocol.ga_generations - 1) * 57
-    episodes = protocol.seeds * (ga_evals + (len(TUNED_METHODS) - 1) * protocol.evals)
+    episodes = protocol.seeds * (ga_evals + (len(TUNED_METHODS) - 2) * protocol.evals) + protocol.evals
     return episodes * per_episode
 
 
@@ -169,7 +169,9 @@ def reproduce(
 
     for name in methods:
         rep.runs[name], rep.gains[name], rep.wall_time[name] = [], [], []
-        for seed in range(protocol.seeds):
+        # A method that draws no random numbers (GPS) gives one run for every seed: run it once.
+        seeds = 1 if getattr(protocol.method(name), "deterministic", False) else protocol.seeds
+        for seed in range(seeds):
             run_dir = out / "runs" / f"{name}-seed{seed}"
             loaded = _load_run(run_dir) if resume else None
             if loaded is None:
@@ -182,6 +184,9 @@ def reproduce(
             rep.gains[name].append(loaded[0])
             rep.runs[name].append(loaded[1])
             rep.wall_time[name].append(loaded[1].wall_time)
+        rep.gains[name] *= protocol.seeds // seeds
+        rep.runs[name] *= protocol.seeds // seeds
+        rep.wall_time[name] *= protocol.seeds // seeds
 
     rep.gains["untuned"] = [untuned_gains()]
     rep.gains["table1"] = [TABLE1_GAINS.copy()]

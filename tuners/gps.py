@@ -45,6 +45,8 @@ class GPS:
     complete_poll: bool = False
 
     name = "gps"
+    deterministic = True
+    """GPS draws no random numbers: every seed gives the same run."""
 
     def __post_init__(self) -> None:
         for field in ("initial_mesh", "max_mesh", "mesh_tolerance"):
