@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import datetime
+import itertools
 import os
 import platform
 import subprocess
@@ -135,32 +136,45 @@ def _table1(rep: Reproduction, out: Path) -> list[str]:
     return lines
 
 
+def _same(a: float, b: float) -> bool:
+    """Two medians tie when they agree to 1e-9 relative (several methods find the same point)."""
+    return abs(a - b) <= 1e-9 * max(abs(a), abs(b))
+
+
 def _claims(rep: Reproduction) -> list[str]:
     tune = scenario_name(*rep.tune_on)
 
     def med(label: str, scenario: str = tune) -> float:
         return _stat(rep, label, scenario, "itse")[0]
 
-    lines = ["## The paper's claims in this model", ""]
+    lines = ["## The paper's claims in this model", "",
+             "Medians over seeds; two medians within 1e-9 of each other are a tie (methods that converge to "
+             "the same gains).", ""]
     paper_methods = [m for m in ("ga", "sa", "gps", "ga-sa", "ga-gps") if m in rep.scores]
     order = sorted([*paper_methods, "untuned"], key=med)
-    claimed = ["ga-gps", "gps", "sa", "ga", "untuned"]
-    ours = [m for m in order if m in claimed]
-    holds = ours == [m for m in claimed if m in ours]
+    ranking = order[0] + f" ({_fmt(med(order[0]))})"
+    for a, b in itertools.pairwise(order):
+        ranking += (" = " if _same(med(a), med(b)) else " < ") + f"{b} ({_fmt(med(b))})"
+    claimed = [m for m in ("ga-gps", "gps", "sa", "ga", "untuned") if m in order]
+    pairs = list(itertools.pairwise(claimed))
+    strict = all(med(a) < med(b) and not _same(med(a), med(b)) for a, b in pairs)
+    ties = [f"{a} and {b}" for a, b in pairs if _same(med(a), med(b))]
+    inverted = [f"{b} beats {a}" for a, b in pairs if med(b) < med(a) and not _same(med(a), med(b))]
+    problems = [f"{t} tie" for t in ties] + inverted
+    verdict = "holds" if strict else "does not hold: " + "; ".join(problems)
     lines.append(f"* **Ranking** (paper: GA-GPS best, GPS next, then SA and GA, all better than untuned), on "
-                 f"{tune}: this model orders them " + " < ".join(f"{m} ({_fmt(med(m))})" for m in order)
-                 + f". The claimed order of GA-GPS, GPS, SA, GA, untuned **{'holds' if holds else 'does not hold'}**.")
+                 f"{tune}: {ranking}. The claimed order **{verdict}**.")
     for hybrid, parts in (("ga-gps", ("ga", "gps")), ("ga-sa", ("ga", "sa"))):
         if hybrid in rep.scores and all(p in rep.scores for p in parts):
-            better = med(hybrid) < min(med(p) for p in parts)
+            best_part = min(parts, key=med)
+            if _same(med(hybrid), med(best_part)):
+                verdict = f"does not hold: it ties with {best_part}, which reaches the same point"
+            else:
+                verdict = "holds" if med(hybrid) < med(best_part) else f"does not hold: {best_part} is better"
             lines.append(f"* **{hybrid.upper()} better than its parts**: {_fmt(med(hybrid))} against "
-                         + ", ".join(f"{p} {_fmt(med(p))}" for p in parts)
-                         + f": **{'holds' if better else 'does not hold'}**.")
+                         + ", ".join(f"{p} {_fmt(med(p))}" for p in parts) + f": **{verdict}**.")
     if "ga" in rep.runs:
-        ratios = []
-        for r in rep.runs["ga"]:
-            if r.nit >= 51:
-                ratios.append(r.history[50].best / r.fun)
+        ratios = [r.history[50].best / r.fun for r in rep.runs["ga"] if r.nit >= 51]
         if ratios:
             ratio = _median(ratios)
             lines.append(f"* **GA reaches its final region in about 50 generations** (paper: 0.94233 before 50, "
@@ -173,12 +187,18 @@ def _claims(rep: Reproduction) -> list[str]:
     if "ga-gps" in rep.scores:
         for trajectory in ("circle", "butterfly"):
             scen = f"{trajectory}+D"
-            best = min(paper_methods, key=lambda m: med(m, scen))
+            lowest = min(med(m, scen) for m in paper_methods)
+            best = [m for m in paper_methods if _same(med(m, scen), lowest)]
             growth = {m: med(m, scen) / med(m, trajectory) for m in paper_methods}
-            lines.append(f"* **GA-GPS most robust to the disturbance** on the {trajectory}: lowest ITSE with D is "
-                         f"{best} ({_fmt(med(best, scen))}; GA-GPS {_fmt(med('ga-gps', scen))}): "
-                         f"**{'holds' if best == 'ga-gps' else 'does not hold'}**. ITSE with D / without D: "
-                         + ", ".join(f"{m} {growth[m]:.2f}" for m in paper_methods) + ".")
+            if best == ["ga-gps"]:
+                verdict = "holds"
+            elif "ga-gps" in best:
+                verdict = f"holds jointly: GA-GPS ties with {', '.join(m for m in best if m != 'ga-gps')}"
+            else:
+                verdict = f"does not hold: {', '.join(best)} lower"
+            lines.append(f"* **GA-GPS most robust to the disturbance** on the {trajectory}: lowest ITSE with D "
+                         f"{_fmt(lowest)} ({', '.join(best)}; GA-GPS {_fmt(med('ga-gps', scen))}): **{verdict}**. "
+                         "ITSE with D / without D: " + ", ".join(f"{m} {growth[m]:.2f}" for m in paper_methods) + ".")
     lines.append("")
     return lines
 
