@@ -137,8 +137,9 @@ def _table1(rep: Reproduction, out: Path) -> list[str]:
 
 
 def _same(a: float, b: float) -> bool:
-    """Two medians tie when they agree to 1e-9 relative (several methods find the same point)."""
-    return abs(a - b) <= 1e-9 * max(abs(a), abs(b))
+    """Two medians tie when they agree to 1e-6 relative: runs that converge on the same optimum differ
+    by about 1e-8 (the tuners' own stopping tolerances), methods that do not by percent."""
+    return abs(a - b) <= 1e-6 * max(abs(a), abs(b))
 
 
 def _claims(rep: Reproduction) -> list[str]:
@@ -148,8 +149,8 @@ def _claims(rep: Reproduction) -> list[str]:
         return _stat(rep, label, scenario, "itse")[0]
 
     lines = ["## The paper's claims in this model", "",
-             "Medians over seeds; two medians within 1e-9 of each other are a tie (methods that converge to "
-             "the same gains).", ""]
+             "Medians over seeds; two medians within 1e-6 (relative) of each other are a tie: methods that "
+             "converge on the same optimum differ by about 1e-8.", ""]
     paper_methods = [m for m in ("ga", "sa", "gps", "ga-sa", "ga-gps") if m in rep.scores]
     order = sorted([*paper_methods, "untuned"], key=med)
     ranking = order[0] + f" ({_fmt(med(order[0]))})"
@@ -215,7 +216,9 @@ def _budgets(rep: Reproduction, out: Path) -> list[str]:
         rows.append([label, nfev, nit, wall, runs[0].message])
     _write_csv(out / "budgets.csv", ["method", "episodes_median", "iterations_median", "wall_time_median_s",
                                      "stop"], rows)
-    lines += ["", f"Tuning and scoring: {rep.total_time / 60:.1f} min (figures and videos not included).", ""]
+    tuning = sum(sum(times) for times in rep.wall_time.values())
+    lines += ["", f"The tuning runs took {tuning / 60:.1f} min in all (sum of their wall times on this machine); "
+              f"this invocation, scoring included and figures and videos not, {rep.total_time / 60:.1f} min.", ""]
     return lines
 
 
