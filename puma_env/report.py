@@ -216,7 +216,8 @@ def _budgets(rep: Reproduction, out: Path) -> list[str]:
         rows.append([label, nfev, nit, wall, runs[0].message])
     _write_csv(out / "budgets.csv", ["method", "episodes_median", "iterations_median", "wall_time_median_s",
                                      "stop"], rows)
-    tuning = sum(sum(times) for times in rep.wall_time.values())
+    # A deterministic method's one run stands for all its seeds: count each run once.
+    tuning = sum({id(r): r.wall_time for runs in rep.runs.values() for r in runs}.values())
     lines += ["", f"The tuning runs took {tuning / 60:.1f} min in all (sum of their wall times on this machine); "
               f"this invocation, scoring included and figures and videos not, {rep.total_time / 60:.1f} min.", ""]
     return lines
