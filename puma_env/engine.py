@@ -46,6 +46,13 @@ DEFAULT_MAX_SPEED = 1000.0
 """A joint faster than this (rad/s, 160 rev/s) means the simulation has blown up."""
 
 _STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
+
+
+def state_slices(model: mujoco.MjModel) -> tuple[slice, slice]:
+    """Where qpos and qvel sit in a full physics state vector (time comes first)."""
+    qpos = slice(1, 1 + model.nq)
+    return qpos, slice(qpos.stop, qpos.stop + model.nv)
+
 CONTROL_SPEC = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_APPLIED
 """What `Episode.controls` holds per step: the motors' setpoints, then the applied joint torques."""
 
@@ -149,8 +156,7 @@ class Episode:
         datas = self._datas[:nthread]
         ref = self.reference
         nstate = len(self.initial_state)
-        qpos = slice(1, 1 + self.base_model.nq)
-        qvel = slice(qpos.stop, qpos.stop + self.base_model.nv)
+        qpos, qvel = state_slices(self.base_model)
         metrics = MetricsAccumulator(n, ref.timestep, o.settle_time, o.max_speed)
         state = np.tile(self.initial_state, (n, 1))
         chunks = [(k, min(k + CHUNK_STEPS, ref.nsteps)) for k in range(0, ref.nsteps, CHUNK_STEPS)]
@@ -188,7 +194,7 @@ def trace(episode: Episode, gains: np.ndarray) -> EpisodeTrace:
     ref = episode.reference
     states, _ = rollout.rollout(model, mujoco.MjData(model), episode.initial_state[None], episode.controls,
                                 control_spec=CONTROL_SPEC)
-    qpos = slice(1, 1 + model.nq)
+    qpos, _ = state_slices(model)
     q = np.vstack([episode.initial_state[qpos], states[0, :, qpos]])
     return EpisodeTrace(ref.t, q, ref.q, tool_position(q), ref.position)
 

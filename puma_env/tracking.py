@@ -31,7 +31,7 @@ from mujoco import rollout
 from puma_env import params
 from puma_env.controller import BOX_FACTOR, untuned_gains
 from puma_env.disturbance import joint_torques
-from puma_env.engine import EpisodeOptions
+from puma_env.engine import CONTROL_SPEC, EpisodeOptions, state_slices
 from puma_env.kinematics import tool_position
 from puma_env.metrics import MetricsAccumulator
 from puma_env.model import load_model
@@ -52,7 +52,6 @@ terminates); far below minus any ITSE of a stable episode in this benchmark."""
 OBS_SIZE = 6 * params.NJOINTS + 1
 
 _STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
-_CONTROL = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_APPLIED
 _INPUTS = {"gains": "pid", "voltage": "voltage", "residual": "pid+voltage"}
 
 
@@ -127,8 +126,7 @@ class TrackingBatch:
         self.integral = np.zeros((self.num, params.NJOINTS))
         self._last_action = np.full((self.num, self.action_size), np.nan)
         self.metrics = MetricsAccumulator(self.num, o.timestep, o.settle_time, o.max_speed)
-        qpos = slice(1, 1 + self.model.nq)
-        self._qpos, self._qvel = qpos, slice(qpos.stop, qpos.stop + self.model.nv)
+        self._qpos, self._qvel = state_slices(self.model)
 
     @property
     def action_size(self) -> int:
@@ -194,7 +192,7 @@ class TrackingBatch:
         states = np.empty((idx.size, n, self.nstate))
         # Shapes, types and layout are ours and fixed, so rollout's Python-side checks are skipped.
         self._pool.rollout([self.models[i] for i in idx], self._datas, self.state[idx], controls,
-                           control_spec=_CONTROL, nstep=n, state=states, skip_checks=True)
+                           control_spec=CONTROL_SPEC, nstep=n, state=states, skip_checks=True)
         before = self.metrics.itse[idx].sum(axis=1)
         ref = self.reference
         # Episodes that are at the same sample share the reference slice (and the chunk length).
