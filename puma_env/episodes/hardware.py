@@ -196,12 +196,15 @@ class _Group:
         """Steps start..stop-1 of the controls; the state after each into out (n, stop - start, nstate)."""
         e, law, ctrl = self.episode, self.law, self.ctrl
         qpos, qvel = e._qpos, e._qvel
+        voltage, torque = ctrl[:, 0, :6], ctrl[:, 0, 6:]
+        at_armature = e.options.disturbance_entry == "armature_voltage"
         state = self.state
         with rollout.Rollout(nthread=0) as pool:
             for step in range(start, stop):
-                ctrl[:, 0, :6] = law.command(state[:, qpos], state[:, qvel], e.q_ref[step], e.qd_ref[step])
-                ctrl[:, 0, :6] += e.disturbance_voltage[step]
-                ctrl[:, 0, 6:] = e.joint_torque[step]
+                law.command(state[:, qpos], state[:, qvel], e.q_ref[step], e.qd_ref[step], out=voltage)
+                if at_armature:
+                    voltage += e.disturbance_voltage[step]
+                torque[:] = e.joint_torque[step]
                 buffer = self.buffers[step % 2]
                 # Shapes, types and layout are ours and fixed, so rollout's Python-side checks are skipped.
                 pool.rollout(self.models, self.datas, state, ctrl, control_spec=_CONTROL_SPEC, nstep=1,

@@ -24,8 +24,16 @@ same step. A real joint controller does not (sources in docs/hardware.md):
 Every effect has its own switch, and with all of them off the law is the
 paper's, E_k = kp·e_k + ki·S_k + kd·(q̇_ref,k - q̇_k), S_{k+1} = S_k + h·e_k,
 applied within step k (what `tests/reference/paper_loop.py` does). Every
-operation is elementwise over the (n, 6) arrays, so one arm's voltages do
-not depend on which other arms share the batch.
+operation is per arm and per joint, so one arm's voltages do not depend on
+which other arms share the batch.
+
+One sample of the law is one compiled loop over the arms (`numba`, without
+fast-math: the same IEEE operations in the same order as the numpy
+expressions of `encoder_counts`, `decoded_angles` and the formulas above).
+The episode steps the physics one millisecond at a time, so the law runs
+once per step: in numpy it costs about 30 array operations of a few
+microseconds each, more than the physics of a small batch of arms; compiled
+it is one call that releases the GIL, so the stepping threads overlap.
 """
 
 from __future__ import annotations
@@ -33,6 +41,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from puma_env.model import params
 
@@ -98,6 +107,65 @@ class ServoSettings:
             object.__setattr__(self, "current_limit", np.broadcast_to(limit, (params.NJOINTS,)).copy())
 
 
+@njit(cache=True, nogil=True)
+def _clamp(value: float, low: float, high: float) -> float:
+    """min(max(value, low), high) with numpy's NaN rule (a NaN operand gives NaN), as np.clip does."""
+    if not (value >= low or value != value):
+        value = low
+    if not (value <= high or value != value):
+        value = high
+    return value
+
+
+_QUANTIZATION, _FILTERED, _ANTI_WINDUP, _DELAY, _CURRENT_LIMIT = 1, 2, 4, 8, 16
+"""Bits of the compiled law's `effects` argument."""
+
+
+@njit(cache=True, nogil=True)
+def _sample(q, qvel, q_ref, qd_ref, extra, kp, ki, kd, integral, velocity, last_measurement, pending, out,
+            effects, constants, per_joint):
+    """One sample of the servo law for every arm (see `ServoLaw.command`), into `out`; the state arrays
+    advance in place.
+
+    q_ref, qd_ref: one row for all arms or one per arm. `effects`: the bits above. `constants`: the
+    filter's hold and gain, the timestep, the voltage and integral limits (inf: none) and the wrist
+    coupling. `per_joint` (3, 6): encoder counts per radian, back-EMF V per rad/s, current band V.
+    """
+    hold, gain, timestep, voltage_limit, integral_limit, wrist_coupling = constants
+    counts_per_radian, back_emf, current_band = per_joint
+    joints = q.shape[1]
+    y = np.empty(joints)
+    for i in range(q.shape[0]):
+        r = i if q_ref.shape[0] > 1 else 0
+        for j in range(joints):
+            y[j] = q[i, j]
+        if effects & _QUANTIZATION:
+            y[5] = np.rint((q[i, 5] + wrist_coupling * q[i, 4]) * counts_per_radian[5]) / counts_per_radian[5]
+            for j in range(5):
+                y[j] = np.rint(q[i, j] * counts_per_radian[j]) / counts_per_radian[j]
+            y[5] -= wrist_coupling * y[4]
+        for j in range(joints):
+            e = q_ref[r, j] - y[j]
+            if effects & _FILTERED:
+                velocity[i, j] = velocity[i, j] * hold + gain * (y[j] - last_measurement[i, j])
+                last_measurement[i, j] = y[j]
+                rate_error = qd_ref[r, j] - velocity[i, j]
+            else:
+                rate_error = qd_ref[r, j] - qvel[i, j]
+            wanted = kp[i, j] * e + ki[i, j] * integral[i, j] + rate_error * kd[i, j] + extra[i, j]
+            voltage = _clamp(wanted, -voltage_limit, voltage_limit)
+            step = timestep * e
+            if effects & _ANTI_WINDUP and e * (wanted - voltage) > 0:
+                step = 0.0
+            integral[i, j] = _clamp(integral[i, j] + step, -integral_limit, integral_limit)
+            if effects & _DELAY:
+                voltage, pending[i, j] = pending[i, j], voltage
+            if effects & _CURRENT_LIMIT:
+                emf = back_emf[j] * qvel[i, j]
+                voltage = _clamp(voltage, emf - current_band[j], emf + current_band[j])
+            out[i, j] = voltage
+
+
 class ServoLaw:
     """The controller state of n arms and one sample of the servo law.
 
@@ -114,11 +182,16 @@ class ServoLaw:
         self.velocity = np.zeros((n, params.NJOINTS))
         self.last_measurement = np.zeros((n, params.NJOINTS))
         self.pending = np.zeros((n, params.NJOINTS))
-        if s.derivative_filter is not None:
-            self._hold = s.derivative_filter / (s.derivative_filter + s.timestep)
-            self._gain = 1.0 / (s.derivative_filter + s.timestep)
-        if s.current_limit is not None:
-            self._current_band = _RESISTANCE * s.current_limit
+        self._voltage = np.empty((n, params.NJOINTS))
+        self._no_extra = np.zeros((n, params.NJOINTS))
+        tf = s.derivative_filter
+        hold, gain = (0.0, 0.0) if tf is None else (tf / (tf + s.timestep), 1.0 / (tf + s.timestep))
+        self._effects = (_QUANTIZATION * s.quantization | _FILTERED * (tf is not None) | _ANTI_WINDUP * s.anti_windup
+                         | _DELAY * s.delay | _CURRENT_LIMIT * (s.current_limit is not None))
+        self._constants = np.array([hold, gain, s.timestep, np.inf if s.voltage_limit is None else s.voltage_limit,
+                                    np.inf if s.integral_limit is None else s.integral_limit, WRIST_COUPLING])
+        band = _RESISTANCE * (np.inf if s.current_limit is None else s.current_limit)
+        self._per_joint = np.stack([COUNTS_PER_RADIAN, _BACK_EMF, band])
 
     _STATE = ("integral", "velocity", "last_measurement", "pending")
 
@@ -146,43 +219,18 @@ class ServoLaw:
         return decoded_angles(encoder_counts(q)) if self.settings.quantization else q
 
     def command(self, q: np.ndarray, qvel: np.ndarray, q_ref: np.ndarray, qd_ref: np.ndarray,
-                extra: np.ndarray | None = None) -> np.ndarray:
+                extra: np.ndarray | None = None, out: np.ndarray | None = None) -> np.ndarray:
         """Voltages (n, 6) to apply during this step, from the state at its start and the reference.
 
-        `extra` (n, 6), V, is added to the controller's output before the
-        amplifier (an agent's residual action). The returned array is the
-        law's own buffer, valid until the next call.
+        q, qvel (n, 6): rad, rad/s; q_ref, qd_ref (6,) or (n, 6). `extra`
+        (n, 6), V, is added to the controller's output before the amplifier
+        (an agent's residual action). The voltages are written into `out`
+        (n, 6) if given, else into the law's own buffer, valid until the
+        next call; the array written is returned.
         """
-        s = self.settings
-        y = self.measure(q)
-        e = q_ref - y
-        if s.derivative_filter is None:
-            rate_error = qd_ref - qvel
-        else:
-            velocity = self.velocity
-            velocity *= self._hold
-            velocity += self._gain * (y - self.last_measurement)
-            np.copyto(self.last_measurement, y)
-            rate_error = qd_ref - velocity
-        wanted = self.kp * e
-        wanted += self.ki * self.integral
-        rate_error *= self.kd
-        wanted += rate_error
-        if extra is not None:
-            wanted += extra
-        if s.voltage_limit is None:
-            voltage = wanted
-        else:
-            voltage = np.minimum(np.maximum(wanted, -s.voltage_limit), s.voltage_limit)
-        step = s.timestep * e
-        if s.anti_windup:
-            step[e * (wanted - voltage) > 0] = 0.0
-        self.integral += step
-        if s.integral_limit is not None:
-            np.clip(self.integral, -s.integral_limit, s.integral_limit, out=self.integral)
-        if s.delay:
-            voltage, self.pending = self.pending, voltage
-        if s.current_limit is not None:
-            back_emf = _BACK_EMF * qvel
-            voltage = np.minimum(np.maximum(voltage, back_emf - self._current_band), back_emf + self._current_band)
-        return voltage
+        out = self._voltage if out is None else out
+        _sample(q, qvel, q_ref.reshape(-1, params.NJOINTS), qd_ref.reshape(-1, params.NJOINTS),
+                self._no_extra if extra is None else extra, self.kp, self.ki, self.kd,
+                self.integral, self.velocity, self.last_measurement, self.pending, out,
+                self._effects, self._constants, self._per_joint)
+        return out
