@@ -63,6 +63,13 @@ def test_report_tables_show_the_papers_numbers(report_dir):
     table3 = _rows(report_dir / "table3.csv")
     ga_gps = next(r for r in table3 if r["method"] == "ga-gps" and r["scenario"] == "circle")
     assert (float(ga_gps["paper_isex"]), float(ga_gps["paper_isey"])) == PAPER_GA_GPS_CIRCLE_ISEX_ISEY
+    finite = [r for r in table3 if np.isfinite(float(r["isex_median"]))]
+    assert finite
+    for r in finite:  # the post-settle sums are over a subset of the same samples: never larger, never negative
+        assert 0 <= float(r["isex_settled_median"]) <= float(r["isex_median"])
+        assert 0 <= float(r["isey_settled_median"]) <= float(r["isey_median"])
+    assert any(float(r["isex_settled_median"]) < float(r["isex_median"]) for r in finite)
+    assert "start at q = 0" in text
     assert len(_rows(report_dir / "table1.csv")) == 6
     assert len(_rows(report_dir / "robustness.csv")) == 9 * 8  # untuned, 7 tuning methods, table1; 8 conditions
 
@@ -100,6 +107,7 @@ def hardware_dir(tmp_path_factory):
 def test_the_hardware_report_names_its_preset_and_shows_ert_and_ecdf(hardware_dir):
     text = (hardware_dir / "REPORT.md").read_text()
     assert "* Preset: **hardware**" in text
+    assert "start on the path" in text and "start at q = 0" not in text
     assert "| scenario | method | runs | f_best | ERT ε=1 | ERT ε=0.1 | ERT ε=0.01 | ERT ε=0.001 |" in text
     assert (hardware_dir / "figures" / "ecdf_hardware.png").stat().st_size > 0
     # The paper preset's verdicts beside, from the committed full reproduction (docs/results/REPORT.md).

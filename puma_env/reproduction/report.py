@@ -21,6 +21,8 @@ import numpy as np
 from puma_env.envs.video import render_episode
 from puma_env.episodes.engine import Episode, trace
 from puma_env.episodes.gains import TABLE1_GAINS
+from puma_env.episodes.presets import PRESET_OPTIONS
+from puma_env.episodes.setup import DEFAULT_SETTLE_TIME
 from puma_env.reproduction import paper, runtime_report
 from puma_env.reproduction.figures import cartesian_tracking, convergence_over_seeds, itse_bars, joint_tracking
 from puma_env.reproduction.protocol import TUNED_METHODS, Reproduction
@@ -143,9 +145,12 @@ def _table2(rep: Reproduction) -> Table:
 def _table3(rep: Reproduction) -> Table:
     rows = [{"method": label, "scenario": scenario, "isex_median": _stat(rep, label, scenario, "isex")[0],
              "paper_isex": _paper(paper.TABLE3_ISEX, label, s), "isey_median": _stat(rep, label, scenario, "isey")[0],
-             "paper_isey": _paper(paper.TABLE3_ISEY, label, s)}
+             "paper_isey": _paper(paper.TABLE3_ISEY, label, s),
+             "isex_settled_median": _stat(rep, label, scenario, "isex_settled")[0],
+             "isey_settled_median": _stat(rep, label, scenario, "isey_settled")[0]}
             for label in _labels(rep) for s, scenario in enumerate(SCENARIOS)]
-    return Table("table3", ("method", "scenario", "isex_median", "paper_isex", "isey_median", "paper_isey"), rows)
+    return Table("table3", ("method", "scenario", "isex_median", "paper_isex", "isey_median", "paper_isey",
+                            "isex_settled_median", "isey_settled_median"), rows)
 
 
 def _table1(rep: Reproduction) -> Table | None:
@@ -203,9 +208,13 @@ def _render_table2(t: Table, rep: Reproduction) -> list[str]:
 
 def _render_table3(t: Table) -> list[str]:
     cells = [[r["method"], r["scenario"], _fmt(r["isex_median"]), _show(r["paper_isex"]), _fmt(r["isey_median"]),
-              _show(r["paper_isey"])] for r in t.rows]
-    return ["## Table III: ISEX and ISEY", "", "Medians over seeds; the paper's values beside.", "",
-            *markdown_table(("method", "scenario", "ISEX", "paper ISEX", "ISEY", "paper ISEY"), cells), ""]
+              _show(r["paper_isey"]), _fmt(r["isex_settled_median"]), _fmt(r["isey_settled_median"])]
+             for r in t.rows]
+    return ["## Table III: ISEX and ISEY", "",
+            f"Medians over seeds; the paper's values beside. The last two columns sum only the samples at t >= "
+            f"{DEFAULT_SETTLE_TIME} s, after the opening transient (the same sum, m²·s).", "",
+            *markdown_table(("method", "scenario", "ISEX", "paper ISEX", "ISEY", "paper ISEY",
+                             f"ISEX, t >= {DEFAULT_SETTLE_TIME} s", f"ISEY, t >= {DEFAULT_SETTLE_TIME} s"), cells), ""]
 
 
 def _render_table1(t: Table | None, rep: Reproduction) -> list[str]:
@@ -245,6 +254,11 @@ def _render_ert(t: Table | None, rep: Reproduction, out: Path) -> list[str]:
             f"![ecdf](figures/{figure.name}) (the fraction of (run, target) pairs reached against episodes)", ""]
 
 
+def _start(preset: str) -> str:
+    """How the preset's episodes start, as the report's header says it."""
+    return "start on the path" if PRESET_OPTIONS[preset]["start_on_path"] else "start at q = 0"
+
+
 def _paper_preset_verdicts() -> list[tuple[str, str]] | None:
     """(claim with its scenario, verdict) of the committed paper-preset report, None if it is not at hand."""
     if not PAPER_PRESET_REPORT.exists():
@@ -273,6 +287,11 @@ def _render_paper_preset_claims(found: list[Claim], rep: Reproduction) -> list[s
             *markdown_table(("claim", f"{rep.preset} preset", "paper preset"), cells), ""]
 
 
+def _degradation(ratio: float, variant: str) -> str:
+    """' (1.07x)' beside a condition's ITSE; nothing for the nominal column or where the nominal ITSE is inf."""
+    return "" if variant == "nominal" or np.isnan(ratio) else f" ({ratio:.2f}x)"
+
+
 def _render_robustness(t: Table | None, rep: Reproduction) -> list[str]:
     if t is None:
         return []
@@ -280,8 +299,7 @@ def _render_robustness(t: Table | None, rep: Reproduction) -> list[str]:
     cells = []
     for label in _labels(rep):
         row = {r["condition"]: r for r in t.rows if r["method"] == label}
-        cells.append([label, *(_fmt(row[v]["itse_median"]) + ("" if v == "nominal" else
-                                                                f" ({row[v]['degradation']:.2f}x)")
+        cells.append([label, *(_fmt(row[v]["itse_median"]) + _degradation(row[v]["degradation"], v)
                                for v in variants)])
     return ["## Robustness beyond the paper", "",
             f"Median ITSE on {scenario_name(*rep.tune_on)} under each condition, and its ratio to the nominal "
@@ -420,7 +438,7 @@ def write_report(rep: Reproduction, out: Path, *, videos: bool = True) -> Path:
         "stands for all its seeds (its spread is zero).",
         "",
         "What the paper leaves open and how this model chose (path height 0.15 m, tool 45° down, u = t, "
-        "one closed path each; D on all six joints; untuned gains by pole placement; start at q = 0) is in "
+        f"one closed path each; D on all six joints; untuned gains by pole placement; {_start(rep.preset)}) is in "
         "`docs/episodes.md`; the tuners' settings are in `docs/tuners.md`. Numbers of this model and the "
         "paper's differ in scale because these choices (and the paper's unpublished k0) set the error "
         "levels; the comparisons that carry over are the ratios and the rankings.",
