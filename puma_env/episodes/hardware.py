@@ -3,13 +3,12 @@
 Delay, quantization and a filtered derivative of the measured angle cannot be
 put into MuJoCo's on-board controller, so these episodes drive the
 voltage-input model (`load_model(inputs="voltage")`) one 1 ms physics step
-at a time: the servo law (`puma_env.episodes.servo`) is computed in numpy
-for all arms, then one `mujoco.rollout` call advances them all by one step.
-The arms are split into `nthread` contiguous groups, each stepped by its own
-Python thread with its own single-threaded rollout (MuJoCo releases the GIL
-while it steps, so one group's physics overlaps the other's numpy). Every
-operation is per arm, so an arm's trajectory is the same whichever group it
-is in: results are bit-identical at any thread count.
+at a time: the servo law (`puma_env.episodes.servo`) for all arms, then one
+`mj_step` per arm, in one compiled loop (`puma_env.episodes.native`). The
+arms are split into `nthread` contiguous groups, each stepped by its own
+thread (the compiled loop releases the GIL, so the groups run in parallel).
+Every operation is per arm, so an arm's trajectory is the same whichever
+group it is in: results are bit-identical at any thread count.
 
 Beyond the servo itself these episodes add:
 
@@ -32,13 +31,14 @@ from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
-from mujoco import rollout
 
 from puma_env.episodes.metrics import EpisodeResult, MetricsAccumulator
+from puma_env.episodes.native import servo_steps
 from puma_env.episodes.pid import check_gains
 from puma_env.episodes.presets import DISTURBANCE_ENTRIES, PRESET_OPTIONS
 from puma_env.episodes.robustness import bound_violation
 from puma_env.episodes.servo import ServoLaw, ServoSettings
+from puma_env.episodes.setup import STATE_SPEC
 from puma_env.episodes.trajectories import JointReference
 from puma_env.model import params
 from puma_env.model.load import load_model
@@ -46,8 +46,6 @@ from puma_env.model.load import load_model
 if TYPE_CHECKING:
     from puma_env.episodes.setup import EpisodeOptions
 
-_STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
-_CONTROL_SPEC = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_APPLIED
 SCORE_CHUNK = 1000
 """Samples scored at a time: bounds memory at n x 1000 states."""
 
@@ -104,8 +102,8 @@ class ServoEpisode:
             qd0 = np.zeros(params.NJOINTS)
         data = mujoco.MjData(self.model)
         data.qpos[:], data.qvel[:] = q0, qd0
-        self.initial_state = np.empty(mujoco.mj_stateSize(self.model, _STATE))
-        mujoco.mj_getState(self.model, data, self.initial_state, _STATE)
+        self.initial_state = np.empty(mujoco.mj_stateSize(self.model, STATE_SPEC))
+        mujoco.mj_getState(self.model, data, self.initial_state, STATE_SPEC)
         self._qpos = slice(1, 1 + self.model.nq)
         self._qvel = slice(self._qpos.stop, self._qpos.stop + self.model.nv)
         self._executors: dict[int, ThreadPoolExecutor] = {}
@@ -179,37 +177,19 @@ class ServoEpisode:
 
 
 class _Group:
-    """Arms stepped together on one thread: their servo law, state and single-threaded rollout."""
+    """Arms stepped together on one thread: their servo law, state and `MjData` (see `native`)."""
 
     def __init__(self, episode: ServoEpisode, gains: np.ndarray, states: np.ndarray):
         self.episode = e = episode
         self.law = ServoLaw(e.settings, gains[:, :6], gains[:, 6:12], gains[:, 12:])
-        self.state = states.copy()
+        self.state = np.ascontiguousarray(states)
         self.law.start(self.state[:, e._qpos], self.state[:, e._qvel])
-        n = len(gains)
-        self.buffers = [np.empty((n, 1, states.shape[1])), np.empty((n, 1, states.shape[1]))]
-        self.ctrl = np.empty((n, 1, 2 * params.NJOINTS))
-        self.models = [e.model] * n
-        self.datas = [mujoco.MjData(e.model)]
+        self.controls = np.empty((len(gains), 2 * params.NJOINTS))
+        self.data = mujoco.MjData(e.model)
 
     def advance(self, start: int, stop: int, out: np.ndarray | None) -> None:
         """Steps start..stop-1 of the controls; the state after each into out (n, stop - start, nstate)."""
-        e, law, ctrl = self.episode, self.law, self.ctrl
-        qpos, qvel = e._qpos, e._qvel
-        voltage, torque = ctrl[:, 0, :6], ctrl[:, 0, 6:]
-        at_armature = e.options.disturbance_entry == "armature_voltage"
-        state = self.state
-        with rollout.Rollout(nthread=0) as pool:
-            for step in range(start, stop):
-                law.command(state[:, qpos], state[:, qvel], e.q_ref[step], e.qd_ref[step], out=voltage)
-                if at_armature:
-                    voltage += e.disturbance_voltage[step]
-                torque[:] = e.joint_torque[step]
-                buffer = self.buffers[step % 2]
-                # Shapes, types and layout are ours and fixed, so rollout's Python-side checks are skipped.
-                pool.rollout(self.models, self.datas, state, ctrl, control_spec=_CONTROL_SPEC, nstep=1,
-                             state=buffer, skip_checks=True)
-                state = buffer[:, 0]
-                if out is not None:
-                    out[:, step - start] = state
-        self.state = state.copy()
+        e = self.episode
+        servo_steps(e.model, self.data, self.law, self.state, self.controls, start, stop, out,
+                    (e.q_ref, e.qd_ref, e.joint_torque, e.disturbance_voltage,
+                     e.options.disturbance_entry == "armature_voltage"))

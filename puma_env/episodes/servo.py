@@ -122,7 +122,7 @@ _QUANTIZATION, _FILTERED, _ANTI_WINDUP, _DELAY, _CURRENT_LIMIT = 1, 2, 4, 8, 16
 
 
 @njit(cache=True, nogil=True)
-def _sample(q, qvel, q_ref, qd_ref, extra, kp, ki, kd, integral, velocity, last_measurement, pending, out,
+def sample_law(q, qvel, q_ref, qd_ref, extra, kp, ki, kd, integral, velocity, last_measurement, pending, out,
             effects, constants, per_joint):
     """One sample of the servo law for every arm (see `ServoLaw.command`), into `out`; the state arrays
     advance in place.
@@ -229,8 +229,15 @@ class ServoLaw:
         next call; the array written is returned.
         """
         out = self._voltage if out is None else out
-        _sample(q, qvel, q_ref.reshape(-1, params.NJOINTS), qd_ref.reshape(-1, params.NJOINTS),
-                self._no_extra if extra is None else extra, self.kp, self.ki, self.kd,
-                self.integral, self.velocity, self.last_measurement, self.pending, out,
-                self._effects, self._constants, self._per_joint)
+        kp, ki, kd, integral, velocity, last_measurement, pending, no_extra, *rest = self.compiled_arguments()
+        sample_law(q, qvel, q_ref.reshape(-1, params.NJOINTS), qd_ref.reshape(-1, params.NJOINTS),
+                   no_extra if extra is None else extra, kp, ki, kd, integral, velocity, last_measurement, pending,
+                   out, *rest)
         return out
+
+    def compiled_arguments(self) -> tuple:
+        """The law's gains, state (advanced in place by `sample_law`) and settings, in `sample_law`'s order
+        around its inputs: kp, ki, kd, integral, velocity, last_measurement, pending, a zero `extra`, then
+        effects, constants, per_joint."""
+        return (self.kp, self.ki, self.kd, self.integral, self.velocity, self.last_measurement, self.pending,
+                self._no_extra, self._effects, self._constants, self._per_joint)
