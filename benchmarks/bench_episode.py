@@ -10,7 +10,8 @@ disturbance; the projected wall time of the paper's GA protocol
 (60 x 500 episodes); and the hardware preset's cost against the paper
 preset's for the same 60 gain sets (its servo stepped outside the model), with
 every episode simulated (Ms bound off) and as the preset runs them (gain sets
-breaking the bound are not simulated). Run: python benchmarks/bench_episode.py
+breaking the bound are not simulated), and for the small batches that CMA-ES and the per-joint
+tuner evaluate. Run: python benchmarks/bench_episode.py
 """
 
 from __future__ import annotations
@@ -35,6 +36,8 @@ from timing import best_of
 POPULATION = 60
 GENERATIONS = 500
 REPEATS = 3
+SMALL_BATCHES = (7, 12)
+"""The batches of a per-joint stage (7) and of CMA-ES in 18 dimensions (12): the stepping's fixed costs show there."""
 _timed = partial(best_of, repeats=REPEATS)
 
 
@@ -99,6 +102,10 @@ def _bench_hardware(trajectory: str, gains: np.ndarray) -> None:
         print(f"  {n} thread{'s' if n > 1 else ' '}: paper {base:.3f} s, hardware {simulated:.3f} s "
               f"(ratio {simulated / base:.2f}); with the Ms bound {screened:.3f} s (ratio {screened / base:.2f}, "
               f"{skipped} of {POPULATION} not simulated)")
+    for size in SMALL_BATCHES:
+        base, simulated = (_timed(lambda e=e, part=gains[:size]: e.run(part, nthread=2)) for e in (paper, every))
+        print(f"  batch of {size:2d}, 2 threads: paper {base / size * 1e3:.1f} ms, "
+              f"hardware {simulated / size * 1e3:.1f} ms per episode (ratio {simulated / base:.2f})")
 
 
 def main() -> None:

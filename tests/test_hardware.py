@@ -84,6 +84,35 @@ def test_hardware_episodes_are_bit_identical_at_any_thread_count():
             np.testing.assert_array_equal(getattr(runs[0], name), getattr(other, name))
 
 
+def test_compiled_stepping_is_rollouts_one_step_at_a_time():
+    """The compiled loop (servo law, then mj_step through MuJoCo's C API) against the law stepped by
+    mujoco.rollout one step per call: the same joint trajectories, bit for bit."""
+    import mujoco
+    from mujoco import rollout
+
+    from puma_env.episodes.servo import ServoLaw
+
+    gains = _gains_near_k0(3, seed=11)
+    episode = Episode(trajectory="circle", disturbance=True, duration=0.3, preset="hardware", ms_bound=None)
+    servo = episode.servo
+    kept = servo.simulate(gains, nthread=2, keep=True)[1]
+    law = ServoLaw(servo.settings, gains[:, :6], gains[:, 6:12], gains[:, 12:])
+    state = np.tile(servo.initial_state, (len(gains), 1))
+    qpos, qvel = servo._qpos, servo._qvel
+    law.start(state[:, qpos], state[:, qvel])
+    controls = np.empty((len(gains), 1, 12))
+    after = np.empty((len(gains), 1, state.shape[1]))
+    data = [mujoco.MjData(servo.model)]
+    spec = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_APPLIED
+    with rollout.Rollout(nthread=0) as pool:
+        for step in range(servo.nsteps):
+            controls[:, 0, :6] = law.command(state[:, qpos], state[:, qvel], servo.q_ref[step], servo.qd_ref[step])
+            controls[:, 0, 6:] = servo.joint_torque[step]
+            pool.rollout([servo.model] * len(gains), data, state, controls, control_spec=spec, nstep=1, state=after)
+            state = after[:, 0].copy()
+            np.testing.assert_array_equal(kept[:, step + 1], state[:, qpos])
+
+
 def test_paper_preset_is_the_default_and_unchanged():
     gains = _gains_near_k0(2, seed=1)
     default = Episode(trajectory="circle", duration=0.5)
