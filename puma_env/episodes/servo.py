@@ -27,13 +27,14 @@ applied within step k (what `tests/reference/paper_loop.py` does). Every
 operation is per arm and per joint, so one arm's voltages do not depend on
 which other arms share the batch.
 
-One sample of the law is one compiled loop over the arms (`numba`, without
-fast-math: the same IEEE operations in the same order as the numpy
-expressions of `encoder_counts`, `decoded_angles` and the formulas above).
-The episode steps the physics one millisecond at a time, so the law runs
-once per step: in numpy it costs about 30 array operations of a few
-microseconds each, more than the physics of a small batch of arms; compiled
-it is one call that releases the GIL, so the stepping threads overlap.
+One sample of the law is one compiled loop over the arms, `sample_law`
+(`numba`, without fast-math: the same IEEE operations in the same order as
+the numpy expressions of `encoder_counts`, `decoded_angles` and the
+formulas above). The law runs once per 1 ms physics step, where numpy's
+thirty-odd array operations would cost more than the physics of a few arms:
+the episodes call it from their compiled stepping loop
+(`puma_env.episodes.native`), the step-wise batch and the tests through
+`ServoLaw.command`.
 """
 
 from __future__ import annotations
@@ -123,7 +124,7 @@ _QUANTIZATION, _FILTERED, _ANTI_WINDUP, _DELAY, _CURRENT_LIMIT = 1, 2, 4, 8, 16
 
 @njit(cache=True, nogil=True)
 def sample_law(q, qvel, q_ref, qd_ref, extra, kp, ki, kd, integral, velocity, last_measurement, pending, out,
-            effects, constants, per_joint):
+               effects, constants, per_joint):
     """One sample of the servo law for every arm (see `ServoLaw.command`), into `out`; the state arrays
     advance in place.
 
