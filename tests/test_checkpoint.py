@@ -29,7 +29,6 @@ class FixedBatch:
 
     name = "fixed-batch"
     deterministic = True
-    global_random_state = False
     block_scores = False
 
     def __init__(self, rows):

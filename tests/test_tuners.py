@@ -166,10 +166,8 @@ def test_every_method_follows_the_protocol_and_says_whether_it_draws_random_numb
     assert all(isinstance(m, Method) for m in methods.values())
     assert {name for name, m in methods.items() if m.deterministic} == {"gps"}
     assert Hybrid(GPS(), GPS(poll="N+1")).deterministic
-    assert {name for name, m in methods.items() if m.global_random_state} == {"cma", "per-joint"}
     assert {name for name, m in methods.items() if m.block_scores} == {"per-joint"}
-    assert Hybrid(GA(), CMAES()).global_random_state and not Hybrid(GA(), GPS()).global_random_state
-    protocol_members = "name, deterministic, global_random_state, block_scores and run"
+    protocol_members = "name, deterministic, block_scores and run"
     with pytest.raises(TypeError, match=rf"method must be a name .* or an object with {protocol_members}"):
         minimize(object(), sphere, _box(1.0), max_evals=10)
 
@@ -296,7 +294,6 @@ class BlockRandomSearch:
     seen: list = field(default_factory=list, compare=False)
     name = "block-random-search"
     deterministic = False
-    global_random_state = False
     block_scores = True
 
     def run(self, problem, rng, x0=None):
@@ -429,3 +426,30 @@ def test_the_callback_sees_every_iteration_and_stops_the_run_by_returning_true()
     assert [(r.iteration, r.nfev) for r in seen] == [(1, 60), (2, 117), (3, 174)]
     assert seen == result.history
     assert all(a.best >= b.best for a, b in itertools.pairwise(seen))
+
+
+@pytest.mark.parametrize("method", ["cma", "per-joint", "ga-gps"])
+def test_runs_on_threads_at_once_equal_the_runs_one_after_the_other(method):
+    """No method draws from a global random state: runs side by side (as a reproduction on a cluster runs
+    them) give each seed's result bit for bit, and the other methods' global draws do not disturb them."""
+    import threading
+
+    objective = squares if method == "per-joint" else sphere
+    box = _box_of(6) if method == "per-joint" else _box(2.0)
+    alone = {seed: minimize(method, objective, box, seed=seed, max_evals=300) for seed in (1, 2, 3)}
+    together: dict = {}
+    barrier = threading.Barrier(3)
+
+    def run(seed):
+        barrier.wait()
+        np.random.seed(seed + 100)  # noqa: NPY002 - the global state that other code in the process may move
+        together[seed] = minimize(method, objective, box, seed=seed, max_evals=300)
+
+    threads = [threading.Thread(target=run, args=(seed,)) for seed in alone]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    for seed, result in alone.items():
+        assert together[seed].fun == result.fun
+        np.testing.assert_array_equal(together[seed].x, result.x)

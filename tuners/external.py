@@ -8,8 +8,9 @@ keeps inf.
 
 * `CMAES`: the `cma` package's CMA-ES with box bounds [0, 1]^d, initial step
   `sigma0` (a quarter of the box), its default population 4 + 3·ln(d) (12 for
-  18 gains); one engine call per generation. `cma` seeds numpy's global
-  generator from the seed it is given.
+  18 gains); one engine call per generation. Its normal deviates come
+  from a `numpy.random.RandomState` of the run's own (`cma_options`), not
+  from numpy's global generator, so runs can go on side by side.
 * `DifferentialEvolution`: `scipy.optimize.differential_evolution`,
   vectorized (one engine call per generation of popsize·d candidates),
   deferred updating, Latin-hypercube start, no final polish.
@@ -20,6 +21,7 @@ keeps inf.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
@@ -43,6 +45,18 @@ def _child_seed(rng: np.random.Generator) -> int:
     return int(rng.integers(1, 2**31 - 1))
 
 
+def cma_options(randn: Callable, **options: object) -> dict:
+    """Options of a `cma` CMA-ES on the unit cube that draws its normal deviates from `randn`.
+
+    Given only a seed, cma seeds numpy's global generator and draws from it, so two searches at once
+    (runs on threads) would take each other's numbers. `np.random.RandomState(seed).randn` is the
+    Mersenne Twister stream that `np.random.seed(seed)` starts, so a run given it draws what it drew
+    from the global generator alone; with `seed` NaN cma touches no global state.
+    """
+    return {"bounds": [0.0, 1.0], "seed": np.nan, "randn": randn, "verbose": -9, "maxiter": np.inf,
+            "maxfevals": np.inf, "CMA_stds": None, **options}
+
+
 @dataclass(frozen=True)
 class CMAES:
     """CMA-ES settings."""
@@ -52,9 +66,7 @@ class CMAES:
 
     name = "cma"
     deterministic = False
-    global_random_state = True
     block_scores = False
-    """The `cma` package draws from (and seeds) NumPy's global random state: no two runs at once."""
 
     def __post_init__(self) -> None:
         check_positive("sigma0", self.sigma0, "step in unit-cube coordinates")
@@ -64,10 +76,8 @@ class CMAES:
         import cma
 
         d = problem.box.dim
-        opts = {"bounds": [0.0, 1.0], "seed": _child_seed(rng), "verbose": -9, "maxiter": np.inf,
-                "maxfevals": np.inf, "CMA_stds": None}
-        if self.popsize is not None:
-            opts["popsize"] = self.popsize
+        opts = cma_options(np.random.RandomState(_child_seed(rng)).randn,
+                           **({} if self.popsize is None else {"popsize": self.popsize}))
         es = cma.CMAEvolutionStrategy(np.full(d, 0.5) if x0 is None else np.asarray(x0), self.sigma0, opts)
         while True:
             X = np.asarray(es.ask())
@@ -92,7 +102,6 @@ class DifferentialEvolution:
 
     name = "de"
     deterministic = False
-    global_random_state = False
     block_scores = False
 
     def __post_init__(self) -> None:
@@ -129,7 +138,6 @@ class DualAnnealing:
 
     name = "dual-annealing"
     deterministic = False
-    global_random_state = False
     block_scores = False
 
     def __post_init__(self) -> None:

@@ -55,7 +55,6 @@ class GA:
 
     name = "ga"
     deterministic = False
-    global_random_state = False
     block_scores = False
 
     def __post_init__(self) -> None:

@@ -53,7 +53,6 @@ class GPS:
 
     name = "gps"
     deterministic = True
-    global_random_state = False
     block_scores = False
     """GPS draws no random numbers: every seed gives the same run."""
 

@@ -41,10 +41,6 @@ class Hybrid:
     def deterministic(self) -> bool:
         return self.first.deterministic and self.then.deterministic
 
-    @property
-    def global_random_state(self) -> bool:
-        return self.first.global_random_state or self.then.global_random_state
-
     block_scores = False
 
     def run(self, problem: Problem, rng: np.random.Generator, x0: np.ndarray | None = None) -> None:

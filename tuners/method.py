@@ -35,11 +35,6 @@ class Method(Protocol):
     def block_scores(self) -> bool:
         """True if the method asks for block scores (`Problem.evaluate_blocks`): its objective must return them."""
 
-    @property
-    def global_random_state(self) -> bool:
-        """True if the method draws from NumPy's global random state (the `cma` package does): two runs of
-        it in one process must then not run concurrently, or neither is reproducible."""
-
     def run(self, problem: Problem, rng: np.random.Generator, x0: np.ndarray | None = None) -> None:
         """Optimize until `problem` stops the run by raising `tuners.problem.Stop`.
 

@@ -83,7 +83,7 @@ def minimize(
         method = make_method(method)
     elif not isinstance(method, Method):
         raise TypeError(f"method must be a name ({', '.join(METHODS)}) or an object with name, deterministic, "
-                        f"global_random_state, block_scores and run (tuners.Method), got {method!r}")
+                        f"block_scores and run (tuners.Method), got {method!r}")
     budget = Budget(max_evals=max_evals, max_iter=max_iter, target=target)
     x0_unit = None
     if x0 is not None:

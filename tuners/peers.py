@@ -103,7 +103,6 @@ class Optuna:
     batch: int = 12
 
     deterministic = False
-    global_random_state = False
     block_scores = False
 
     def __post_init__(self) -> None:
@@ -144,7 +143,6 @@ class NGOpt:
 
     name = "ngopt"
     deterministic = False
-    global_random_state = False
     block_scores = False
 
     def __post_init__(self) -> None:

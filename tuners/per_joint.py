@@ -46,12 +46,13 @@ replay like every method (checkpoints keep the block scores).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from tuners.external import PENALTY, _child_seed
+from tuners.external import PENALTY, _child_seed, cma_options
 from tuners.validation import check_integer, check_positive, check_probability
 
 if TYPE_CHECKING:
@@ -92,8 +93,6 @@ class PerJoint:
 
     name = "per-joint"
     deterministic = False
-    global_random_state = True
-    """Its searches are the `cma` package's, which draws from NumPy's global random state."""
     block_scores = True
     """The objective must return block scores (n, b) (`tuners.problem.BatchObjective`)."""
 
@@ -131,8 +130,12 @@ class PerJoint:
         problem.end_iteration()
         groups = self.block_groups(d, start_blocks.shape[1])
         popsize = self.popsize or _default_popsize(max(len(g) for g in groups))
-        searches = [_search(start[g], self.sigma0, popsize, self.tolx, _child_seed(rng)) for g in groups]
+        seeds = [_child_seed(rng) for _ in groups]
         polish_seed = _child_seed(rng)
+        # The block searches draw from one stream, started by the last of their seeds, as they did when cma
+        # re-seeded numpy's global generator at each search it built: runs stay those of earlier versions.
+        stage1 = np.random.RandomState(seeds[-1]).randn
+        searches = [_search(start[g], self.sigma0, popsize, self.tolx, stage1) for g in groups]
         stage1_evals = (None if problem.budget.max_evals is None
                         else int(self.stage1_share * problem.budget.max_evals))
         for _ in range(self.stage1_iterations):
@@ -142,7 +145,7 @@ class PerJoint:
             _generation(problem, searches, groups, popsize, blockwise=True)
         problem.switch_iteration = problem.nit
         best = start if problem.best_u is None else problem.best_u  # None: nothing finite found yet
-        polish = _search(best, self.polish_sigma, _default_popsize(d), 1e-11, polish_seed)
+        polish = _search(best, self.polish_sigma, _default_popsize(d), 1e-11, np.random.RandomState(polish_seed).randn)
         while not polish.stop():
             _generation(problem, [polish], [np.arange(d)], polish.popsize, blockwise=False)
         problem.finish(f"CMA-ES polish stopped: {', '.join(polish.stop())}")
@@ -160,13 +163,11 @@ def _default_popsize(dim: int) -> int:
     return 4 + int(3 * np.log(dim))
 
 
-def _search(mean: np.ndarray, sigma: float, popsize: int, tolx: float, seed: int) -> Any:
-    """A `cma` CMA-ES on the unit cube's coordinates it is given."""
+def _search(mean: np.ndarray, sigma: float, popsize: int, tolx: float, randn: Callable) -> Any:
+    """A `cma` CMA-ES on the unit cube's coordinates it is given, drawing its normal deviates from `randn`."""
     import cma
 
-    return cma.CMAEvolutionStrategy(mean, sigma, {
-        "bounds": [0.0, 1.0], "seed": seed, "verbose": -9, "popsize": popsize, "tolx": tolx, "maxiter": np.inf,
-        "maxfevals": np.inf, "CMA_stds": None})
+    return cma.CMAEvolutionStrategy(mean, sigma, cma_options(randn, popsize=popsize, tolx=tolx))
 
 
 def _generation(problem: Problem, searches: list[Any], groups: list[np.ndarray], popsize: int,

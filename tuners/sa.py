@@ -54,7 +54,6 @@ class SA:
 
     name = "sa"
     deterministic = False
-    global_random_state = False
     block_scores = False
 
     def __post_init__(self) -> None:

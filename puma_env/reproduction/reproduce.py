@@ -141,20 +141,13 @@ def _run(out: Path, rep: Reproduction, resume: bool, quiet: bool, nthread: int |
             log.info(f"-- {name}, seed {seed} done: best ITSE {result.fun:.6g} after {result.nfev} episodes")
         return result
 
-    def run_lane(lane: list[tuple[str, int]]) -> list[tuple[tuple[str, int], Result]]:
-        return [(job, run_or_load(job)) for job in lane]
-
     if cluster is None:
-        finished = dict(run_lane(jobs))
+        finished = {job: run_or_load(job) for job in jobs}
     else:
-        # Concurrent runs, one lane (a thread here) each, except that the runs of methods that draw from
-        # NumPy's global random state (the cma package's: CMA-ES, per-joint) share one lane.
-        shared = {name for name in methods if protocol.method(name).global_random_state}
-        lanes = [[job] for job in jobs if job[0] not in shared] + [[job for job in jobs if job[0] in shared]]
-        lanes = [lane for lane in lanes if lane]
-        pool = ThreadPoolExecutor(max_workers=len(lanes), thread_name_prefix="tuning-run")
+        # Concurrent runs, one thread each: every method draws only from its own generators.
+        pool = ThreadPoolExecutor(max_workers=len(jobs), thread_name_prefix="tuning-run")
         try:
-            finished = dict(pair for done in pool.map(run_lane, lanes) for pair in done)
+            finished = dict(zip(jobs, pool.map(run_or_load, jobs), strict=True))
         finally:
             pool.shutdown(wait=False, cancel_futures=True)
     for name in methods:
