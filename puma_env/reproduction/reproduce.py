@@ -45,12 +45,12 @@ def projected_seconds(protocol: Protocol, tune_on: tuple[str, bool], nthread: in
                       cluster: Cluster | None = None, preset: str = "paper") -> float:
     """Wall time the tuning runs should take, from a measured batch of 60 episodes (here or on `cluster`).
 
-    One episode runs first and is not timed: it loads the model and compiles the hardware preset's servo loop,
-    which a tuning run pays once.
+    One episode per worker runs first and is not timed: it loads the model and compiles the hardware preset's
+    servo loop, which a tuning run pays once per process.
     """
     episode = Episode(trajectory=tune_on[0], disturbance=tune_on[1], preset=preset)
     gains = np.tile(untuned_gains(preset), (60, 1))
-    episode.run(gains[:1], nthread=nthread, cluster=cluster)
+    episode.run(gains[:1 if cluster is None else cluster.threads()], nthread=nthread, cluster=cluster)
     start = time.perf_counter()
     episode.run(gains, nthread=nthread, cluster=cluster)
     per_episode = (time.perf_counter() - start) / 60
