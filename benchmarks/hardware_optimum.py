@@ -13,7 +13,13 @@ episodes each, seed 1), in the hardware preset's box, each row one effect on
 top of the rows before it: where the optimum lies, the corners against the
 best, the cost per episode (wall time over episodes, on this machine).
 
+`--wide-ki F ...`: per-joint CMA-ES (seed 1, `--wide-ki-budget` episodes) in the
+preset's box with the integral gains' upper bound moved from 30·k0 to F·k0:
+where ki goes when the box does not stop it (the best ITSE, how many gains
+lie inside that box, ki over 30·k0, each joint's Ms).
+
 Run: python benchmarks/hardware_optimum.py [--budget 3000] [--ablation --ablation-budget 600]
+     [--wide-ki 120 300 --wide-ki-budget 4000]
 """
 
 from __future__ import annotations
@@ -97,17 +103,45 @@ def tune_in_hardware_box(options: dict, budget: int):
                     max_evals=budget, quiet=True)
 
 
+def wide_ki(factors: list[float], budget: int) -> None:
+    from puma_env.episodes.gains import untuned_gains
+    from puma_env.episodes.robustness import max_sensitivity
+    from puma_env.reproduction.tuning import ITSEObjective
+    from tuners import Box, minimize
+
+    box = search_box(PRESET)
+    k0 = untuned_gains(PRESET)
+    episode = Episode(trajectory="circle", preset=PRESET)
+    for factor in factors:
+        upper = box.upper.copy()
+        upper[6:12] = factor * k0[6:12]
+        wide = Box(box.lower, upper, log=True)
+        run = minimize("per-joint", ITSEObjective(episode, per_joint=True), wide, seed=1, x0=k0, max_evals=budget,
+                       quiet=True)
+        u = wide.to_unit(run.x)
+        inside = int(np.sum((u >= INTERIOR[0]) & (u <= INTERIOR[1])))
+        ms = max_sensitivity(run.x, delay=PRESET_OPTIONS[PRESET]["control_delay"],
+                              derivative_filter=PRESET_OPTIONS[PRESET]["derivative_filter"])[0]
+        ki = np.array2string(run.x[6:12] / box.upper[6:12], precision=3)
+        print(f"ki in [k0/30, {factor:g}·k0], per-joint, {run.nfev} episodes: best ITSE {run.fun:.5g}, "
+              f"{inside}/18 gains interior\n    ki / (30·k0) = {ki}, Ms = {np.array2string(ms, precision=3)}")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--budget", type=int, default=3000)
     parser.add_argument("--ablation", action="store_true")
     parser.add_argument("--ablation-budget", type=int, default=600)
     parser.add_argument("--skip-acceptance", action="store_true")
+    parser.add_argument("--wide-ki", type=float, nargs="+", default=[])
+    parser.add_argument("--wide-ki-budget", type=int, default=4000)
     args = parser.parse_args()
     if not args.skip_acceptance:
         acceptance(args.budget)
     if args.ablation:
         ablation(args.ablation_budget)
+    if args.wide_ki:
+        wide_ki(args.wide_ki, args.wide_ki_budget)
 
 
 if __name__ == "__main__":
