@@ -30,7 +30,7 @@ import time
 import numpy as np
 
 from puma_env.episodes.engine import Episode
-from puma_env.episodes.presets import PRESET_OPTIONS
+from puma_env.episodes.presets import BOX_FACTORS, PRESET_OPTIONS
 from puma_env.reproduction.tuning import search_box, tune
 
 INTERIOR = (0.02, 0.98)
@@ -104,6 +104,7 @@ def tune_in_hardware_box(options: dict, budget: int):
 
 
 def wide_ki(factors: list[float], budget: int) -> None:
+    """Per-joint CMA-ES with ki's upper bound at each F·k0 of `factors`, the rest of the preset's box kept."""
     from puma_env.episodes.gains import untuned_gains
     from puma_env.episodes.robustness import max_sensitivity
     from puma_env.reproduction.tuning import ITSEObjective
@@ -122,9 +123,10 @@ def wide_ki(factors: list[float], budget: int) -> None:
         inside = int(np.sum((u >= INTERIOR[0]) & (u <= INTERIOR[1])))
         ms = max_sensitivity(run.x, delay=PRESET_OPTIONS[PRESET]["control_delay"],
                               derivative_filter=PRESET_OPTIONS[PRESET]["derivative_filter"])[0]
+        f = BOX_FACTORS[PRESET]
         ki = np.array2string(run.x[6:12] / box.upper[6:12], precision=3)
-        print(f"ki in [k0/30, {factor:g}·k0], per-joint, {run.nfev} episodes: best ITSE {run.fun:.5g}, "
-              f"{inside}/18 gains interior\n    ki / (30·k0) = {ki}, Ms = {np.array2string(ms, precision=3)}")
+        print(f"ki in [k0/{f:g}, {factor:g}·k0], per-joint, {run.nfev} episodes: best ITSE {run.fun:.5g}, "
+              f"{inside}/18 gains interior\n    ki / ({f:g}·k0) = {ki}, Ms = {np.array2string(ms, precision=3)}")
 
 
 def main() -> None:
