@@ -53,9 +53,14 @@ def corners(preset: str) -> dict[str, np.ndarray]:
     return {"all upper": hi.copy(), "kp, ki upper, kd lower": np.concatenate([hi[:12], lo[12:]])}
 
 
+def interior(u: np.ndarray) -> int:
+    """How many gains lie strictly inside the box, by their unit coordinates u."""
+    return int(np.sum((u >= INTERIOR[0]) & (u <= INTERIOR[1])))
+
+
 def describe(label: str, best: np.ndarray, best_itse: float, options: dict, seconds: float, episodes: int) -> str:
     u = search_box(PRESET).to_unit(best)
-    inside = int(np.sum((u >= INTERIOR[0]) & (u <= INTERIOR[1])))
+    inside = interior(u)
     episode = Episode(trajectory="circle", **options)
     free = Episode(trajectory="circle", **{**options, "ms_bound": None})
     parts = [f"{label}: best ITSE {best_itse:.5g}, {inside}/18 gains interior"]
@@ -119,8 +124,7 @@ def wide_ki(factors: list[float], budget: int) -> None:
         wide = Box(box.lower, upper, log=True)
         run = minimize("per-joint", ITSEObjective(episode, per_joint=True), wide, seed=1, x0=k0, max_evals=budget,
                        quiet=True)
-        u = wide.to_unit(run.x)
-        inside = int(np.sum((u >= INTERIOR[0]) & (u <= INTERIOR[1])))
+        inside = interior(wide.to_unit(run.x))
         ms = max_sensitivity(run.x, delay=PRESET_OPTIONS[PRESET]["control_delay"],
                               derivative_filter=PRESET_OPTIONS[PRESET]["derivative_filter"])[0]
         f = BOX_FACTORS[PRESET]
