@@ -118,6 +118,7 @@ def wide_ki(factors: list[float], budget: int) -> None:
     box = search_box(PRESET)
     k0 = untuned_gains(PRESET)
     episode = Episode(trajectory="circle", preset=PRESET)
+    f = BOX_FACTORS[PRESET]
     for factor in factors:
         upper = box.upper.copy()
         upper[6:12] = factor * k0[6:12]
@@ -127,7 +128,6 @@ def wide_ki(factors: list[float], budget: int) -> None:
         inside = interior(wide.to_unit(run.x))
         ms = max_sensitivity(run.x, delay=PRESET_OPTIONS[PRESET]["control_delay"],
                               derivative_filter=PRESET_OPTIONS[PRESET]["derivative_filter"])[0]
-        f = BOX_FACTORS[PRESET]
         ki = np.array2string(run.x[6:12] / box.upper[6:12], precision=3)
         print(f"ki in [k0/{f:g}, {factor:g}·k0], per-joint, {run.nfev} episodes: best ITSE {run.fun:.5g}, "
               f"{inside}/18 gains interior\n    ki / ({f:g}·k0) = {ki}, Ms = {np.array2string(ms, precision=3)}")
