@@ -72,7 +72,8 @@ class Episode:
             self.options = replace(options, **overrides) if overrides else options
         self.setup = EpisodeSetup(self.options, inputs="pid")
         # Servo options the on-board PID cannot express run the controller outside the model.
-        self.servo: ServoEpisode | None = (ServoEpisode(self.options, self.setup.reference, self.setup.torques)
+        self.servo: ServoEpisode | None = (ServoEpisode(self.options, self.setup.reference, self.setup.torques,
+                                                        self.setup.feedforward)
                                            if uses_servo(self.options) else None)
         # The open-loop controls (1, nsteps, 24) every candidate shares: setpoints, then torques (`CONTROL_SPEC`).
         self.controls = np.concatenate([self.setup.setpoints, self.setup.torques], axis=1)[None]

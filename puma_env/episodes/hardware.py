@@ -32,6 +32,7 @@ from typing import TYPE_CHECKING
 import mujoco
 import numpy as np
 
+from puma_env.episodes.feedforward import feedforward_voltage
 from puma_env.episodes.metrics import EpisodeResult, MetricsAccumulator
 from puma_env.episodes.native import servo_steps
 from puma_env.episodes.pid import check_gains
@@ -72,7 +73,8 @@ def servo_settings(options: EpisodeOptions) -> ServoSettings:
 class ServoEpisode:
     """One episode definition run through the digital servo (see the module docstring)."""
 
-    def __init__(self, options: EpisodeOptions, reference: JointReference, torques: np.ndarray):
+    def __init__(self, options: EpisodeOptions, reference: JointReference, torques: np.ndarray,
+                 feedforward: np.ndarray | None = None):
         o = options
         self.options = o
         self.settings = servo_settings(o)
@@ -93,6 +95,7 @@ class ServoEpisode:
         zero = np.zeros_like(held)
         self.joint_torque = {"joint": held, "motor_shaft": params.GEAR * held}.get(o.disturbance_entry, zero)
         self.disturbance_voltage = held if o.disturbance_entry == "armature_voltage" else zero
+        self.feedforward = self._feedforward_rows(feedforward)
         self.model = load_model(o, inputs="voltage")
         if o.start_on_path:
             q0 = reference.q[0]
@@ -111,6 +114,24 @@ class ServoEpisode:
     @property
     def nsteps(self) -> int:
         return self.reference.nsteps
+
+    def _feedforward_rows(self, feedforward: np.ndarray | None) -> np.ndarray:
+        """The feedforward voltages (steps, 6) the servo law adds to its output at each sample, V.
+
+        Over the approach segment, the nominal voltage that holds the path's first pose at rest. The law's
+        output goes through the same delay and limits as the PID's; with the one-sample delay, sample k
+        adds the voltage of sample k + 1 (the path is known), so that it reaches the motor on time.
+        """
+        steps = self.approach_steps + self.nsteps
+        if feedforward is None:
+            return np.zeros((steps, params.NJOINTS))
+        o = self.options
+        rest = np.zeros((1, params.NJOINTS))
+        hold = feedforward_voltage(o, self.reference.q[:1], rest, o.timestep)
+        rows = np.concatenate([np.tile(hold, (self.approach_steps, 1)), feedforward])
+        if self.settings.delay:
+            rows = np.concatenate([rows[1:], rows[-1:]])
+        return rows
 
     def close(self) -> None:
         """Stop the stepping threads (idempotent)."""
@@ -192,4 +213,4 @@ class _Group:
         e = self.episode
         servo_steps(e.model, self.data, self.law, self.state, self.controls, start, stop, out,
                     (e.q_ref, e.qd_ref, e.joint_torque, e.disturbance_voltage,
-                     e.options.disturbance_entry == "armature_voltage"))
+                     e.options.disturbance_entry == "armature_voltage", e.feedforward))

@@ -59,14 +59,15 @@ _CONTROLS = int(CONTROL_SPEC)
 @njit(nogil=True)  # not cached: the ctypes functions are addresses of this process
 def _steps(model, data, states, controls, kept, keep, first, last, qpos, qvel, q_ref, qd_ref, joint_torque,
            disturbance_voltage, at_armature, warmstart, kp, ki, kd, integral, velocity, last_measurement, pending,
-           no_extra, effects, constants, per_joint):
+           extra, effects, constants, per_joint):
     """Steps first..last-1 of every arm in `states` (k, nstate), advanced in place; with `keep`, the state
-    after each step into kept (k, last - first, nstate)."""
+    after each step into kept (k, last - first, nstate). `extra` (steps, 6), V, is added to the law's output
+    at each step, for every arm (the feedforward)."""
     joints = kp.shape[1]
     for step in range(first, last):
         sample_law(states[:, qpos: qpos + joints], states[:, qvel: qvel + joints], q_ref[step: step + 1],
-                   qd_ref[step: step + 1], no_extra, kp, ki, kd, integral, velocity, last_measurement, pending,
-                   controls[:, :joints], effects, constants, per_joint)
+                   qd_ref[step: step + 1], extra[step: step + 1], kp, ki, kd, integral, velocity, last_measurement,
+                   pending, controls[:, :joints], effects, constants, per_joint)
         for i in range(states.shape[0]):
             for j in range(joints):
                 if at_armature:
@@ -87,12 +88,15 @@ def servo_steps(model: mujoco.MjModel, data: mujoco.MjData, law: ServoLaw, state
     """Advance the arms of `states` (k, nstate, C-contiguous) through steps start..stop-1 under `law`.
 
     `controls` (k, 12) is the scratch buffer of one step's controls; `references` is (q_ref, qd_ref,
-    joint_torque, disturbance_voltage, at_armature), per step. `kept` (k, stop - start, nstate), if
-    given, receives the state after each step.
+    joint_torque, disturbance_voltage, at_armature, feedforward), per step. `kept` (k, stop - start, nstate),
+    if given, receives the state after each step.
     """
-    q_ref, qd_ref, joint_torque, disturbance_voltage, at_armature = references
+    q_ref, qd_ref, joint_torque, disturbance_voltage, at_armature, feedforward = references
     keep = kept is not None
     kept = kept if keep else np.empty((0, 0, states.shape[1]))
     qpos, qvel = state_slices(model)
+    # The feedforward takes the place of the law's zero `extra`.
+    kp, ki, kd, integral, velocity, last_measurement, pending, _, *settings = law.compiled_arguments()
     _steps(model._address, data._address, states, controls, kept, keep, start, stop, qpos.start, qvel.start, q_ref,
-           qd_ref, joint_torque, disturbance_voltage, at_armature, np.zeros(model.nv), *law.compiled_arguments())
+           qd_ref, joint_torque, disturbance_voltage, at_armature, np.zeros(model.nv), kp, ki, kd, integral, velocity,
+           last_measurement, pending, feedforward, *settings)

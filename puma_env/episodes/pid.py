@@ -88,12 +88,18 @@ def controller_settings(
     return out
 
 
-def setpoint_controls(q_ref: np.ndarray, qd_ref: np.ndarray) -> np.ndarray:
-    """Controls (..., 18) of the PID motors: per motor (u_pos, u_vel, u_ff) for references (..., 6)."""
+def setpoint_controls(q_ref: np.ndarray, qd_ref: np.ndarray, voltage: np.ndarray | None = None) -> np.ndarray:
+    """Controls (..., 18) of the PID motors: per motor (u_pos, u_vel, u_ff) for references (..., 6).
+
+    `voltage` (..., 6), V, is added to the PID's output E (a feedforward): u_ff gains K'/R'·voltage, which
+    the driver turns back into that voltage (v = (R'/K')·τ + K'·l̇), before the Vmax clamp.
+    """
     ctrl = np.empty((*np.shape(q_ref)[:-1], params.NJOINTS, SETPOINTS_PER_MOTOR))
     ctrl[..., 0] = _N * q_ref
     ctrl[..., 1] = _N * qd_ref
     ctrl[..., 2] = -(_K**2) * _N * qd_ref / _R
+    if voltage is not None:
+        ctrl[..., 2] += _K / _R * voltage
     return ctrl.reshape(*ctrl.shape[:-2], params.NJOINTS * SETPOINTS_PER_MOTOR)
 
 

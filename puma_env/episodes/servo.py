@@ -128,7 +128,7 @@ def sample_law(q, qvel, q_ref, qd_ref, extra, kp, ki, kd, integral, velocity, la
     """One sample of the servo law for every arm (see `ServoLaw.command`), into `out`; the state arrays
     advance in place.
 
-    q_ref, qd_ref: one row for all arms or one per arm. `effects`: the bits above. `constants`: the
+    q_ref, qd_ref, extra: one row for all arms or one per arm. `effects`: the bits above. `constants`: the
     filter's hold and gain, the timestep, the voltage and integral limits (inf: none) and the wrist
     coupling. `per_joint` (3, 6): encoder counts per radian, back-EMF V per rad/s, current band V.
     """
@@ -138,6 +138,7 @@ def sample_law(q, qvel, q_ref, qd_ref, extra, kp, ki, kd, integral, velocity, la
     y = np.empty(joints)
     for i in range(q.shape[0]):
         r = i if q_ref.shape[0] > 1 else 0
+        x = i if extra.shape[0] > 1 else 0
         for j in range(joints):
             y[j] = q[i, j]
         if effects & _QUANTIZATION:
@@ -153,7 +154,7 @@ def sample_law(q, qvel, q_ref, qd_ref, extra, kp, ki, kd, integral, velocity, la
                 rate_error = qd_ref[r, j] - velocity[i, j]
             else:
                 rate_error = qd_ref[r, j] - qvel[i, j]
-            wanted = kp[i, j] * e + ki[i, j] * integral[i, j] + rate_error * kd[i, j] + extra[i, j]
+            wanted = kp[i, j] * e + ki[i, j] * integral[i, j] + rate_error * kd[i, j] + extra[x, j]
             voltage = _clamp(wanted, -voltage_limit, voltage_limit)
             step = timestep * e
             if effects & _ANTI_WINDUP and e * (wanted - voltage) > 0:

@@ -23,6 +23,7 @@ import mujoco
 import numpy as np
 
 from puma_env.episodes.disturbance import DEFAULT_JOINTS, Disturbance, joint_torques
+from puma_env.episodes.feedforward import check_feedforward, feedforward_voltage
 from puma_env.episodes.gains import untuned_gains
 from puma_env.episodes.pid import check_gains, controller_settings, setpoint_controls
 from puma_env.episodes.presets import PRESET_OPTIONS, check_preset
@@ -88,6 +89,9 @@ class EpisodeOptions(ModelOptions):
             anti_windup, start_on_path, approach_time, disturbance_entry,
             ms_bound: the servo options of `puma_env.episodes.servo` and
             `puma_env.episodes.hardware` (docs/hardware.md).
+        feedforward: None (the paper's PID alone) or "inverse_dynamics": the
+            nominal model's armature voltages along the reference, added to
+            the PID's (`puma_env.episodes.feedforward`, docs/episodes.md).
     """
 
     preset: str = "paper"
@@ -112,6 +116,7 @@ class EpisodeOptions(ModelOptions):
     approach_time: float = PRESET_DEFAULT
     disturbance_entry: str = PRESET_DEFAULT
     ms_bound: float | None = PRESET_DEFAULT
+    feedforward: str | None = None
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -122,6 +127,7 @@ class EpisodeOptions(ModelOptions):
         if initial_q.shape != (params.NJOINTS,) or not np.all(np.isfinite(initial_q)):
             raise ValueError(f"initial_q must be 6 finite joint angles, got {self.initial_q!r}")
         object.__setattr__(self, "initial_q", initial_q)
+        check_feedforward(self.feedforward)
 
 
 def split_options(kwargs: Mapping[str, Any], *kinds: type) -> tuple[Any, ...]:
@@ -146,8 +152,10 @@ class EpisodeSetup:
         options: the episode's `EpisodeOptions`.
         reference: the joint reference of the path (`JointReference`).
         torques: disturbance torques per step, (nsteps, 6), N·m.
+        feedforward: the feedforward voltages per step, (nsteps, 6), V, or None
+            (`puma_env.episodes.feedforward`).
         setpoints: the on-board PID's setpoints per step, (nsteps, 18)
-            (`puma_env.episodes.pid.setpoint_controls`).
+            (`puma_env.episodes.pid.setpoint_controls`), the feedforward included.
         untuned_gains: the untuned gains k0 (18,).
         gains: the gains of the base model's PID (18,), k0 unless given.
         model: the compiled base model with `inputs`, its PID (if any) at
@@ -164,7 +172,9 @@ class EpisodeSetup:
             timestep=o.timestep)
         ref = self.reference
         self.torques = joint_torques(o.disturbance, ref.t[:-1], o.disturbance_joints)
-        self.setpoints = setpoint_controls(ref.q[:-1], ref.qd[:-1])
+        self.feedforward = (None if o.feedforward is None
+                            else feedforward_voltage(o, ref.q, ref.qd, ref.timestep)[:-1])
+        self.setpoints = setpoint_controls(ref.q[:-1], ref.qd[:-1], self.feedforward)
         self.untuned_gains = untuned_gains()
         self.gains = self.untuned_gains if gains is None else check_gains(gains)[0]
         controller = None

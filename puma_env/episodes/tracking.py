@@ -130,7 +130,7 @@ class TrackingBatch:
         self.servo: ServoEpisode | None = None
         self.servo_law: ServoLaw | None = None
         if uses_servo(o):
-            self.servo = ServoEpisode(o, self.setup.reference, self.setup.torques)
+            self.servo = ServoEpisode(o, self.setup.reference, self.setup.torques, self.setup.feedforward)
             if self.servo.approach_steps:
                 raise ValueError(f"the step-wise batch has no approach segment: approach_time must be 0, "
                                  f"got {o.approach_time!r}")
@@ -274,7 +274,7 @@ class TrackingBatch:
         """States (k, n, nstate) of n physics steps of the digital servo; past an episode's end its last row repeats."""
         servo = self.servo
         law = self.servo_law.select(idx)
-        extra = None if self.action_mode == "gains" else a[idx] * self.voltage_scale
+        residual = 0.0 if self.action_mode == "gains" else a[idx] * self.voltage_scale
         states = np.empty((idx.size, n, self.nstate))
         state = self.state[idx]
         buffer = np.empty((idx.size, 1, self.nstate))
@@ -283,7 +283,7 @@ class TrackingBatch:
         for j in range(n):
             steps = np.minimum(start + j, self.nsteps - 1)
             ctrl[:, 0, :6] = law.command(state[:, self._qpos], state[:, self._qvel], servo.q_ref[steps],
-                                         servo.qd_ref[steps], extra)
+                                         servo.qd_ref[steps], servo.feedforward[steps] + residual)
             ctrl[:, 0, :6] += servo.disturbance_voltage[steps]
             ctrl[:, 0, 6:] = servo.joint_torque[steps]
             self._pool.rollout(models, self._datas, state, ctrl, control_spec=CONTROL_SPEC, nstep=1, state=buffer,
@@ -299,6 +299,8 @@ class TrackingBatch:
         torques = self.setup.torques[steps]
         if self.action_mode == "voltage":
             volts = np.broadcast_to((a[idx] * self.voltage_scale)[:, None, :], (idx.size, n, params.NJOINTS))
+            if self.setup.feedforward is not None:
+                volts = volts + self.setup.feedforward[steps]
             return np.concatenate([volts, torques], axis=2)
         setpoints = self.setpoints[steps]
         if self.action_mode == "residual":

@@ -18,8 +18,11 @@ from puma_env.model.kinematics import fkine
 
 
 def run(gains, reference, disturbance_torque, *, voltage_limit=None, integral_limit=None, initial_q=None,
-        **model_options):
-    """One episode from rest at initial_q (default 0); returns dict of itse, isex, isey, per-joint itse and q."""
+        feedforward=None, **model_options):
+    """One episode from rest at initial_q (default 0); returns dict of itse, isex, isey, per-joint itse and q.
+
+    `feedforward` (nsteps, 6), V, is added to the PID's voltage before its clamp.
+    """
     model = load_model(**model_options)
     data = mujoco.MjData(model)
     if initial_q is not None:
@@ -32,6 +35,8 @@ def run(gains, reference, disturbance_torque, *, voltage_limit=None, integral_li
         e = reference.q[k] - data.qpos
         e_dot = reference.qd[k] - data.qvel
         voltage = kp * e + ki * integral + kd * e_dot
+        if feedforward is not None:
+            voltage = voltage + feedforward[k]
         if voltage_limit is not None:
             voltage = np.clip(voltage, -voltage_limit, voltage_limit)
         integral = integral + h * e

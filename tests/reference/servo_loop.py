@@ -37,8 +37,12 @@ def _measure(q, quantization):
 
 def run(gains, reference, disturbance_torque, *, delay=False, quantization=False, derivative_filter=None,
         voltage_limit=None, current_limit=None, integral_limit=None, anti_windup=False, start_on_path=False,
-        approach_steps=0, entry="joint", settle_time=0.5, **model_options):
-    """One episode; returns dict of itse, isex, isey, their settled parts and the joint trajectory."""
+        approach_steps=0, entry="joint", settle_time=0.5, feedforward=None, **model_options):
+    """One episode; returns dict of itse, isex, isey, their settled parts and the joint trajectory.
+
+    `feedforward` (nsteps, 6), V, the voltage meant for each step of the path (no approach): the controller
+    adds it to its output before the limits, that of the next step when a delay holds its output back.
+    """
     model = load_model(inputs="voltage", **model_options)
     data = mujoco.MjData(model)
     h = reference.timestep
@@ -67,6 +71,8 @@ def run(gains, reference, disturbance_torque, *, delay=False, quantization=False
                 velocity[j] = (derivative_filter * velocity[j] + y[j] - last[j]) / (derivative_filter + h)
                 rate = qd_ref[j] - velocity[j]
             wanted = kp[j] * e + ki[j] * integral[j] + kd[j] * rate
+            if feedforward is not None:
+                wanted += feedforward[min(path + 1, reference.nsteps - 1) if delay else path][j]
             out = wanted
             if voltage_limit is not None:
                 out = min(max(wanted, -voltage_limit), voltage_limit)

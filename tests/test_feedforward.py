@@ -1,0 +1,179 @@
+"""The inverse-dynamics feedforward: its voltages against the paper's motor and Newton-Euler, its injection into
+both runners against the plain-Python loops, what it does alone, and the hardware limits with it on."""
+
+import mujoco
+import numpy as np
+import pytest
+from reference import dh_dynamics, paper_loop, servo_loop
+
+import puma_env
+from puma_env.episodes.engine import Episode, EpisodeOptions
+from puma_env.episodes.gains import untuned_gains
+from puma_env.episodes.hardware import _Group
+from puma_env.episodes.presets import AMPLIFIER_CURRENT_LIMIT
+from puma_env.episodes.setup import EpisodeSetup
+from puma_env.model import params
+
+FF = "inverse_dynamics"
+
+
+def _central(values, h):
+    """d/dt of samples (n, 6) h apart: central differences inside, second-order one-sided at the ends."""
+    n = len(values)
+    out = []
+    for k in range(n):
+        if k == 0:
+            out.append((-3 * values[0] + 4 * values[1] - values[2]) / (2 * h))
+        elif k == n - 1:
+            out.append((3 * values[-1] - 4 * values[-2] + values[-3]) / (2 * h))
+        else:
+            out.append((values[k + 1] - values[k - 1]) / (2 * h))
+    return np.array(out)
+
+
+def _paper_motor_voltages(reference):
+    """The feedforward in plain Python: Newton-Euler torques on the DH table, the published friction, the
+    paper's eqs. (2)-(5) per joint."""
+    h = reference.timestep
+    qdd = _central(reference.qd, h)
+    voltages = np.empty_like(reference.q)
+    currents = np.empty_like(reference.q)
+    for k, (q, qd) in enumerate(zip(reference.q, reference.qd, strict=True)):
+        tau = dh_dynamics.rne(q, qd, qdd[k])
+        for j, m in enumerate(params.MOTORS):
+            coulomb = m.Tc_pos if qd[j] > 0 else m.Tc_neg if qd[j] < 0 else (m.Tc_pos + m.Tc_neg) / 2
+            joint_torque = tau[j] + m.B * m.N**2 * qd[j] + m.N * coulomb
+            currents[k, j] = joint_torque / m.N / m.Km
+    slope = _central(currents, h)
+    for k, qd in enumerate(reference.qd):
+        for j, m in enumerate(params.MOTORS):
+            voltages[k, j] = m.Ke * m.N * qd[j] + m.R * currents[k, j] + m.L * slope[k, j]
+    return voltages
+
+
+@pytest.mark.parametrize("trajectory", ["circle", "butterfly"])
+def test_feedforward_voltage_is_the_paper_motor_on_newton_euler_torques(trajectory):
+    setup = EpisodeSetup(EpisodeOptions(trajectory=trajectory, duration=0.4, feedforward=FF))
+    expected = _paper_motor_voltages(setup.reference)[:-1]
+    scale = np.abs(expected).max(axis=0)
+    assert np.all(scale > 0.5), "every joint needs volts on this path"
+    np.testing.assert_allclose(setup.feedforward / scale, expected / scale, rtol=0, atol=1e-9)
+
+
+def test_feedforward_is_the_nominal_models_whatever_the_plant():
+    nominal = EpisodeSetup(EpisodeOptions(duration=0.2, feedforward=FF)).feedforward
+    for plant in ({"payload": 2.5}, {"mass_scale": 1.2}, {"friction_scale": 0.8}):
+        np.testing.assert_array_equal(EpisodeSetup(EpisodeOptions(duration=0.2, feedforward=FF, **plant)).feedforward,
+                                      nominal)
+
+
+def test_off_by_default_and_the_setpoints_unchanged():
+    assert EpisodeOptions().feedforward is None
+    plain = EpisodeSetup(EpisodeOptions(duration=0.2))
+    assert plain.feedforward is None
+    with_ff = EpisodeSetup(EpisodeOptions(duration=0.2, feedforward=FF))
+    setpoints, plain_setpoints = with_ff.setpoints.reshape(-1, 6, 3), plain.setpoints.reshape(-1, 6, 3)
+    np.testing.assert_array_equal(setpoints[..., :2], plain_setpoints[..., :2])
+    assert not np.array_equal(with_ff.setpoints, plain.setpoints)
+
+
+def test_unknown_feedforward_names_the_allowed_ones():
+    with pytest.raises(ValueError, match=r"feedforward must be None or one of 'inverse_dynamics', got 'pd'"):
+        EpisodeOptions(feedforward="pd")
+
+
+@pytest.mark.parametrize("disturbance", [False, True])
+def test_paper_engine_adds_the_feedforward_to_the_pid_voltage(disturbance):
+    """On board (the PID's ff setpoint): the plain-Python paper loop with the voltage added, to round-off."""
+    episode = Episode(trajectory="circle", disturbance=disturbance, duration=0.8, feedforward=FF)
+    assert episode.servo is None
+    gains = untuned_gains() * np.linspace(0.5, 2.0, 18)
+    result = episode.run(gains)
+    ref = paper_loop.run(gains, episode.reference, episode.disturbance_torque, feedforward=episode.setup.feedforward)
+    for name in ("itse", "isex", "isey"):
+        assert getattr(result, name)[0] == pytest.approx(ref[name], rel=1e-9), name
+
+
+@pytest.mark.parametrize("options, reference_options", [
+    ({"start_on_path": True}, {"start_on_path": True}),
+    ({"preset": "hardware", "ms_bound": None}, {"delay": True, "quantization": True, "derivative_filter": 2.5e-3,
+                                                "voltage_limit": 40.0, "current_limit": AMPLIFIER_CURRENT_LIMIT,
+                                                "anti_windup": True, "start_on_path": True}),
+])
+def test_servo_adds_the_feedforward_before_its_delay_and_limits(options, reference_options):
+    episode = Episode(trajectory="butterfly", disturbance=True, duration=0.6, feedforward=FF, **options)
+    assert episode.servo is not None
+    gains = untuned_gains() * np.linspace(0.5, 2.0, 18)
+    result = episode.run(gains)
+    ref = servo_loop.run(gains, episode.reference, episode.disturbance_torque,
+                         feedforward=episode.setup.feedforward, **reference_options)
+    for name in ("itse", "isex", "isey"):
+        assert getattr(result, name)[0] == pytest.approx(ref[name], rel=1e-9), name
+
+
+@pytest.mark.parametrize("preset", ["paper", "hardware"])
+def test_gym_env_with_feedforward_scores_the_engines_itse(preset):
+    import gymnasium as gym
+
+    options = {"trajectory": "circle", "disturbance": True, "duration": 0.3, "preset": preset, "feedforward": FF}
+    env = gym.make("Puma560Track-v0", **options)
+    env.reset(seed=0)
+    done, info = False, {}
+    while not done:
+        _, _, terminated, truncated, info = env.step(np.zeros(18, dtype=np.float32))
+        done = terminated or truncated
+    env.close()
+    with Episode(**options) as episode:
+        assert info["itse"] == pytest.approx(episode.run(untuned_gains(preset)).itse[0], rel=1e-9)
+
+
+def test_feedforward_alone_tracks_the_path():
+    """Exact model, no disturbance, start on the path, no limits: negligible PID gains and the feedforward
+    track the circle with an ITSE 1.8e-3 of the untuned PID's alone (docs/episodes.md: why it is not zero)."""
+    options = {"trajectory": "circle", "start_on_path": True}
+    k0 = untuned_gains()
+    with Episode(**options) as pid_alone, Episode(feedforward=FF, **options) as with_ff:
+        pid = pid_alone.run(k0)
+        alone = with_ff.run(k0 * 1e-6)
+        both = with_ff.run(k0)
+    assert not (pid.diverged[0] or alone.diverged[0])
+    assert alone.itse[0] < 3e-3 * pid.itse[0]
+    assert np.all(alone.max_joint_error[0] < 2e-3), "within 2 mrad of the path everywhere"
+    assert both.itse[0] < alone.itse[0], "the PID removes what the discretisation leaves"
+
+
+def test_hardware_limits_hold_with_the_feedforward_on():
+    """Voltage and armature current stay within the amplifier's limits (current: plus the L/R transient),
+    and both limits bind on this path when they are tight."""
+    voltage_limit, current_limit = 6.0, AMPLIFIER_CURRENT_LIMIT / 4
+    episode = Episode(trajectory="butterfly", disturbance=True, duration=1.0, preset="hardware", feedforward=FF,
+                      voltage_limit=voltage_limit, current_limit=current_limit)
+    servo = episode.servo
+    group = _Group(servo, untuned_gains()[None] * 3, servo.initial_state[None].copy())
+    model, data = servo.model, mujoco.MjData(servo.model)
+    out = np.empty((1, 1, len(servo.initial_state)))
+    peak_current, peak_voltage = np.zeros(6), np.zeros(6)
+    back_emf = np.array([m.Ke * m.N for m in params.MOTORS])
+    band = np.array([m.R for m in params.MOTORS]) * current_limit
+    for k in range(episode.nsteps):
+        velocity = group.state[0, 1 + model.nq: 1 + model.nq + model.nv].copy()
+        group.advance(k, k + 1, out)
+        voltage = group.controls[0, :6]
+        emf = back_emf * velocity
+        assert np.all(voltage >= emf - band - 1e-9) and np.all(voltage <= emf + band + 1e-9)
+        inside = (voltage > emf - band + 1e-9) & (voltage < emf + band - 1e-9)
+        assert np.all(np.abs(voltage[inside]) <= voltage_limit + 1e-12)
+        mujoco.mj_setState(model, data, out[0, 0], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        peak_current = np.maximum(peak_current, np.abs(puma_env.armature_current(model, data)))
+        peak_voltage = np.maximum(peak_voltage, np.abs(voltage))
+    assert np.all(peak_current <= 1.05 * current_limit)
+    assert np.any(peak_current >= 0.95 * current_limit), "the current limit must bind in this test"
+    assert np.any(peak_voltage >= voltage_limit - 1e-9), "the voltage limit must bind in this test"
+
+
+def test_ms_bound_ignores_the_feedforward():
+    """The feedforward lies outside the loop: the same gain sets break the hardware preset's bound."""
+    gains = untuned_gains() * np.geomspace(1, 40, 8)[:, None]
+    with Episode(preset="hardware", duration=0.1) as plain, Episode(preset="hardware", duration=0.1,
+                                                                   feedforward=FF) as with_ff:
+        np.testing.assert_array_equal(plain.servo.violations(gains), with_ff.servo.violations(gains))
