@@ -108,6 +108,52 @@ def _bench_hardware(trajectory: str, gains: np.ndarray) -> None:
               f"hardware {simulated / size * 1e3:.1f} ms per episode (ratio {simulated / base:.2f})")
 
 
+def bench_feedforward(trajectory: str = "butterfly") -> None:
+    """Cost of the inverse-dynamics feedforward per episode, with against without, both presets; and the
+    floor of a controller that needs the measured state every sample (computed torque).
+
+    The feedforward is computed once per set-up and rides on inputs every episode already has (the on-board
+    PID's ff setpoint, the servo law's extra voltage), so only the set-up should cost more. Computed torque
+    needs M(q) and the bias forces at the measured state each sample: on the paper preset it cannot run on
+    board, so it costs at least the servo runner with the paper's own law (no servo effect on), here
+    against the on-board PID; on both presets it adds M(q) and the bias forces (`mj_fwdPosition` and
+    `mj_fwdVelocity`) to every `mj_step`, timed here one call each from Python.
+    """
+    gains = _population()
+    print(f"\nfeedforward cost, {trajectory} with disturbance, {POPULATION} gain sets, 2 threads")
+    for preset in ("paper", "hardware"):
+        options = {"trajectory": trajectory, "disturbance": True, "preset": preset, "ms_bound": None}
+        setups = {ff: _timed(lambda ff=ff, options=options: Episode(**options, feedforward=ff).close())
+                  for ff in (None, "inverse_dynamics")}
+        episodes = {ff: Episode(**options, feedforward=ff) for ff in setups}
+        for episode in episodes.values():
+            episode.run(gains)
+        runs = {ff: _timed(lambda e=e: e.run(gains, nthread=2)) for ff, e in episodes.items()}
+        plain, with_ff = (runs[ff] / POPULATION * 1e3 for ff in (None, "inverse_dynamics"))
+        print(f"  {preset:8s}: set-up {setups[None] * 1e3:.0f} ms -> {setups['inverse_dynamics'] * 1e3:.0f} ms "
+              f"with feedforward; per episode {plain:.2f} ms -> {with_ff:.2f} ms (ratio {with_ff / plain:.3f})")
+        for episode in episodes.values():
+            episode.close()
+    # The paper's law stepped outside the model: without a disturbance, its entry only selects the servo runner.
+    stepped = Episode(trajectory=trajectory, disturbance=False, disturbance_entry="motor_shaft")
+    on_board = Episode(trajectory=trajectory, disturbance=False)
+    for episode in (on_board, stepped):
+        episode.run(gains)
+    base, servo = (_timed(lambda e=e: e.run(gains, nthread=2)) for e in (on_board, stepped))
+    print(f"  paper preset, a controller outside the model: servo runner {servo / POPULATION * 1e3:.2f} ms "
+          f"against the on-board PID's {base / POPULATION * 1e3:.2f} ms per episode (ratio {servo / base:.2f})")
+    model = stepped.servo.model
+    data = mujoco.MjData(model)
+    calls = 20000
+    step = _timed(lambda: [mujoco.mj_step(model, data) for _ in range(calls)]) / calls
+    dynamics = _timed(lambda: [(mujoco.mj_fwdPosition(model, data), mujoco.mj_fwdVelocity(model, data))
+                               for _ in range(calls)]) / calls
+    print(f"  M(q) and bias per sample {dynamics * 1e6:.2f} us against one mj_step {step * 1e6:.2f} us "
+          f"(ratio {dynamics / step:.2f}, Python call overhead included in both)")
+    for episode in (on_board, stepped):
+        episode.close()
+
+
 def main() -> None:
     cores = os.cpu_count() or 1
     print(f"MuJoCo {mujoco.__version__}, {cores} cores, population {POPULATION}, best of {REPEATS}")
@@ -116,6 +162,7 @@ def main() -> None:
         _bench(trajectory, gains)
     for trajectory in ("circle", "butterfly"):
         _bench_hardware(trajectory, gains)
+    bench_feedforward()
     print(f"\npeak RSS, {POPULATION} butterfly episodes with disturbance: {_peak_rss_mb():.0f} MB")
 
 

@@ -21,6 +21,7 @@ import mujoco
 import numpy as np
 
 from puma_env.envs.train import ALGOS
+from puma_env.episodes.feedforward import FEEDFORWARDS
 from puma_env.episodes.presets import PRESETS
 from puma_env.episodes.tracking import ACTION_MODES
 from puma_env.episodes.trajectories import NAMED as TRAJECTORIES
@@ -73,6 +74,19 @@ def _preset_options() -> argparse.ArgumentParser:
                        help="the episode: the paper's experiment (default) or the servo loop of the real arm, "
                             "with its search box and k0 (docs/hardware.md)")
     return parser
+
+
+def _feedforward_options() -> argparse.ArgumentParser:
+    parser, group = _parent("model-based control")
+    group.add_argument("--feedforward", choices=FEEDFORWARDS,
+                       help="add the nominal model's inverse-dynamics voltages along the path to the PID's "
+                            "(docs/episodes.md; default: the PID alone)")
+    return parser
+
+
+def _feedforward(args: argparse.Namespace) -> dict:
+    """The episode option of `--feedforward`, only when given (so that runs without it keep their identity)."""
+    return {} if args.feedforward is None else {"feedforward": args.feedforward}
 
 
 def _seed_options() -> argparse.ArgumentParser:
@@ -176,12 +190,13 @@ def _tune(args: argparse.Namespace) -> None:
     with cluster_for(args.scheduler) as cluster:
         run = tune(args.method, args.trajectory, args.disturbance, seed=args.seed, max_evals=args.max_evals,
                    generations=args.generations, out=args.out, resume=args.resume, overwrite=args.overwrite,
-                   quiet=args.quiet, nthread=args.nthread, cluster=cluster, preset=args.preset)
+                   quiet=args.quiet, nthread=args.nthread, cluster=cluster, preset=args.preset, **_feedforward(args))
     r = run.result
     print(f"{r.method}: best ITSE {r.fun:.6g} after {r.nfev} episodes, {r.nit} iterations, "
           f"{r.wall_time:.1f} s ({r.message})")
     print("gains [kp1..kp6, ki1..ki6, kd1..kd6]:", np.array2string(r.x, precision=4, max_line_width=120))
-    _print_scores(f"tuned gains on the paper's four scenarios ({args.preset} preset):", run.scenarios)
+    with_ff = "" if args.feedforward is None else f", {args.feedforward} feedforward"
+    _print_scores(f"tuned gains on the paper's four scenarios ({args.preset} preset{with_ff}):", run.scenarios)
     if args.out:
         print(f"wrote {args.out}/gains.json, history.csv, scenarios.csv, convergence.png")
 
@@ -191,11 +206,31 @@ def _evaluate(args: argparse.Namespace) -> None:
     from puma_env.episodes.engine import Episode
 
     gains = _load_gains(args.gains, args.preset)
+    scenarios = {name: (t, d) for name, (t, d) in SCENARIOS.items()
+                 if args.trajectory in (t, "all") and args.disturbance in (None, d)}
     with cluster_for(args.scheduler) as cluster:
-        scores = {name: Episode(trajectory=t, disturbance=d, preset=args.preset).run(gains, cluster=cluster)
-                  for name, (t, d) in SCENARIOS.items()
-                  if args.trajectory in (t, "all") and args.disturbance in (None, d)}
-    _print_scores(f"gains {args.gains}, {args.preset} preset:", scores)
+        def scores(**options: object) -> dict:
+            return {name: Episode(trajectory=t, disturbance=d, preset=args.preset, **options).run(
+                gains, cluster=cluster) for name, (t, d) in scenarios.items()}
+
+        plain = scores()
+        with_ff = scores(**_feedforward(args)) if args.feedforward else None
+    if with_ff is None:
+        _print_scores(f"gains {args.gains}, {args.preset} preset:", plain)
+    else:
+        _print_beside(f"gains {args.gains}, {args.preset} preset: the PID alone and with the {args.feedforward} "
+                      "feedforward (ratio: ITSE with / ITSE alone):", plain, with_ff)
+
+
+def _print_beside(label: str, plain: dict, with_ff: dict) -> None:
+    print(label)
+    print(f"{'scenario':14s} {'ITSE PID':>12s} {'ITSE +FF':>12s} {'ratio':>8s} {'ISEX PID':>10s} {'ISEX +FF':>10s} "
+          f"{'ISEY PID':>10s} {'ISEY +FF':>10s}")
+    for name, a in plain.items():
+        b = with_ff[name]
+        flag = "".join(f"  diverged{tag}" for tag, s in (("", a), (" with FF", b)) if s.diverged[0])
+        print(f"{name:14s} {a.itse[0]:12.6g} {b.itse[0]:12.6g} {b.itse[0] / a.itse[0]:8.3g} {a.isex[0]:10.5g} "
+              f"{b.isex[0]:10.5g} {a.isey[0]:10.5g} {b.isey[0]:10.5g}{flag}")
 
 
 def _render(args: argparse.Namespace) -> None:
@@ -203,7 +238,7 @@ def _render(args: argparse.Namespace) -> None:
 
     info = render_episode(args.out, _load_gains(args.gains, args.preset), args.trajectory, args.disturbance,
                           width=args.width, height=args.height, fps=args.fps, camera=args.camera,
-                          preset=args.preset)
+                          preset=args.preset, **_feedforward(args))
     print(f"wrote {args.out}: {info['frames']} frames; ITSE {info['itse']:.6g}, ISEX {info['isex']:.5g}, "
           f"ISEY {info['isey']:.5g}")
 
@@ -213,7 +248,7 @@ def _train(args: argparse.Namespace) -> None:
 
     summary = train(args.algo, args.action_mode, args.timesteps, trajectory=args.trajectory,
                     disturbance=args.disturbance, seed=args.seed, out=args.out, tuned_gains=args.tuned_gains,
-                    quiet=args.quiet, preset=args.preset)
+                    quiet=args.quiet, preset=args.preset, **_feedforward(args))
     print(f"{'controller':34s} {'ITSE':>12s} {'ISEX':>10s} {'ISEY':>10s}")
     for label, s in summary["scores"].items():
         flag = "  diverged" if s["diverged"] else ""
@@ -234,7 +269,8 @@ def _reproduce(args: argparse.Namespace) -> None:
     with cluster_for(args.scheduler) as cluster:
         reproduce(out, protocol=protocol, seeds=args.seeds, tune_on=args.tune_on, resume=args.resume,
                   overwrite=args.overwrite, quiet=args.quiet, nthread=args.nthread, videos=args.videos,
-                  command=" ".join([PROG, *args.argv]), cluster=cluster, preset=args.preset)
+                  command=" ".join([PROG, *args.argv]), cluster=cluster, preset=args.preset,
+                  feedforward=args.feedforward)
     print(f"wrote {out}/REPORT.md with its tables, figures{' and videos' if args.videos else ''}")
 
 
@@ -242,6 +278,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The `puma560` argument parser: commands built from the shared option groups."""
     scenario, seed, budget, preset = _scenario_options(), _seed_options(), _budget_options(), _preset_options()
     run, compute, cluster, messages = _run_options(), _compute_options(), _cluster_options(), _log_options()
+    feedforward = _feedforward_options()
     parser = argparse.ArgumentParser(prog=PROG, description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -254,16 +291,18 @@ def build_parser() -> argparse.ArgumentParser:
     command("info", _info, "load the model and print its key figures")
 
     tune = command("tune", _tune, "tune the 18 PID gains with one method (budget default: the paper's GA protocol)",
-                   scenario, preset, seed, budget, run, compute, cluster)
+                   scenario, preset, feedforward, seed, budget, run, compute, cluster)
     tune.add_argument("--method", required=True, choices=list(METHODS))
 
-    ev = command("evaluate", _evaluate, "print ITSE, ISEX, ISEY of a gain set", preset, cluster)
+    ev = command("evaluate", _evaluate, "print ITSE, ISEX, ISEY of a gain set (with --feedforward: beside the PID "
+                 "alone)", preset, feedforward, cluster)
     ev.add_argument("--gains", required=True, help="'untuned', 'table1' or a gains.json from `tune`")
     ev.add_argument("--trajectory", default="all", choices=[*TRAJECTORIES, "all"])
     ev.add_argument("--disturbance", action=argparse.BooleanOptionalAction, default=None,
                     help="only with (--disturbance) or without (--no-disturbance); default both")
 
-    render = command("render", _render, "write an MP4 of an episode (desired path drawn, tool trace)", scenario, preset)
+    render = command("render", _render, "write an MP4 of an episode (desired path drawn, tool trace)", scenario, preset,
+                     feedforward)
     render.add_argument("--gains", default="untuned", help="'untuned', 'table1' or a gains.json from `tune`")
     render.add_argument("--out", default="episode.mp4", help="the MP4 to write")
     render.add_argument("--width", type=_positive_int, default=640)
@@ -271,7 +310,8 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--fps", type=_positive_int, default=30)
     render.add_argument("--camera", default="workspace")
 
-    tr = command("train", _train, "train a Stable-Baselines3 policy (needs the 'rl' extra)", scenario, preset, seed)
+    tr = command("train", _train, "train a Stable-Baselines3 policy (needs the 'rl' extra)", scenario, preset,
+                 feedforward, seed)
     tr.add_argument("--algo", default="ppo", choices=ALGOS)
     tr.add_argument("--action-mode", default="gains", choices=ACTION_MODES)
     tr.add_argument("--timesteps", type=_positive_int, default=100_000)
@@ -281,7 +321,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp = command("reproduce", _reproduce,
                  f"the paper's tables and figures in this model, beside the paper's (--out default: "
                  f"{DEFAULT_REPRODUCE_OUT}; --generations and --max-evals override the mode's GA generations "
-                 f"and the other methods' episodes)", preset, budget, run, compute, cluster)
+                 f"and the other methods' episodes)", preset, feedforward, budget, run, compute, cluster)
     mode = rp.add_mutually_exclusive_group()
     mode.add_argument("--quick", action="store_true", help="minutes: small budgets, 2 seeds (the default)")
     mode.add_argument("--full", action="store_true", help="the paper's protocol: 500 GA generations, 5 seeds")

@@ -177,3 +177,29 @@ def test_ms_bound_ignores_the_feedforward():
     with Episode(preset="hardware", duration=0.1) as plain, Episode(preset="hardware", duration=0.1,
                                                                    feedforward=FF) as with_ff:
         np.testing.assert_array_equal(plain.servo.violations(gains), with_ff.servo.violations(gains))
+
+
+def test_evaluate_prints_the_scores_with_the_feedforward_beside_the_pids(capsys):
+    from puma_env.cli import main
+
+    main(["evaluate", "--gains", "untuned", "--feedforward", FF, "--trajectory", "circle", "--no-disturbance"])
+    out = capsys.readouterr().out.splitlines()
+    assert "ITSE PID" in out[1] and "ITSE +FF" in out[1]
+    row = next(line for line in out if line.startswith("circle "))
+    plain, with_ff, ratio = (float(v) for v in row.split()[1:4])
+    with Episode(trajectory="circle", feedforward=FF) as episode:
+        assert with_ff == pytest.approx(float(episode.run(untuned_gains()).itse[0]), rel=1e-5)
+    assert plain == pytest.approx(7.18239, rel=1e-5)  # the PID alone, as before
+    assert ratio == pytest.approx(with_ff / plain, rel=1e-2)
+
+
+@pytest.mark.parametrize("command", ["tune", "evaluate", "render", "train", "reproduce"])
+def test_every_command_takes_feedforward_and_names_the_choices(command):
+    from puma_env.cli import build_parser
+
+    parser = build_parser()
+    required = {"tune": ["--method", "cma"], "evaluate": ["--gains", "untuned"]}.get(command, [])
+    assert parser.parse_args([command, *required, "--feedforward", FF]).feedforward == FF
+    assert parser.parse_args([command, *required]).feedforward is None
+    with pytest.raises(SystemExit):
+        parser.parse_args([command, *required, "--feedforward", "pd"])
