@@ -203,3 +203,25 @@ def test_every_command_takes_feedforward_and_names_the_choices(command):
     assert parser.parse_args([command, *required]).feedforward is None
     with pytest.raises(SystemExit):
         parser.parse_args([command, *required, "--feedforward", "pd"])
+
+
+def test_reproduce_reports_the_pid_beside_the_feedforward(tmp_path):
+    import csv
+
+    from puma_env.reproduction.protocol import Protocol
+    from puma_env.reproduction.reproduce import reproduce
+
+    tiny = Protocol("tiny", seeds=1, ga_generations=2, hybrid_generations=1, evals=30, video_size=(160, 120),
+                    video_fps=5)
+    out = tmp_path / "rep"
+    rep = reproduce(out, protocol=tiny, quiet=True, videos=False, robustness=False, methods=("gps",))
+    assert (out / "runs" / "cma-feedforward-seed0" / "gains.json").exists()
+    text = (out / "REPORT.md").read_text()
+    assert "## Beyond the paper: model-based control" in text and "Ms bound unchanged" in text
+    rows = {(r["controller"], r["condition"]): r for r in csv.DictReader(open(out / "model_based.csv"))}
+    assert len(rows) == 5 * 4
+    with Episode(trajectory="butterfly", disturbance=True, feedforward=FF) as episode:
+        expected = episode.run(np.stack([untuned_gains(), rep.gains["gps"][0]])).itse
+    assert float(rows["untuned PID + feedforward", "butterfly+D"]["itse"]) == pytest.approx(expected[0], rel=1e-12)
+    assert float(rows["best tuned PID + feedforward", "butterfly+D"]["itse"]) == pytest.approx(expected[1], rel=1e-12)
+    assert float(rows["untuned PID", "circle"]["itse"]) == pytest.approx(7.18239, rel=1e-5)

@@ -78,10 +78,15 @@ class Reproduction:
     tune_on: tuple[str, bool]
     preset: str = "paper"
     """The episode preset everything was tuned and scored under (`puma_env.episodes.presets`)."""
+    feedforward: str | None = None
+    """The feedforward every run was tuned and scored with (`puma_env.episodes.feedforward`), or None."""
     runs: dict[str, list[Result]] = field(default_factory=dict)
     gains: dict[str, list[np.ndarray]] = field(default_factory=dict)
     scores: dict[str, dict[str, list[EpisodeResult]]] = field(default_factory=dict)
     robustness: dict[str, dict[str, list[float]]] = field(default_factory=dict)
     wall_time: dict[str, list[float]] = field(default_factory=dict)
+    model_based: dict = field(default_factory=dict)
+    """The PID beside model-based control (`puma_env.reproduction.model_based`): "scores" per controller and
+    condition (ITSE, ISEX, ISEY), and the re-tuning run's "retuned_nfev" and "retuned_fun"."""
     total_time: float = 0.0
     command: str = "puma_env.reproduction.reproduce.reproduce(...)"

@@ -25,6 +25,7 @@ from puma_env.episodes.presets import PRESET_OPTIONS
 from puma_env.episodes.setup import DEFAULT_SETTLE_TIME
 from puma_env.reproduction import paper, runtime_report
 from puma_env.reproduction.figures import cartesian_tracking, convergence_over_seeds, itse_bars, joint_tracking
+from puma_env.reproduction.model_based import CONTROLLERS, FEEDFORWARD, RETUNING_METHOD
 from puma_env.reproduction.protocol import TUNED_METHODS, Reproduction
 from puma_env.reproduction.rundir import write_csv, write_text
 from puma_env.reproduction.tuning import scenario_name
@@ -125,7 +126,7 @@ def _paper(table: dict[str, tuple[float, ...]], label: str, s: int) -> float:
 def tables(rep: Reproduction) -> dict[str, Table]:
     """Every table of the report, computed once, by CSV name."""
     return {t.name: t for t in (_table2(rep), _table3(rep), _table1(rep), _budgets(rep), _robustness(rep),
-                                _ert(rep)) if t is not None}
+                                _ert(rep), _model_based(rep)) if t is not None}
 
 
 def _table2(rep: Reproduction) -> Table:
@@ -179,6 +180,14 @@ def _robustness(rep: Reproduction) -> Table | None:
             value = _median(values[label])
             rows.append({"method": label, "condition": variant, "itse_median": value, "degradation": value / nominal})
     return Table("robustness", ("method", "condition", "itse_median", "degradation"), rows)
+
+
+def _model_based(rep: Reproduction) -> Table | None:
+    if not rep.model_based:
+        return None
+    rows = [{"controller": name, "condition": condition, "itse": itse, "isex": isex, "isey": isey}
+            for name in CONTROLLERS for condition, (itse, isex, isey) in rep.model_based["scores"][name].items()]
+    return Table("model_based", ("controller", "condition", "itse", "isex", "isey"), rows)
 
 
 def _runtime_groups(rep: Reproduction) -> runtime_report.RunsByScenario:
@@ -304,6 +313,37 @@ def _render_robustness(t: Table | None, rep: Reproduction) -> list[str]:
     return ["## Robustness beyond the paper", "",
             f"Median ITSE on {scenario_name(*rep.tune_on)} under each condition, and its ratio to the nominal "
             "ITSE (degradation).", "", *markdown_table(("method", *variants), cells), ""]
+
+
+def _render_model_based(t: Table | None, rep: Reproduction) -> list[str]:
+    if t is None:
+        return []
+    score = {(r["controller"], r["condition"]): r for r in t.rows}
+    cells = [[name, *(" / ".join(_fmt(score[name, s][k]) for k in ("itse", "isex", "isey")) for s in SCENARIOS)]
+             for name in CONTROLLERS]
+    tuned = "with" if rep.feedforward else "without"
+    lines = ["## Beyond the paper: model-based control", "",
+             f"The PID beside the `{FEEDFORWARD}` feedforward (`--feedforward`, `docs/episodes.md`): the nominal "
+             "model's inverse dynamics along the path, turned into armature voltage by the paper's motor equations "
+             "and added to the PID's. Best tuned PID: the gain set of this reproduction's runs (tuned "
+             f"{tuned} the feedforward) with the lowest tuning objective; the PID "
+             f"{'tuned alone' if rep.feedforward else 're-tuned with the feedforward'}: {RETUNING_METHOD} "
+             f"({rep.model_based['retuned_nfev']} episodes, seed 0, tuned on {scenario_name(*rep.tune_on)}). "
+             f"{rep.preset.capitalize()} preset; ITSE / ISEX / ISEY per scenario. The feedforward lies outside the "
+             "loop, so it leaves every loop's stability and the hardware preset's Ms bound unchanged.", "",
+             *markdown_table(("controller", *SCENARIOS), cells), ""]
+    variants = [c.removeprefix("robustness: ") for c in rep.model_based["scores"][CONTROLLERS[0]]
+                if c.startswith("robustness: ")]
+    if variants:
+        def itse(name: str, v: str) -> float:
+            return score[name, f"robustness: {v}"]["itse"]
+
+        cells = [[name, *(_fmt(itse(name, v)) + _degradation(itse(name, v) / itse(name, "nominal"), v)
+                          for v in variants)] for name in CONTROLLERS]
+        lines += [f"ITSE on {scenario_name(*rep.tune_on)} under the robustness conditions (ratio to nominal). The "
+                  "feedforward keeps the nominal model while the plant changes:", "",
+                  *markdown_table(("controller", *variants), cells), ""]
+    return lines
 
 
 def _same(a: float, b: float) -> bool:
@@ -452,6 +492,7 @@ def write_report(rep: Reproduction, out: Path, *, videos: bool = True) -> Path:
             + _render_paper_preset_claims(found, rep) + _render_budgets(computed["budgets"], rep)
             + _render_ert(computed.get(f"ert_{rep.preset}"), rep, out)
             + _render_robustness(computed.get("robustness"), rep)
+            + _render_model_based(computed.get("model_based"), rep)
             + _figures(rep, out, videos))
     path = out / "REPORT.md"
     write_text(path, "\n".join(header + body) + "\n")

@@ -23,10 +23,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from puma_env.episodes.engine import Episode
+from puma_env.episodes.feedforward import check_feedforward
 from puma_env.episodes.gains import TABLE1_GAINS, untuned_gains
 from puma_env.episodes.metrics import EpisodeResult
 from puma_env.episodes.presets import check_preset
 from puma_env.reproduction import paper
+from puma_env.reproduction.model_based import model_based_study
 from puma_env.reproduction.protocol import FULL, QUICK, ROBUSTNESS_VARIANTS, TUNED_METHODS, Protocol, Reproduction
 from puma_env.reproduction.report import write_report
 from puma_env.reproduction.rundir import run_directory
@@ -76,6 +78,7 @@ def reproduce(
     command: str | None = None,
     cluster: Cluster | None = None,
     preset: str = "paper",
+    feedforward: str | None = None,
 ) -> Reproduction:
     """Run the reproduction and write its report into `out` (see the module docstring).
 
@@ -88,9 +91,12 @@ def reproduce(
     even when one run's batches are small; the results equal a local run's.
 
     `preset` ("paper" or "hardware", `puma_env.episodes.presets`) is the episode every run is tuned
-    (in that preset's box, from its k0) and every gain set scored under; the report names it.
+    (in that preset's box, from its k0) and every gain set scored under; the report names it. `feedforward`
+    ("inverse_dynamics" or None) likewise. The report's section "Beyond the paper: model-based control"
+    compares the PID with and without the feedforward (`puma_env.reproduction.model_based`).
     """
     check_preset(preset)
+    check_feedforward(feedforward)
     protocol = protocol or (QUICK if quick else FULL)
     if seeds is not None:
         if int(seeds) != seeds or seeds < 1:
@@ -102,8 +108,10 @@ def reproduce(
     if unknown:
         raise ValueError(f"unknown methods {unknown}; valid: {', '.join(TUNED_METHODS)}")
     with run_directory(out, resume=resume, overwrite=overwrite) as out_dir:
-        rep = _run(out_dir, Reproduction(protocol, paper.SCENARIOS[tune_on], preset), resume, quiet, nthread, methods,
-                   robustness, cluster)
+        rep = _run(out_dir, Reproduction(protocol, paper.SCENARIOS[tune_on], preset, feedforward), resume, quiet,
+                   nthread, methods, robustness, cluster)
+        model_based_study(out_dir, rep, resume=resume, quiet=quiet, nthread=nthread, robustness=robustness,
+                          cluster=cluster)
         if command is not None:
             rep.command = command
         write_report(rep, out_dir, videos=videos)
@@ -114,6 +122,7 @@ def _run(out: Path, rep: Reproduction, resume: bool, quiet: bool, nthread: int |
          robustness: bool, cluster: Cluster | None) -> Reproduction:
     """Tune (or load) every run and score every gain set: the reproduction before its report."""
     protocol, preset = rep.protocol, rep.preset
+    ff = {} if rep.feedforward is None else {"feedforward": rep.feedforward}
     start = time.perf_counter()
     if not quiet:
         eta = projected_seconds(protocol, rep.tune_on, nthread, cluster, preset)
@@ -135,7 +144,7 @@ def _run(out: Path, rep: Reproduction, resume: bool, quiet: bool, nthread: int |
             log.info(f"-- {name}, seed {seed}")
         # Concurrent runs would interleave their progress lines: on a cluster each says when it ends instead.
         result = tune(protocol.method(name), *rep.tune_on, seed=seed, out=run_dir, resume=resume,
-                      quiet=quiet or cluster is not None, nthread=nthread, cluster=cluster, preset=preset,
+                      quiet=quiet or cluster is not None, nthread=nthread, cluster=cluster, preset=preset, **ff,
                       **protocol.budget(name)).result
         if not quiet and cluster is not None:
             log.info(f"-- {name}, seed {seed} done: best ITSE {result.fun:.6g} after {result.nfev} episodes")
@@ -163,12 +172,12 @@ def _run(out: Path, rep: Reproduction, resume: bool, quiet: bool, nthread: int |
         batch = np.stack(gain_sets)
         rep.scores[label] = {}
         for scenario, (trajectory, disturbance) in paper.SCENARIOS.items():
-            episode = Episode(trajectory=trajectory, disturbance=disturbance, preset=preset)
+            episode = Episode(trajectory=trajectory, disturbance=disturbance, preset=preset, **ff)
             r = episode.run(batch, nthread=nthread, cluster=cluster)
             rep.scores[label][scenario] = [_pick(r, i) for i in range(len(batch))]
     if robustness:
         for variant, options in ROBUSTNESS_VARIANTS.items():
-            opts = {"trajectory": rep.tune_on[0], "disturbance": rep.tune_on[1], "preset": preset, **options}
+            opts = {"trajectory": rep.tune_on[0], "disturbance": rep.tune_on[1], "preset": preset, **ff, **options}
             episode = Episode(**opts)
             rep.robustness[variant] = {label: list(episode.run(np.stack(g), nthread=nthread, cluster=cluster).itse)
                                        for label, g in rep.gains.items()}
