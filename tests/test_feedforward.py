@@ -112,15 +112,17 @@ def test_servo_adds_the_feedforward_before_its_delay_and_limits(options, referen
 
 
 @pytest.mark.parametrize("preset", ["paper", "hardware"])
-def test_gym_env_with_feedforward_scores_the_engines_itse(preset):
+@pytest.mark.parametrize("action_mode", ["gains", "residual"])
+def test_gym_env_with_feedforward_scores_the_engines_itse(preset, action_mode):
+    """A zero action (k0, or no residual over k0) with the feedforward scores the engine's k0 with it."""
     import gymnasium as gym
 
     options = {"trajectory": "circle", "disturbance": True, "duration": 0.3, "preset": preset, "feedforward": FF}
-    env = gym.make("Puma560Track-v0", **options)
+    env = gym.make("Puma560Track-v0", action_mode=action_mode, **options)
     env.reset(seed=0)
     done, info = False, {}
     while not done:
-        _, _, terminated, truncated, info = env.step(np.zeros(18, dtype=np.float32))
+        _, _, terminated, truncated, info = env.step(np.zeros(env.action_space.shape, dtype=np.float32))
         done = terminated or truncated
     env.close()
     with Episode(**options) as episode:

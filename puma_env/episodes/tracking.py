@@ -21,7 +21,9 @@ Action modes (each action component in [-1, 1], clipped):
 Under the hardware preset (or any servo option, `puma_env.episodes.hardware`)
 the PID is the digital servo of `puma_env.episodes.servo`, stepped one
 physics step at a time; a voltage action then goes through the same
-one-sample delay and amplifier limits as the PID's output. The Ms bound is
+one-sample delay and amplifier limits as the PID's output. With the episode
+option `feedforward`, its voltages are added in every mode, to the PID's
+output or to the voltage action (`puma_env.episodes.feedforward`). The Ms bound is
 a property of a static gain set, for tuning: the step-wise batch does not
 apply it, and it has no approach segment.
 """
