@@ -57,7 +57,7 @@ def test_feedforward_voltage_is_the_paper_motor_on_newton_euler_torques(trajecto
     expected = _paper_motor_voltages(setup.reference)[:-1]
     scale = np.abs(expected).max(axis=0)
     assert np.all(scale > 0.5), "every joint needs volts on this path"
-    np.testing.assert_allclose(setup.feedforward / scale, expected / scale, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(setup.feedforward / scale, expected / scale, rtol=0, atol=1e-12)
 
 
 def test_feedforward_is_the_nominal_models_whatever_the_plant():

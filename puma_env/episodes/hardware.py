@@ -125,10 +125,11 @@ class ServoEpisode:
         steps = self.approach_steps + self.nsteps
         if feedforward is None:
             return np.zeros((steps, params.NJOINTS))
-        o = self.options
-        rest = np.zeros((1, params.NJOINTS))
-        hold = feedforward_voltage(o, self.reference.q[:1], rest, o.timestep)
-        rows = np.concatenate([np.tile(hold, (self.approach_steps, 1)), feedforward])
+        rows = feedforward
+        if self.approach_steps:
+            o = self.options
+            hold = feedforward_voltage(o, self.reference.q[:1], np.zeros((1, params.NJOINTS)), o.timestep)
+            rows = np.concatenate([np.tile(hold, (self.approach_steps, 1)), feedforward])
         if self.settings.delay:
             rows = np.concatenate([rows[1:], rows[-1:]])
         return rows
