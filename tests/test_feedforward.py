@@ -227,3 +227,12 @@ def test_reproduce_reports_the_pid_beside_the_feedforward(tmp_path):
     assert float(rows["untuned PID + feedforward", "butterfly+D"]["itse"]) == pytest.approx(expected[0], rel=1e-12)
     assert float(rows["best tuned PID + feedforward", "butterfly+D"]["itse"]) == pytest.approx(expected[1], rel=1e-12)
     assert float(rows["untuned PID", "circle"]["itse"]) == pytest.approx(7.18239, rel=1e-5)
+
+
+def test_render_takes_the_feedforward(tmp_path):
+    from puma_env.envs.video import render_episode
+
+    info = render_episode(tmp_path / "ff.mp4", untuned_gains(), "circle", duration=0.2, width=64, height=48, fps=5,
+                          feedforward=FF)
+    with Episode(trajectory="circle", duration=0.2, feedforward=FF) as episode:
+        assert info["itse"] == pytest.approx(episode.run(untuned_gains()).itse[0], rel=1e-9)

@@ -435,7 +435,8 @@ def _figures(rep: Reproduction, out: Path, videos: bool) -> list[str]:
     lines.append("* Table II as bars: ![table2](figures/table2.png)")
     shown = [label for label in ("untuned", "ga", "ga-gps") if label in rep.gains]
     for scen, (trajectory, disturbance) in paper.SCENARIOS.items():
-        episode = Episode(trajectory=trajectory, disturbance=disturbance, preset=rep.preset)
+        episode = Episode(trajectory=trajectory, disturbance=disturbance, preset=rep.preset,
+                          feedforward=rep.feedforward)
         traces = {label: trace(episode, rep.gains[label][_best_seed(rep, label)]) for label in shown}
         name = f"joints_{trajectory}{'_D' if disturbance else ''}.png"
         joint_tracking({k: v for k, v in traces.items() if k != "ga"}, fig_dir / name,
@@ -451,7 +452,8 @@ def _figures(rep: Reproduction, out: Path, videos: bool) -> list[str]:
         for label in [x for x in ("untuned", "ga-gps") if x in rep.gains]:
             name = f"{label}_butterfly_D.mp4"
             render_episode(out / name, rep.gains[label][_best_seed(rep, label)], "butterfly", True,
-                           width=width, height=height, fps=rep.protocol.video_fps, preset=rep.preset)
+                           width=width, height=height, fps=rep.protocol.video_fps, preset=rep.preset,
+                           feedforward=rep.feedforward)
             lines.append(f"* Video, {label} on butterfly+D, desired path blue, tool trace orange: [{name}]({name})")
     lines.append("")
     return lines
@@ -465,7 +467,9 @@ def write_report(rep: Reproduction, out: Path, *, videos: bool = True) -> Path:
         + ("" if rep.preset == "paper" else f", {rep.preset} preset"),
         "",
         f"* Preset: **{rep.preset}** (option `--preset`): every gain set tuned (in the preset's box, from its k0) "
-        "and scored under it; `docs/hardware.md` describes the hardware preset.",
+        "and scored under it; `docs/hardware.md` describes the hardware preset."
+        + ("" if rep.feedforward is None else f" Every episode with the `{rep.feedforward}` feedforward "
+           "(option `--feedforward`, `docs/episodes.md`)."),
         f"* Produced by: `{rep.command}`",
         f"* Commit: {_git_commit()}; {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC; "
         f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
