@@ -11,7 +11,8 @@ disturbance; the projected wall time of the paper's GA protocol
 preset's for the same 60 gain sets (its servo stepped outside the model), with
 every episode simulated (Ms bound off) and as the preset runs them (gain sets
 breaking the bound are not simulated), and for the small batches that CMA-ES and the per-joint
-tuner evaluate. Run: python benchmarks/bench_episode.py
+tuner evaluate; and the inverse-dynamics feedforward's cost (`bench_feedforward`).
+Run: python benchmarks/bench_episode.py
 """
 
 from __future__ import annotations
