@@ -82,14 +82,17 @@ def test_unknown_feedforward_names_the_allowed_ones():
         EpisodeOptions(feedforward="pd")
 
 
-@pytest.mark.parametrize("disturbance", [False, True])
-def test_paper_engine_adds_the_feedforward_to_the_pid_voltage(disturbance):
-    """On board (the PID's ff setpoint): the plain-Python paper loop with the voltage added, to round-off."""
-    episode = Episode(trajectory="circle", disturbance=disturbance, duration=0.8, feedforward=FF)
+@pytest.mark.parametrize("disturbance, limits", [(False, {}), (True, {}),
+                                                 (True, {"voltage_limit": 12.0, "integral_limit": 0.05})])
+def test_paper_engine_adds_the_feedforward_to_the_pid_voltage(disturbance, limits):
+    """On board (the PID's ff setpoint, before the Vmax clamp): the plain-Python paper loop with the voltage
+    added, to round-off."""
+    episode = Episode(trajectory="circle", disturbance=disturbance, duration=0.8, feedforward=FF, **limits)
     assert episode.servo is None
     gains = untuned_gains() * np.linspace(0.5, 2.0, 18)
     result = episode.run(gains)
-    ref = paper_loop.run(gains, episode.reference, episode.disturbance_torque, feedforward=episode.setup.feedforward)
+    ref = paper_loop.run(gains, episode.reference, episode.disturbance_torque, feedforward=episode.setup.feedforward,
+                         **limits)
     for name in ("itse", "isex", "isey"):
         assert getattr(result, name)[0] == pytest.approx(ref[name], rel=1e-9), name
 
