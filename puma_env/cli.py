@@ -199,13 +199,17 @@ def _evaluate(args: argparse.Namespace) -> None:
 
 
 def _render(args: argparse.Namespace) -> None:
-    from puma_env.envs.video import render_episode
+    from puma_env.envs.video import controller_label, render_episodes
 
-    info = render_episode(args.out, _load_gains(args.gains, args.preset), args.trajectory, args.disturbance,
-                          width=args.width, height=args.height, fps=args.fps, camera=args.camera,
-                          preset=args.preset)
-    print(f"wrote {args.out}: {info['frames']} frames; ITSE {info['itse']:.6g}, ISEX {info['isex']:.5g}, "
-          f"ISEY {info['isey']:.5g}")
+    specs = args.compare.split(",") if args.compare else [args.gains]
+    controllers = {controller_label(spec, args.preset): _load_gains(spec, args.preset) for spec in specs}
+    if len(controllers) < len(specs):
+        raise ValueError(f"--compare names a gain set twice: {args.compare}")
+    infos = render_episodes(args.out, controllers, args.trajectory, args.disturbance, width=args.width,
+                            height=args.height, fps=args.fps, camera=args.camera, preset=args.preset)
+    for label, info in infos.items():
+        print(f"{label}: ITSE {info['itse']:.6g}, ISEX {info['isex']:.5g}, ISEY {info['isey']:.5g}")
+    print(f"wrote {args.out}: {next(iter(infos.values()))['frames']} frames")
 
 
 def _train(args: argparse.Namespace) -> None:
@@ -263,13 +267,18 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--disturbance", action=argparse.BooleanOptionalAction, default=None,
                     help="only with (--disturbance) or without (--no-disturbance); default both")
 
-    render = command("render", _render, "write an MP4 of an episode (desired path drawn, tool trace)", scenario, preset)
-    render.add_argument("--gains", default="untuned", help="'untuned', 'table1' or a gains.json from `tune`")
+    render = command("render", _render, "write an MP4 of an episode: the arm on the desired path, the path's plane "
+                     "in mm, time and running ITSE", scenario, preset)
+    gain_sets = render.add_mutually_exclusive_group()
+    gain_sets.add_argument("--gains", default="untuned", help="'untuned', 'table1' or a gains.json from `tune`")
+    gain_sets.add_argument("--compare", metavar="GAINS,GAINS[,...]",
+                           help="two or more gain sets (as --gains), side by side on one time base")
     render.add_argument("--out", default="episode.mp4", help="the MP4 to write")
-    render.add_argument("--width", type=_positive_int, default=640)
-    render.add_argument("--height", type=_positive_int, default=480)
+    render.add_argument("--width", type=_positive_int, default=640, help="of each controller's picture, px")
+    render.add_argument("--height", type=_positive_int, default=480, help="px")
     render.add_argument("--fps", type=_positive_int, default=30)
-    render.add_argument("--camera", default="workspace")
+    render.add_argument("--camera", default="path", help="'path' (the path and the arm's end), 'workspace' (the "
+                        "whole arm) or 'free'")
 
     tr = command("train", _train, "train a Stable-Baselines3 policy (needs the 'rl' extra)", scenario, preset, seed)
     tr.add_argument("--algo", default="ppo", choices=ALGOS)

@@ -14,6 +14,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import puma_env
+from puma_env.envs.view import SCENE_SHARE
 from puma_env.episodes.gains import BOX_FACTOR, untuned_gains
 from puma_env.episodes.tracking import DIVERGENCE_PENALTY
 
@@ -151,7 +152,7 @@ def test_bad_arguments(kwargs, match):
 
 def _frame_at(q, **options):
     env = gym.make("Puma560Track-v0", render_mode="rgb_array", width=320, height=240, duration=0.2, initial_q=q,
-                   **options)
+                   camera="workspace", **options)
     env.reset(seed=0)
     frame = env.render()
     env.close()
@@ -164,12 +165,14 @@ def _changed_pixels(a, b):
 
 
 def test_rgb_array_rendering_draws_the_arm():
-    """Sky and floor alone look the same in every pose: a large part of the frame must follow the arm."""
+    """Sky and floor alone look the same in every pose: a large part of the 3D view (the frame's top 55 %, the
+    arm drawn translucent) must follow the arm."""
     zero = _frame_at(np.zeros(6))
     assert zero.shape == (240, 320, 3) and zero.dtype == np.uint8
     np.testing.assert_array_equal(_frame_at(np.zeros(6)), zero)
     ready = _frame_at(puma_env.params.NAMED_POSES["qr"])
-    assert _changed_pixels(zero, ready) > 0.05
+    scene = slice(None, round(240 * SCENE_SHARE))
+    assert _changed_pixels(zero[scene], ready[scene]) > 0.03
 
 
 def test_import_sets_no_environment_variable_and_renders_headless():
@@ -258,11 +261,13 @@ def test_vector_environment_copies_continue_exactly_as_the_original(copier):
 
 def test_render_command_writes_a_decodable_mp4(tmp_path):
     out = tmp_path / "episode.mp4"
-    subprocess.run([sys.executable, "-m", "puma_env.cli", "render", "--gains", "table1", "--trajectory", "circle",
-                    "--disturbance", "--width", "320", "--height", "240", "--fps", "10", "--out", str(out)],
-                   check=True, capture_output=True)
+    done = subprocess.run([sys.executable, "-m", "puma_env.cli", "render", "--compare", "untuned,table1",
+                           "--trajectory", "circle", "--disturbance", "--width", "160", "--height", "120", "--fps", "5",
+                           "--out", str(out)], check=True, capture_output=True, text=True)
+    assert "untuned, paper preset: ITSE" in done.stdout and "table1, paper preset: ITSE" in done.stdout
     with imageio.get_reader(out) as reader:
         frames = [frame for frame in reader]  # list(reader) fails: the reader reports an infinite length
-    assert len(frames) == 1 + int(np.ceil(np.pi * 10 - 1e-9))
-    assert frames[0].shape == (240, 320, 3)
-    assert _changed_pixels(frames[0], frames[-1]) > 0.01, "the arm moves through the frames"
+    assert len(frames) == 1 + int(np.ceil(np.pi * 5 - 1e-9))
+    assert frames[0].shape == (120, 2 * 160, 3), "two controllers side by side"
+    for side in (slice(None, 160), slice(160, None)):
+        assert _changed_pixels(frames[0][:, side], frames[-1][:, side]) > 0.01, "the arm moves through the frames"

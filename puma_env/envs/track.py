@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from puma_env.envs.render import SceneRenderer, check_frame_size, has_display
+from puma_env.envs.render import check_frame_size, has_display
 from puma_env.episodes.tracking import DIVERGENCE_PENALTY, OBS_SIZE, TrackingBatch
 
 HUMAN_MODES = ["human"] if has_display() else []
@@ -77,8 +77,11 @@ class Puma560TrackEnv(gym.Env):
     ## Arguments
 
     `gym.make("Puma560Track-v0", render_mode=None, width=640, height=480,
-    camera="workspace", **options)`: `width` and `height` are the rendered
-    frame's size in pixels; `options` are the fields of
+    camera="path", label=None, **options)`: `width` and `height` are the
+    rendered frame's size in pixels; `camera` "path" frames the desired path
+    and the arm's end ("workspace": the whole arm); `label` names the
+    controller in the frame's heads-up line (default: the action mode and
+    preset); `options` are the fields of
     `puma_env.episodes.tracking.TrackingOptions` (`action_mode="gains"`,
     `control_dt=0.01`, `voltage_scale=40.0`, `gains=None`, `initial_noise=0.0`)
     and of the engine's `puma_env.EpisodeOptions` (`trajectory="circle"`,
@@ -87,6 +90,14 @@ class Puma560TrackEnv(gym.Env):
     `friction`, `coulomb`, `payload`, `inductance`, `mass_scale`,
     `friction_scale`, `timestep`, ...). Defaults equal the engine's. `control_dt`
     is a multiple of the 1 ms timestep (default 10 ms: the agent acts at 100 Hz).
+
+    ## Rendering
+
+    An "rgb_array" frame shows the arm with the desired path (blue) and the
+    tool's trace (orange) above a panel of the path's plane in millimetres,
+    the whole path and a ±10 mm window around the desired point of the
+    moment (`puma_env.envs.view`); its heads-up line gives the time, the
+    running ITSE and the label.
 
     ## Copying and pickling
 
@@ -109,7 +120,8 @@ class Puma560TrackEnv(gym.Env):
         render_mode: str | None = None,
         width: int = 640,
         height: int = 480,
-        camera: str = "workspace",
+        camera: str = "path",
+        label: str | None = None,
         **options: Any,
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -124,6 +136,7 @@ class Puma560TrackEnv(gym.Env):
         self._viewer = None
         self._size = (width, height)
         self._camera = camera
+        self._label = label or f"{self.batch.action_mode} actions, {self.batch.options.preset} preset"
         check_frame_size(width, height)
         self._trace: list[np.ndarray] = []
         self._done = True
@@ -165,8 +178,13 @@ class Puma560TrackEnv(gym.Env):
         if self.render_mode == "human":
             return self._render_human()
         if self._renderer is None:
-            self._renderer = SceneRenderer(self.batch.model, *self._size, camera=self._camera)
-        return self._renderer.render(self.batch.state[0], self.batch.setup.reference.position, np.array(self._trace))
+            from puma_env.envs.view import TrackingView
+
+            self._renderer = TrackingView(self.batch.model, self.batch.setup.reference.position, *self._size,
+                                          camera=self._camera, label=self._label)
+        info = self._info()
+        return self._renderer.render(self.batch.state[0], np.array(self._trace), info["reference_position"],
+                                     info["time"], info["itse"], info["diverged"])
 
     def _render_human(self) -> None:
         import mujoco

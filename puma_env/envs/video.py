@@ -1,15 +1,86 @@
-"""Videos of tracking episodes: the arm, the desired path (blue) and the tool's trace (orange)."""
+"""Videos of tracking episodes: the arm, the desired path (blue) and the tool's trace (orange), the path's
+plane in millimetres and a heads-up line (time, running ITSE, controller); several controllers side by side."""
 
 from __future__ import annotations
 
+import contextlib
+import json
 from pathlib import Path
 
 import numpy as np
 
-from puma_env.envs.render import write_video
+from puma_env.envs.render import video_writer
 from puma_env.envs.track import Puma560TrackEnv
 
 DEFAULT_FPS = 30
+
+
+def controller_label(spec: str, preset: str) -> str:
+    """A gain set's name in a video: 'untuned', 'table1' or a gains.json's method and run directory, with the
+    preset."""
+    name = spec
+    path = Path(spec)
+    if spec not in ("untuned", "table1") and path.is_file():
+        method = json.loads(path.read_text()).get("method")
+        name = f"{method} ({path.parent.name})" if method else str(path)
+    return f"{name}, {preset} preset"
+
+
+def render_episodes(
+    path: str | Path,
+    controllers: dict[str, np.ndarray],
+    trajectory: str = "circle",
+    disturbance: bool = False,
+    *,
+    width: int = 640,
+    height: int = 480,
+    fps: int = DEFAULT_FPS,
+    camera: str = "path",
+    **options: object,
+) -> dict[str, dict]:
+    """Simulate one episode per controller (label: gains) and write them side by side, on one time base, as
+    one MP4 (each `width` x `height`); returns each controller's final info (ITSE, ...) with the frame count.
+
+    The gains may lie outside the paper's box (the paper's own Table I does):
+    the PID runs at exactly these gains, as the "residual" action mode with a
+    zero residual. A controller whose episode diverges keeps its last frame.
+    """
+    if not (isinstance(fps, int) and fps > 0):
+        raise ValueError(f"fps must be a positive integer, got {fps!r}")
+    if not controllers:
+        raise ValueError("at least one controller (label: gains) is needed to render")
+    envs = {}
+    with contextlib.ExitStack() as stack:
+        for label, gains in controllers.items():
+            envs[label] = Puma560TrackEnv(trajectory=trajectory, disturbance=disturbance, action_mode="residual",
+                                          gains=gains, render_mode="rgb_array", width=width, height=height,
+                                          camera=camera, label=label, **options)
+            stack.callback(envs[label].close)
+        writer = stack.enter_context(video_writer(path, fps))
+        infos = {label: env.reset()[1] for label, env in envs.items()}
+        tiles = {label: env.render() for label, env in envs.items()}
+        writer.append_data(np.concatenate(list(tiles.values()), axis=1))
+        frames = 1
+        running = list(envs)
+        zero = np.zeros(envs[running[0]].action_space.shape, dtype=np.float32)
+        frame_dt = 1.0 / fps
+        next_frame = frame_dt
+        while running:  # every episode steps on the same control period: one clock
+            ended = []
+            for label in running:
+                _, _, terminated, truncated, infos[label] = envs[label].step(zero)
+                time = infos[label]["time"]
+                if terminated or truncated:
+                    ended.append(label)
+            running = [label for label in running if label not in ended]
+            on_frame = time + 1e-9 >= next_frame or not running
+            for label in ended + (running if on_frame else []):
+                tiles[label] = envs[label].render()
+            if on_frame:
+                writer.append_data(np.concatenate(list(tiles.values()), axis=1))
+                frames += 1
+                next_frame += frame_dt
+    return {label: {**info, "frames": frames} for label, info in infos.items()}
 
 
 def render_episode(
@@ -18,37 +89,10 @@ def render_episode(
     trajectory: str = "circle",
     disturbance: bool = False,
     *,
-    width: int = 640,
-    height: int = 480,
-    fps: int = DEFAULT_FPS,
-    camera: str = "workspace",
+    label: str | None = None,
     **options: object,
 ) -> dict:
-    """Simulate one episode at fixed gains and write it as an MP4; returns the final info (ITSE, ...).
-
-    The gains may lie outside the paper's box (the paper's own Table I does):
-    the PID runs at exactly these gains, as the "residual" action mode with a
-    zero residual.
-    """
-    if not (isinstance(fps, int) and fps > 0):
-        raise ValueError(f"fps must be a positive integer, got {fps!r}")
-    env = Puma560TrackEnv(trajectory=trajectory, disturbance=disturbance, action_mode="residual", gains=gains,
-                          render_mode="rgb_array", width=width, height=height, camera=camera, **options)
-    try:
-        env.reset()
-        frames = [env.render()]
-        frame_dt = 1.0 / fps
-        next_frame = frame_dt
-        zero = np.zeros(env.action_space.shape, dtype=np.float32)
-        info: dict = {}
-        done = False
-        while not done:
-            _, _, terminated, truncated, info = env.step(zero)
-            done = terminated or truncated
-            if info["time"] + 1e-9 >= next_frame or done:
-                frames.append(env.render())
-                next_frame += frame_dt
-        write_video(path, frames, fps)
-        return {**info, "frames": len(frames)}
-    finally:
-        env.close()
+    """`render_episodes` for one controller; `label` names it in the heads-up line (default: "gains" and the
+    preset). Returns the final info (ITSE, ...) with the frame count."""
+    name = label or f"gains, {options.get('preset', 'paper')} preset"
+    return render_episodes(path, {name: gains}, trajectory, disturbance, **options)[name]
