@@ -97,11 +97,17 @@ def joint_tracking(traces: dict[str, object], path: str | Path, title: str) -> N
     _save(fig, path)
 
 
-def cartesian_tracking(traces: dict[str, object], path: str | Path, title: str) -> None:
-    """Desired and actual x-y path (Fig. 13) and the x, y errors over time (Fig. 14), per controller."""
+ERROR_FLOOR_MM = 1e-3
+"""Lowest error the log-scale panels show, mm: an error norm of exactly zero has no logarithm."""
+
+
+def cartesian_tracking(traces: dict[str, object], path: str | Path, title: str) -> Figure:
+    """Desired and actual x-y path (Fig. 13) and the x, y errors over time (Fig. 14), per controller, on the
+    paper's fixed axes; below them the error norm in mm on a log scale shared by all columns, where a tuned
+    controller's millimetre shows beside the untuned centimetre. Returns the figure it wrote."""
     n = len(traces)
-    fig = Figure(figsize=(4.4 * n, 7.5), dpi=110)
-    axes = fig.subplots(2, n, squeeze=False)
+    fig = Figure(figsize=(4.4 * n, 10.5), dpi=110)
+    axes = fig.subplots(3, n, squeeze=False, gridspec_kw={"height_ratios": [1.25, 1, 1]})
     for k, (label, tr) in enumerate(traces.items()):
         ax = axes[0, k]
         ax.plot(tr.tool_ref[:, 0], tr.tool_ref[:, 1], color="black", lw=1.2, label="desired")
@@ -119,11 +125,23 @@ def cartesian_tracking(traces: dict[str, object], path: str | Path, title: str) 
         err.plot(tr.t, tr.tool_ref[:, 1] - tr.tool[:, 1], lw=1.0, label="dy")
         err.set_ylim(-0.1, 0.1)
         err.set_xlabel("t (s)")
-        err.set_ylabel("error (m)")
+        err.set_ylabel("error (m), the paper's axis")
         err.legend(fontsize=8)
         err.grid(True, alpha=0.3)
+        norm = axes[2, k]
+        error_mm = 1e3 * np.linalg.norm(tr.tool_ref[:, :2] - tr.tool[:, :2], axis=1)
+        norm.plot(tr.t, np.maximum(error_mm, ERROR_FLOOR_MM), color="tab:red", lw=1.0, label="|(dx, dy)|")
+        norm.set_yscale("log")
+        norm.set_xlabel("t (s)")
+        norm.set_ylabel("error norm (mm), log scale")
+        norm.grid(True, which="both", alpha=0.3)
+        norm.legend(fontsize=8)
+    lows, highs = zip(*(ax.get_ylim() for ax in axes[2]), strict=True)
+    for ax in axes[2]:
+        ax.set_ylim(min(lows), max(highs))
     fig.suptitle(title)
     _save(fig, path)
+    return fig
 
 
 def itse_bars(ours: dict[str, list[float]], paper: dict[str, tuple[float, ...]], scenarios: tuple[str, ...],

@@ -404,15 +404,17 @@ def _figures(rep: Reproduction, out: Path, videos: bool) -> list[str]:
         if trajectory == "butterfly" and disturbance:
             cartesian_tracking(traces, fig_dir / "cartesian_butterfly_D.png",
                                "butterfly with disturbance: Cartesian path and error")
-            lines.append("* Cartesian path and error on butterfly+D (the paper's Figs. 13-14): "
-                         "![cartesian](figures/cartesian_butterfly_D.png)")
+            lines.append("* Cartesian path and error on butterfly+D (the paper's Figs. 13-14), and below them the "
+                         "error norm in mm on one log scale: ![cartesian](figures/cartesian_butterfly_D.png)")
     if videos:
         width, height = rep.protocol.video_size
         for label in [x for x in ("untuned", "ga-gps") if x in rep.gains]:
             name = f"{label}_butterfly_D.mp4"
             render_episode(out / name, rep.gains[label][_best_seed(rep, label)], "butterfly", True,
-                           width=width, height=height, fps=rep.protocol.video_fps, preset=rep.preset)
-            lines.append(f"* Video, {label} on butterfly+D, desired path blue, tool trace orange: [{name}]({name})")
+                           label=f"{label}, {rep.preset} preset", width=width, height=height,
+                           fps=rep.protocol.video_fps, preset=rep.preset)
+            lines.append(f"* Video, {label} on butterfly+D, desired path blue, tool trace orange, the path's plane "
+                         f"in mm below: [{name}]({name})")
     lines.append("")
     return lines
 

@@ -1,0 +1,33 @@
+"""Figures scaled to what they show: the Cartesian error of a tuned controller, about a millimetre, is readable
+beside the untuned centimetre."""
+
+from types import SimpleNamespace
+
+import numpy as np
+
+from puma_env.reproduction.figures import cartesian_tracking
+
+
+def _circle_trace(error_m):
+    """A circle tracked at a constant radial error (m): the error norm is exactly `error_m` throughout."""
+    t = np.linspace(0.0, np.pi, 400)
+    ref = np.column_stack([0.35 + 0.15 * np.cos(2 * t), 0.2 + 0.15 * np.sin(2 * t), np.full_like(t, 0.15)])
+    tool = ref.copy()
+    tool[:, 0] += error_m * np.cos(2 * t)
+    tool[:, 1] += error_m * np.sin(2 * t)
+    return SimpleNamespace(t=t, tool_ref=ref, tool=tool)
+
+
+def test_the_error_norm_panels_show_a_millimetre_beside_a_centimetre(tmp_path):
+    fig = cartesian_tracking({"untuned": _circle_trace(0.01), "tuned": _circle_trace(0.001)}, tmp_path / "c.png",
+                             "test")
+    assert (tmp_path / "c.png").read_bytes()[:4] == b"\x89PNG"
+    paper_rows, norm_row = fig.axes[:4], fig.axes[4:]
+    assert all(ax.get_ylim() == (-0.1, 0.1) for ax in paper_rows if ax.get_xlabel() == "t (s)"), \
+        "the paper-style error panels keep Fig. 14's axis"
+    assert len(norm_row) == 2
+    for ax, expected_mm in zip(norm_row, (10.0, 1.0), strict=True):
+        assert ax.get_yscale() == "log" and "mm" in ax.get_ylabel()
+        np.testing.assert_allclose(ax.lines[0].get_ydata(), expected_mm, rtol=1e-9)
+        low, high = ax.get_ylim()
+        assert low < 1.0 and high > 10.0, "one scale, shared, on which both errors lie inside"
