@@ -53,13 +53,12 @@ class PlanePanel:
         whole.set_xlabel("x (mm)", fontsize=8)
         whole.set_ylabel("y (mm)", fontsize=8)
         whole.set_title("path plane, true scale", fontsize=8)
-        whole.legend(fontsize=7, loc="best", handlelength=1.2, framealpha=0.8)
+        whole.legend(fontsize=6, loc="lower left", handlelength=1.2, framealpha=0.8)
 
         self._zoom_path = zoom.plot([], [], color=path_color, lw=2.0)[0]
         self._zoom_trace = zoom.plot([], [], color=trace_color, lw=1.2)[0]
-        zoom.plot([0], [0], "+", color=path_color, ms=9, mew=1.5, label="desired now")
-        self._tool = zoom.plot([], [], "o", color=trace_color, ms=5, label="tool")[0]
-        zoom.legend(fontsize=7, loc="lower right", handlelength=1.0, framealpha=0.8)
+        zoom.plot([0], [0], "+", color=path_color, ms=9, mew=1.5)
+        self._tool = zoom.plot([], [], "o", color=trace_color, ms=5)[0]
         _fill(zoom, (0.0, 0.0), (self._zoom, self._zoom), self._size)
         self._window_half = np.array([zoom.get_xlim()[1], zoom.get_ylim()[1]])
         self._window = Rectangle((0, 0), *(2 * self._window_half), fill=False, color="black", lw=0.8)
@@ -94,8 +93,8 @@ class PlanePanel:
         shown = error if distance <= self._zoom else error * (self._zoom / distance)
         self._tool.set_data([shown[0]], [shown[1]])
         self._tool.set_markerfacecolor(self._tool.get_color() if distance <= self._zoom else "none")
-        outside = "" if distance <= self._zoom else ", outside"
-        self._zoom_title.set_text(f"magnified: error {distance:.2f} mm{outside}")
+        outside = ", off view" if distance > self._zoom else ""
+        self._zoom_title.set_text(f"● tool {distance:.2f} mm from + desired{outside}")
         self._canvas.restore_region(self._background)
         for artist in self._moving:
             self._figure.draw_artist(artist)
