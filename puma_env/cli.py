@@ -202,7 +202,8 @@ def _render(args: argparse.Namespace) -> None:
     from puma_env.envs.video import controller_label, render_episodes
 
     specs = args.compare.split(",") if args.compare else [args.gains]
-    controllers = {controller_label(spec, args.preset): _load_gains(spec, args.preset) for spec in specs}
+    gains = [_load_gains(spec, args.preset) for spec in specs]
+    controllers = dict(zip([controller_label(spec, args.preset) for spec in specs], gains, strict=True))
     if len(controllers) < len(specs):
         raise ValueError(f"--compare names a gain set twice: {args.compare}")
     infos = render_episodes(args.out, controllers, args.trajectory, args.disturbance, width=args.width,

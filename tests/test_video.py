@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 import puma_env
+from puma_env.cli import main
 from puma_env.envs.plane import PlanePanel
 from puma_env.envs.render import PATH_RGBA, TRACE_RGBA, SceneRenderer
 from puma_env.envs.video import render_episodes
@@ -99,3 +100,12 @@ def test_render_episodes_puts_controllers_side_by_side(tmp_path):
     assert infos["untuned"]["itse"] != infos["table1"]["itse"]
     with puma_env.Episode(trajectory="circle", duration=0.3) as episode:
         assert infos["untuned"]["itse"] == pytest.approx(episode.run(untuned_gains()).itse[0], rel=1e-9)
+
+
+def test_compare_names_a_repeated_gain_set(tmp_path, capsys):
+    out = tmp_path / "twice.mp4"
+    with pytest.raises(SystemExit) as stop:
+        main(["render", "--compare", "untuned,untuned", "--out", str(out)])
+    assert stop.value.code == 1
+    assert "--compare names a gain set twice: untuned,untuned" in capsys.readouterr().err
+    assert not out.exists()

@@ -2,8 +2,10 @@
 
 - `track`: `Puma560TrackEnv`, the `Puma560Track-v0` environment.
 - `vector_env`: `Puma560TrackVectorEnv`, N arms stepped in one batched simulation.
-- `render`: off-screen scene rendering with the desired path and the tool's trace.
-- `video`: an episode to MP4.
+- `render`: off-screen scene rendering with the desired path and the tool's trace, the path camera.
+- `plane`: the path's plane in millimetres, whole and magnified, drawn beside the scene.
+- `view`: one controller's frame: the scene under a heads-up line, over the plane panel.
+- `video`: episodes to MP4, several controllers side by side.
 - `train`: Stable-Baselines3 training and evaluation (optional `rl` extra).
 """
 

@@ -12,6 +12,7 @@ drawn once, and each frame redraws only what moves over that background.
 from __future__ import annotations
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.patches import Rectangle
@@ -26,7 +27,8 @@ GRID = 1.0
 """Minor grid of the magnified window, mm."""
 DPI = 100
 LEFT, BOTTOM, TOP = 44, 38, 22
-"""Room for tick labels and axis labels, px."""
+"""Room for tick labels and axis labels, px (between the plots too: `wspace` is a share of a plot's width,
+about a quarter of the panel's)."""
 MARGIN = 0.08
 """Space around the whole path, as a share of its extent."""
 
@@ -42,7 +44,7 @@ class PlanePanel:
         self._figure = Figure(figsize=(width / DPI, height / DPI), dpi=DPI, facecolor="white")
         self._canvas = FigureCanvasAgg(self._figure)
         self._figure.subplots_adjust(left=min(0.45, LEFT / width), right=0.99, bottom=min(0.45, BOTTOM / height),
-                                     top=max(0.55, 1 - TOP / height), wspace=min(0.9, 2 * LEFT / width * 2))
+                                     top=max(0.55, 1 - TOP / height), wspace=min(0.9, 4 * LEFT / width))
         whole, zoom = self._figure.subplots(1, 2)
         path_color, trace_color = tuple(PATH_RGBA[:3]), tuple(TRACE_RGBA[:3])
 
@@ -101,7 +103,7 @@ class PlanePanel:
         return np.asarray(self._canvas.buffer_rgba())[:, :, :3].copy()
 
 
-def _fill(ax: object, centre: tuple[float, float], half: tuple[float, float], size: tuple[int, int]) -> None:
+def _fill(ax: Axes, centre: tuple[float, float], half: tuple[float, float], size: tuple[int, int]) -> None:
     """Limits at equal scale on x and y that cover centre ± half and fill the axes' box."""
     box = ax.get_position()
     aspect = (box.width * size[0]) / (box.height * size[1])
