@@ -11,6 +11,7 @@ import imageio
 import numpy as np
 import pytest
 
+from puma_env.envs.view import SCENE_SHARE
 from puma_env.episodes.engine import Episode
 from puma_env.episodes.gains import untuned_gains
 from puma_env.reproduction.report import claims
@@ -90,9 +91,11 @@ def test_figures_and_a_video_that_shows_the_arm_move(report_dir):
     assert len(frames) == 1 + int(np.ceil(2 * np.pi * TINY.video_fps))
     assert frames[-1].shape == (120, 160, 3)
     # The camera is fixed, so sky and floor are the same in every frame; the arm moves from its start pose
-    # (q = 0) onto the path. Pixels that change and are not the orange trace are the arm.
-    changed = np.abs(frames[len(frames) // 2] - frames[0]).max(axis=2) > 40
-    new = frames[len(frames) // 2][changed]
+    # (q = 0) onto the path. Pixels of the 3D view (the frame's top) that change and are not the orange trace
+    # are the arm.
+    scene = slice(None, round(120 * SCENE_SHARE))
+    changed = np.abs(frames[len(frames) // 2][scene] - frames[0][scene]).max(axis=2) > 40
+    new = frames[len(frames) // 2][scene][changed]
     trace = (new[:, 0] > 150) & (new[:, 1] < 140) & (new[:, 2] < 110)
     assert (~trace).sum() > 0.02 * changed.size, "the arm must be drawn and move"
 
