@@ -17,10 +17,11 @@ from puma_env.episodes.gains import TABLE1_GAINS, untuned_gains
 SCENE = (320, 180)
 """A small 3D view, px."""
 MIN_PATH_PIXELS = 0.01
-"""The drawn path covers at least 1 % of the 3D view's pixels (under the whole-arm "workspace" camera the
-butterfly covers 0.2 %)..."""
-MIN_PATH_SPAN = 0.4
-"""... and its pixels span at least 40 % of the view's height (the workspace camera: a few per cent)."""
+"""The drawn path covers at least 1 % of the 3D view's pixels (the path camera: 1.6 % for the circle, 2.7 %
+for the butterfly; the whole-arm "workspace" camera: 0.5 % and 0.2 %) ..."""
+MIN_PATH_SPAN = 0.35
+"""... and its pixels span at least 35 % of the view's height (path camera 43 % and 49 %, workspace 12 % and
+6 %)."""
 
 
 def _state_on_path(model, episode, fraction):
@@ -55,7 +56,8 @@ def test_the_path_camera_frames_the_path(trajectory):
     assert (rows[-1] - rows[0] + 1) / SCENE[1] >= MIN_PATH_SPAN
     if trajectory == "butterfly":  # the room camera fails both, so the test can tell the cameras apart
         room = _path_pixels("workspace", trajectory)
-        assert room.mean() < MIN_PATH_PIXELS
+        rows = np.flatnonzero(room.any(axis=1))
+        assert room.mean() < MIN_PATH_PIXELS and (rows[-1] - rows[0] + 1) / SCENE[1] < MIN_PATH_SPAN
 
 
 def test_the_plane_panel_shows_a_millimetre():
