@@ -29,6 +29,8 @@ DPI = 100
 LEFT, BOTTOM, TOP = 44, 38, 22
 """Room for tick labels and axis labels, px (between the plots too: `wspace` is a share of a plot's width,
 about a quarter of the panel's)."""
+SMALL_PANEL_WIDTH = 480
+"""Narrower panels get smaller titles, px."""
 MARGIN = 0.08
 """Space around the whole path, as a share of its extent."""
 
@@ -54,7 +56,8 @@ class PlanePanel:
         _fill(whole, (low + high) / 2, (0.5 + MARGIN) * (high - low), self._size)
         whole.set_xlabel("x (mm)", fontsize=8)
         whole.set_ylabel("y (mm)", fontsize=8)
-        whole.set_title("path plane, true scale", fontsize=8)
+        title_size = 8 if width >= SMALL_PANEL_WIDTH else 6
+        whole.set_title("whole path, true scale", fontsize=title_size)
         whole.legend(fontsize=6, loc="lower left", handlelength=1.2, framealpha=0.8)
 
         self._zoom_path = zoom.plot([], [], color=path_color, lw=2.0)[0]
@@ -71,7 +74,7 @@ class PlanePanel:
         zoom.grid(True, which="major", lw=0.6, alpha=0.7)
         zoom.set_xlabel("Δx from the desired point (mm)", fontsize=8)
         zoom.set_ylabel("Δy (mm)", fontsize=8)
-        self._zoom_title = zoom.set_title("", fontsize=8)
+        self._zoom_title = zoom.set_title("", fontsize=title_size)
         for ax in (whole, zoom):
             ax.tick_params(labelsize=7)
         self._moving = (self._whole_trace, self._window, self._zoom_path, self._zoom_trace, self._tool,
