@@ -43,12 +43,12 @@ class FixedBatch:
         problem.finish("one batch")
 
 
-def test_every_double_round_trips_bit_for_bit_and_nan_reads_as_inf(tmp_path):
+def test_every_double_round_trips_bit_for_bit_and_nan_and_minus_inf_read_as_inf(tmp_path):
     hard = [0.1 + 0.2, 5e-324, -0.0, 1.7976931348623157e308, 2.0**-1074 * 3, 1 / 3, np.inf, -np.inf, np.nan]
     path = tmp_path / "c.jsonl"
     minimize(FixedBatch(len(hard)), lambda X: np.array(hard), BOX, checkpoint=path)
     (_, values, blocks), = read_checkpoint(path).iterations[0].evaluations
-    expected = np.array([*hard[:-1], np.inf])
+    expected = np.array([*hard[:-2], np.inf, np.inf])
     assert values.tobytes() == expected.tobytes(), "same bits, -0.0 and the subnormals included"
     assert blocks is None
 

@@ -117,7 +117,8 @@ def mismatches(recorded: dict, asked: dict) -> list[str]:
 
 
 class CheckpointWriter:
-    """Appends a run's iterations to its checkpoint, one line and one write each."""
+    """Appends a run's iterations to its checkpoint, one line and one write each, on disk (fsync) when
+    `append` returns: an iteration a power cut loses is at most the one that was running."""
 
     def __init__(self, path: Path, header: dict, resume_at: int | None = None):
         """A writer for a new file (`resume_at` None: replaced at the first record) or one read to `resume_at` bytes."""
@@ -135,12 +136,16 @@ class CheckpointWriter:
         if self._file is None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             partial = self.path.with_name(self.path.name + ".partial")
-            partial.write_bytes(_line(self.header) + line)
+            with open(partial, "wb") as fh:
+                fh.write(_line(self.header) + line)
+                fh.flush()
+                os.fsync(fh.fileno())
             os.replace(partial, self.path)
             self._file = open(self.path, "ab")  # kept open for the whole run
         else:
             self._file.write(line)
-        self._file.flush()
+            self._file.flush()
+            os.fsync(self._file.fileno())
 
     def close(self) -> None:
         if self._file is not None:

@@ -56,6 +56,7 @@ def minimize(
     target: float | None = None,
     checkpoint: str | os.PathLike | None = None,
     resume: bool = False,
+    overwrite: bool = False,
     callback: Callable[[IterationRecord], bool | None] | None = None,
     quiet: bool = True,
     identity: dict | None = None,
@@ -73,7 +74,8 @@ def minimize(
         max_evals, max_iter, target: budgets; at least one of the first two,
             or a method with its own end (GPS's mesh tolerance), must stop the run.
         checkpoint: file written after every iteration; with `resume`, a run
-            continues from it (see `tuners.problem`).
+            continues from it (see `tuners.problem`); with `overwrite`, an existing one
+            is replaced; with neither, an existing checkpoint is refused (FileExistsError).
         callback: called with each iteration's record; returning True stops the run.
         quiet: no progress lines on stderr.
         identity: what else defines the objective (stored in the checkpoint, so
@@ -94,7 +96,8 @@ def minimize(
     settings = {"config": method_settings(method), "budget": dataclasses.asdict(budget),
                 "x0": None if x0 is None else x0.tolist()}
     problem = Problem(objective, box, budget, method=method.name, seed=seed, checkpoint=checkpoint,
-                      resume=resume, callback=callback, quiet=quiet, settings=settings, identity=identity)
+                      resume=resume, overwrite=overwrite, callback=callback, quiet=quiet, settings=settings,
+                      identity=identity)
     extra: dict[str, Any] = {}
     try:
         method.run(problem, np.random.default_rng(seed), x0_unit)

@@ -6,7 +6,7 @@ unit-cube points (one engine call per generation or poll set) and
 `Problem.end_iteration()` after each generation or iteration. The problem
 
 * maps points to the user's units and calls the user's batch objective;
-* treats NaN as +inf, so a diverged candidate is simply the worst, and sums
+* treats NaN and -inf as +inf, so a diverged candidate is simply the worst, and sums
   block scores into values (`BatchObjective`);
 * keeps the best point, the evaluation count and the per-iteration history;
 * enforces the budgets by raising `Stop` (the method's loop unwinds and the
@@ -63,20 +63,22 @@ BatchObjective = Callable[[np.ndarray], np.ndarray]
 
 Block scores are the parts an objective is a sum of (one ITSE per joint, for
 instance): the value of a point is its row's sum, `blocks.sum(axis=1)` as
-numpy computes it, and inf if any of its blocks is inf or NaN. inf or NaN
-marks a failure; NaN counts as inf.
+numpy computes it, and inf if any of its blocks is not finite. inf, -inf or
+NaN marks a failure, and each counts as +inf: a -inf (no real score is one)
+must not become the best point of a run.
 """
 
 
 def values_and_blocks(returned: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray | None]:
     """(values (n,), blocks (n, b) or None) of what a batch objective returned for n points.
 
-    NaN becomes inf, in values and in blocks alike; a row with a non-finite
-    block has the value inf.
+    NaN and -inf become inf, in values and in blocks alike; a row with a
+    non-finite block has the value inf.
     """
     out = np.asarray(returned, dtype=float)
+    failed = np.isnan(out) | (out == -np.inf)
     if out.ndim == 2 and out.shape[0] == n and out.shape[1] >= 1:
-        blocks = np.where(np.isnan(out), np.inf, out)
+        blocks = np.where(failed, np.inf, out)
         with np.errstate(invalid="ignore"):
             values = blocks.sum(axis=1)
         values[~np.isfinite(blocks).all(axis=1)] = np.inf
@@ -84,7 +86,7 @@ def values_and_blocks(returned: np.ndarray, n: int) -> tuple[np.ndarray, np.ndar
     if out.shape != (n,):
         raise ValueError(f"the objective must return {n} values (n,) or block scores (n, b) for {n} points, "
                          f"got shape {out.shape}")
-    return np.where(np.isnan(out), np.inf, out), None
+    return np.where(failed, np.inf, out), None
 
 
 class Stop(Exception):
@@ -181,11 +183,14 @@ class Problem:
         seed: int,
         checkpoint: str | os.PathLike | None = None,
         resume: bool = False,
+        overwrite: bool = False,
         callback: Callable[[IterationRecord], bool | None] | None = None,
         quiet: bool = True,
         settings: dict | None = None,
         identity: object = None,
     ):
+        """`checkpoint` is continued with `resume`, replaced with `overwrite`, and otherwise must not exist yet
+        (FileExistsError): a new run never silently destroys an earlier run's record."""
         self.objective = objective
         self.box = box
         self.budget = budget
@@ -197,6 +202,9 @@ class Problem:
         if self.checkpoint is not None and self.checkpoint.suffix == ".pkl":
             raise InvalidCheckpoint(f"{self.checkpoint}: checkpoints are JSON lines (.jsonl) now; the pickle "
                                     f"format of earlier versions is neither read nor written")
+        if self.checkpoint is not None and not (resume or overwrite) and self.checkpoint.exists():
+            raise FileExistsError(f"{self.checkpoint} holds an earlier run's checkpoint: resume it (resume=True) "
+                                  f"or replace it (overwrite=True)")
         self.header = header_record(method, seed, {"dim": box.dim, **(settings or {})}, identity)
         self.nfev = 0
         self.nit = 0
@@ -221,7 +229,7 @@ class Problem:
     # -- what methods call ------------------------------------------------
 
     def evaluate(self, U: np.ndarray) -> np.ndarray:
-        """Values (n,) of unit-cube points U (n, d); NaN becomes inf."""
+        """Values (n,) of unit-cube points U (n, d); NaN and -inf become inf."""
         return self._evaluate(U)[0]
 
     def evaluate_blocks(self, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
