@@ -33,15 +33,16 @@ import numpy as np
 from mujoco import rollout
 
 from puma_env.episodes.disturbance import Disturbance
-from puma_env.episodes.hardware import ServoEpisode, uses_servo
 from puma_env.episodes.metrics import EpisodeResult, MetricsAccumulator
 from puma_env.episodes.pid import check_gains, controller_settings, set_model_gains
+from puma_env.episodes.presets import uses_servo
 from puma_env.episodes.setup import CONTROL_SPEC, EpisodeOptions, EpisodeSetup, state_slices
 from puma_env.episodes.trajectories import JointReference
 from puma_env.model.kinematics import tool_position
 
 if TYPE_CHECKING:
     from puma_env.distributed import Cluster
+    from puma_env.episodes.hardware import ServoEpisode
 
 CHUNK_STEPS = 1000
 """Steps simulated per rollout call: bounds memory at n x 1000 states."""
@@ -56,8 +57,8 @@ class Episode:
     ...     result = episode.run(gains)          # gains (18,) or (n, 18)
 
     The options are an `EpisodeOptions`, its fields as keywords, or both (the
-    keywords replace the instance's fields; a `preset` among them then changes
-    only the preset's name, not the instance's resolved servo options). The set-up (`EpisodeSetup`: the
+    keywords replace the instance's fields; a `preset` among them is refused,
+    since the instance's servo options are already its own preset's). The set-up (`EpisodeSetup`: the
     joint reference, the control sequence, the base model) and a compiled
     model per candidate are built once and reused, which is what a tuner
     wants. The episode owns a thread and MuJoCo's rollout pools: `close()`
@@ -72,8 +73,11 @@ class Episode:
             self.options = replace(options, **overrides) if overrides else options
         self.setup = EpisodeSetup(self.options, inputs="pid")
         # Servo options the on-board PID cannot express run the controller outside the model.
-        self.servo: ServoEpisode | None = (ServoEpisode(self.options, self.setup.reference, self.setup.torques)
-                                           if uses_servo(self.options) else None)
+        self.servo: ServoEpisode | None = None
+        if uses_servo(self.options):
+            from puma_env.episodes.hardware import ServoEpisode  # numba and scipy.signal: servo episodes only
+
+            self.servo = ServoEpisode(self.options, self.setup.reference, self.setup.torques)
         # The open-loop controls (1, nsteps, 24) every candidate shares: setpoints, then torques (`CONTROL_SPEC`).
         self.controls = np.concatenate([self.setup.setpoints, self.setup.torques], axis=1)[None]
         self._models: list[mujoco.MjModel] = []

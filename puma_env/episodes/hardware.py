@@ -35,8 +35,7 @@ import numpy as np
 from puma_env.episodes.metrics import EpisodeResult, MetricsAccumulator
 from puma_env.episodes.native import servo_steps
 from puma_env.episodes.pid import check_gains
-from puma_env.episodes.presets import DISTURBANCE_ENTRIES, PRESET_OPTIONS
-from puma_env.episodes.robustness import bound_violation
+from puma_env.episodes.presets import DISTURBANCE_ENTRIES
 from puma_env.episodes.servo import ServoLaw, ServoSettings
 from puma_env.episodes.setup import STATE_SPEC
 from puma_env.episodes.trajectories import JointReference
@@ -48,17 +47,6 @@ if TYPE_CHECKING:
 
 SCORE_CHUNK = 1000
 """Samples scored at a time: bounds memory at n x 1000 states."""
-
-
-def uses_servo(options: EpisodeOptions) -> bool:
-    """Whether the episode needs the controller outside the model (any servo option off the paper's)."""
-    for name, paper in PRESET_OPTIONS["paper"].items():
-        if name == "voltage_limit":
-            continue
-        value = getattr(options, name)
-        if (value is not None) if paper is None else (value != paper):
-            return True
-    return False
 
 
 def servo_settings(options: EpisodeOptions) -> ServoSettings:
@@ -123,6 +111,8 @@ class ServoEpisode:
         g = check_gains(gains)
         if self.options.ms_bound is None:
             return np.zeros(len(g))
+        from puma_env.episodes.robustness import bound_violation  # scipy.signal: only with a bound
+
         s = self.settings
         return bound_violation(g, self.options.ms_bound, s.timestep, s.delay, s.derivative_filter)
 

@@ -22,14 +22,22 @@ episode with the one-sample delay only.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
-from puma_env.episodes.servo import DERIVATIVE_FILTER_TIME
+if TYPE_CHECKING:
+    from puma_env.episodes.setup import EpisodeOptions
 
 AMPLIFIER_VOLTAGE_LIMIT = 40.0
 """±V of the hardware preset's amplifiers."""
 AMPLIFIER_CURRENT_LIMIT = np.array([6.0, 6.0, 6.0, 3.0, 3.0, 3.0])
-"""Armature current limit per motor, A, of the hardware preset's amplifiers."""
+"""Armature current limit per motor, A, of the hardware preset's amplifiers (read-only: options share it)."""
+AMPLIFIER_CURRENT_LIMIT.setflags(write=False)
+DERIVATIVE_FILTER_TIME = 2.5e-3
+"""T_f, s, of the hardware preset's derivative filter (`puma_env.episodes.servo`): its pole at 400 rad/s,
+four times the fastest loop's crossover (about 100 rad/s), where it costs 14 degrees of phase, while it
+divides the 0.1 rad/s velocity quantum of a raw 1 ms difference by 3.5."""
 MS_BOUND = 2.0
 """The bound on each joint loop's maximum sensitivity (see `puma_env.episodes.robustness`)."""
 
@@ -75,3 +83,18 @@ def check_preset(preset: str) -> str:
     if preset not in PRESET_OPTIONS:
         raise ValueError(f"preset must be one of {', '.join(PRESETS)}, got {preset!r}")
     return preset
+
+
+def uses_servo(options: EpisodeOptions) -> bool:
+    """Whether the episode needs the controller outside the model (any servo option off the paper's).
+
+    Only such an episode imports the digital servo (`puma_env.episodes.hardware`, with numba and
+    scipy.signal): the paper's episodes never load them.
+    """
+    for name, paper in PRESET_OPTIONS["paper"].items():
+        if name == "voltage_limit":
+            continue
+        value = getattr(options, name)
+        if (value is not None) if paper is None else (value != paper):
+            return True
+    return False

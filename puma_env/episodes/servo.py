@@ -13,7 +13,8 @@ same step. A real joint controller does not (sources in docs/hardware.md):
 * it has no velocity sensor of its own: the derivative is the filtered
   difference of the quantized angle, v_k = (T_f·v_{k-1} + y_k - y_{k-1})/(T_f + h)
   (backward Euler of s/(1 + T_f·s), the derivative filter of Åström &
-  Hägglund), with T_f = `DERIVATIVE_FILTER_TIME`;
+  Hägglund), with T_f the hardware preset's
+  `puma_env.episodes.presets.DERIVATIVE_FILTER_TIME`;
 * its amplifier saturates: the command is clamped to ±`voltage_limit`, and
   the amplifier keeps the armature current within ±`current_limit` by holding
   its output within Eb ± R·I_max of the back-EMF Eb = Ke·N·q̇ (which is
@@ -51,11 +52,6 @@ COUNTS_PER_DEGREE = np.array([173.92, 239.59, 149.18, 211.21, 199.79, 106.51])
 WRIST_COUPLING = -0.180556
 """Joint 5's motion seen by encoder 6, per unit of joint 5 angle: encoder 6 counts q6 + κ·q5."""
 COUNTS_PER_RADIAN = COUNTS_PER_DEGREE * 180.0 / np.pi
-
-DERIVATIVE_FILTER_TIME = 2.5e-3
-"""T_f, s: the derivative filter's pole at 400 rad/s, four times the fastest loop's
-crossover (about 100 rad/s), where it costs 14 degrees of phase, while it divides
-the 0.1 rad/s velocity quantum of a raw 1 ms difference by 3.5."""
 
 _BACK_EMF = np.array([m.Ke * m.N for m in params.MOTORS])
 """Ke·N per joint: back-EMF volts per rad/s of joint speed."""

@@ -16,7 +16,7 @@ every keyword interface (`Episode(**options)`, `evaluate(..., **options)`,
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field, fields
+from dataclasses import InitVar, dataclass, field, fields
 from typing import Any
 
 import mujoco
@@ -84,6 +84,8 @@ class EpisodeOptions(ModelOptions):
         max_speed: a joint faster than this, rad/s, flags the run as diverged.
         preset: "paper" or "hardware" (`puma_env.episodes.presets`): sets the
             servo options below, and `voltage_limit`, where they are not given.
+            `dataclasses.replace(options, preset=...)` is refused: the copy
+            would keep the first preset's servo options under the second's name.
         control_delay, encoder_quantization, derivative_filter, current_limit,
             anti_windup, start_on_path, approach_time, disturbance_entry,
             ms_bound: the servo options of `puma_env.episodes.servo` and
@@ -112,16 +114,34 @@ class EpisodeOptions(ModelOptions):
     approach_time: float = PRESET_DEFAULT
     disturbance_entry: str = PRESET_DEFAULT
     ms_bound: float | None = PRESET_DEFAULT
+    _resolved_preset: InitVar[str | None] = None
+    """The preset whose values the servo options already hold: `dataclasses.replace` passes it on."""
 
-    def __post_init__(self) -> None:
+    def __post_init__(self, _resolved_preset: str | None) -> None:
         super().__post_init__()
+        if _resolved_preset is not None and _resolved_preset != self.preset:
+            raise ValueError(f"replace(options, preset={self.preset!r}) would keep the {_resolved_preset!r} "
+                             f"preset's servo options under the {self.preset!r} label; build "
+                             f"EpisodeOptions(preset={self.preset!r}, ...) from keywords instead")
         for name, value in PRESET_OPTIONS[check_preset(self.preset)].items():
             if getattr(self, name) is PRESET_DEFAULT:
                 object.__setattr__(self, name, value)
-        initial_q = np.asarray(self.initial_q, dtype=float)
+        object.__setattr__(self, "_resolved_preset", self.preset)
+        initial_q = _read_only(self.initial_q)
         if initial_q.shape != (params.NJOINTS,) or not np.all(np.isfinite(initial_q)):
             raise ValueError(f"initial_q must be 6 finite joint angles, got {self.initial_q!r}")
         object.__setattr__(self, "initial_q", initial_q)
+        if isinstance(self.rotation, np.ndarray | list | tuple):
+            object.__setattr__(self, "rotation", _read_only(self.rotation))
+        if self.current_limit is not None and np.ndim(self.current_limit):
+            object.__setattr__(self, "current_limit", _read_only(self.current_limit))
+
+
+def _read_only(values: object) -> np.ndarray:
+    """A read-only float copy: options are shared between episodes and must not change under them."""
+    array = np.array(values, dtype=float)
+    array.setflags(write=False)
+    return array
 
 
 def split_options(kwargs: Mapping[str, Any], *kinds: type) -> tuple[Any, ...]:

@@ -31,20 +31,22 @@ from __future__ import annotations
 import copy
 import os
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
 from mujoco import rollout
 
-from puma_env.episodes.hardware import ServoEpisode, uses_servo
 from puma_env.episodes.metrics import MetricsAccumulator
 from puma_env.episodes.pid import SETPOINTS_PER_MOTOR, controller_settings, set_model_gains
-from puma_env.episodes.presets import BOX_FACTORS
-from puma_env.episodes.servo import ServoLaw
+from puma_env.episodes.presets import BOX_FACTORS, uses_servo
 from puma_env.episodes.setup import CONTROL_SPEC, EpisodeOptions, EpisodeSetup, split_options, state_slices
 from puma_env.model import params
 from puma_env.model.kinematics import tool_position
+
+if TYPE_CHECKING:
+    from puma_env.episodes.hardware import ServoEpisode
+    from puma_env.episodes.servo import ServoLaw
 
 ACTION_MODES = ("gains", "voltage", "residual")
 DEFAULT_CONTROL_DT = 0.01
@@ -130,6 +132,9 @@ class TrackingBatch:
         self.servo: ServoEpisode | None = None
         self.servo_law: ServoLaw | None = None
         if uses_servo(o):
+            from puma_env.episodes.hardware import ServoEpisode  # numba and scipy.signal: servo episodes only
+            from puma_env.episodes.servo import ServoLaw
+
             self.servo = ServoEpisode(o, self.setup.reference, self.setup.torques)
             if self.servo.approach_steps:
                 raise ValueError(f"the step-wise batch has no approach segment: approach_time must be 0, "

@@ -66,7 +66,8 @@ def tool_rotation(azimuth: float, elevation: float) -> np.ndarray:
 
 
 DEFAULT_ROTATION = tool_rotation(0.0, -np.pi / 4)
-"""Tool axis along +x, 45° below the horizontal."""
+"""Tool axis along +x, 45° below the horizontal (read-only: every episode's default shares it)."""
+DEFAULT_ROTATION.setflags(write=False)
 DEFAULT_CONFIG = (-1, 1, 1)
 """Righty, elbow up, no flip."""
 MAX_JOINT_STEP = 0.05
