@@ -26,6 +26,7 @@ Beyond the servo itself these episodes add:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from typing import TYPE_CHECKING
 
@@ -33,7 +34,7 @@ import mujoco
 import numpy as np
 
 from puma_env.episodes.metrics import EpisodeResult, MetricsAccumulator
-from puma_env.episodes.native import servo_steps
+from puma_env.episodes.native import check_step_memory, servo_steps
 from puma_env.episodes.pid import check_gains
 from puma_env.episodes.presets import DISTURBANCE_ENTRIES
 from puma_env.episodes.servo import ServoLaw, ServoSettings
@@ -82,6 +83,7 @@ class ServoEpisode:
         self.joint_torque = {"joint": held, "motor_shaft": params.GEAR * held}.get(o.disturbance_entry, zero)
         self.disturbance_voltage = held if o.disturbance_entry == "armature_voltage" else zero
         self.model = load_model(o, inputs="voltage")
+        check_step_memory(self.model)
         if o.start_on_path:
             q0 = reference.q[0]
             qd0 = reference.qd[0] if na == 0 else np.zeros(params.NJOINTS)
@@ -94,7 +96,8 @@ class ServoEpisode:
         mujoco.mj_getState(self.model, data, self.initial_state, STATE_SPEC)
         self._qpos = slice(1, 1 + self.model.nq)
         self._qvel = slice(self._qpos.stop, self._qpos.stop + self.model.nv)
-        self._executors: dict[int, ThreadPoolExecutor] = {}
+        self._executor: ThreadPoolExecutor | None = None
+        self._executor_threads = 0
 
     @property
     def nsteps(self) -> int:
@@ -102,9 +105,20 @@ class ServoEpisode:
 
     def close(self) -> None:
         """Stop the stepping threads (idempotent)."""
-        for executor in self._executors.values():
-            executor.shutdown()
-        self._executors.clear()
+        if self._executor is not None:
+            self._executor.shutdown()
+        self._executor, self._executor_threads = None, 0
+
+    def _map(self, groups: int) -> Callable:
+        """`map` over the groups: in this thread for one group, else on the episode's one pool of `groups`
+        threads, made once per thread count (a pool of another count is closed first)."""
+        if groups == 1:
+            return lambda function, items: list(map(function, items))
+        if self._executor_threads != groups:
+            self.close()
+            self._executor = ThreadPoolExecutor(max_workers=groups, thread_name_prefix="servo-episode")
+            self._executor_threads = groups
+        return lambda function, items: list(self._executor.map(function, items))
 
     def violations(self, gains: np.ndarray) -> np.ndarray:
         """(n,) how far each gain set's loops are from the Ms bound: > 0 where it breaks it (0 without a bound)."""
@@ -144,13 +158,13 @@ class ServoEpisode:
         k = len(gains)
         states = np.tile(self.initial_state, (k, 1))
         groups = [_Group(self, gains[rows], states[rows]) for rows in np.array_split(np.arange(k), min(nthread, k))]
-        executor = self._executors.setdefault(len(groups), ThreadPoolExecutor(max_workers=len(groups)))
+        run = self._map(len(groups))
         metrics = MetricsAccumulator(k, o.timestep, o.settle_time, o.max_speed)
         kept = np.empty((k, self.nsteps + 1, params.NJOINTS)) if keep else None
         if keep:
             kept[:, 0] = states[:, self._qpos]
         na = self.approach_steps
-        list(executor.map(lambda group: group.advance(0, na, None), groups))
+        run(lambda group: group.advance(0, na, None), groups)
         ref = self.reference
         bounds = np.cumsum([0] + [len(group.law.kp) for group in groups])
         for first in range(1, self.nsteps + 1, SCORE_CHUNK):
@@ -158,7 +172,7 @@ class ServoEpisode:
             chunk = np.empty((k, last - first, len(self.initial_state)))
             jobs = [(group, na + first - 1, na + last - 1, chunk[bounds[i]: bounds[i + 1]])
                     for i, group in enumerate(groups)]
-            list(executor.map(lambda job: job[0].advance(*job[1:]), jobs))
+            run(lambda job: job[0].advance(*job[1:]), jobs)
             metrics.add(chunk[..., 0], chunk[..., self._qpos], chunk[..., self._qvel], ref.t[first:last],
                         ref.q[first:last], ref.position[first:last])
             if keep:

@@ -14,7 +14,23 @@ the state. So an arm's trajectory does not depend on which arms share its
 group, and matches rollout's bit for bit.
 
 The library is the one the `mujoco` package loaded (its own file in the
-package directory); pointers pass as integers of pointer width.
+package directory); pointers pass as integers of pointer width, taken from
+the bindings' `MjModel._address` and `MjData._address`. Those are private, so
+this module checks them on import against the bindings' own `mj_step` on a
+small model, bit for bit, and refuses to load (ImportError, naming the
+MuJoCo versions it was tested with, `TESTED_MUJOCO`) if they no longer hold.
+
+MuJoCo errors. The bindings turn a MuJoCo error into `mujoco.FatalError` by
+jumping out of MuJoCo's C stack (longjmp); an `mj_step` called here is
+outside that, and MuJoCo's own handler would end the process and write
+`MUJOCO_LOG.TXT` (a handler that returns is undefined behaviour, and Python
+cannot jump out of C). So no error is allowed to arise inside the loop:
+`check_step_memory` takes, through the bindings, the step that needs the
+most memory, and an episode whose model fails it raises there, in Python,
+before the loop starts. Every array the loop reads or writes is checked for
+shape, dtype and layout first (`ValueError`), since compiled code indexes
+without bounds checks. The loop's cost per step is unchanged: the check is
+one step per episode.
 """
 
 from __future__ import annotations
@@ -26,8 +42,13 @@ import mujoco
 import numpy as np
 from numba import njit
 
-from puma_env.episodes.servo import ServoLaw, sample_law
+from puma_env.episodes.servo import ServoLaw, read_array, sample_law, written_array
 from puma_env.episodes.setup import CONTROL_SPEC, STATE_SPEC, state_slices
+from puma_env.model import params
+from puma_env.model.mujoco_log import log_mujoco_warnings
+
+TESTED_MUJOCO = ("4.0.1",)
+"""The MuJoCo versions whose bindings' private `_address` this module was tested with (pyproject pins them)."""
 
 
 def _library() -> ctypes.CDLL:
@@ -39,10 +60,10 @@ def _library() -> ctypes.CDLL:
     raise ImportError(f"MuJoCo's shared library is not in {folder}")
 
 
-def _function(name: str, *argtypes: type) -> ctypes._CFuncPtr:
+def _function(name: str, *argtypes: type, restype: type | None = None) -> ctypes._CFuncPtr:
     function = getattr(_LIBRARY, name)
     function.argtypes = argtypes
-    function.restype = None
+    function.restype = restype
     return function
 
 
@@ -51,6 +72,7 @@ _POINTER = ctypes.c_size_t
 _mj_step = _function("mj_step", _POINTER, _POINTER)
 _mj_set_state = _function("mj_setState", _POINTER, _POINTER, _POINTER, ctypes.c_int)
 _mj_get_state = _function("mj_getState", _POINTER, _POINTER, _POINTER, ctypes.c_int)
+_mj_state_size = _function("mj_stateSize", _POINTER, ctypes.c_int, restype=ctypes.c_int)
 _FULLPHYSICS = int(STATE_SPEC)
 _WARMSTART = int(mujoco.mjtState.mjSTATE_WARMSTART)
 _CONTROLS = int(CONTROL_SPEC)
@@ -86,13 +108,114 @@ def servo_steps(model: mujoco.MjModel, data: mujoco.MjData, law: ServoLaw, state
                 controls: np.ndarray, start: int, stop: int, kept: np.ndarray | None, references: tuple) -> None:
     """Advance the arms of `states` (k, nstate, C-contiguous) through steps start..stop-1 under `law`.
 
-    `controls` (k, 12) is the scratch buffer of one step's controls; `references` is (q_ref, qd_ref,
+    `controls` (k, nu + nv) is the scratch buffer of one step's controls; `references` is (q_ref, qd_ref,
     joint_torque, disturbance_voltage, at_armature), per step. `kept` (k, stop - start, nstate), if
-    given, receives the state after each step.
+    given, receives the state after each step. The model must have passed `check_step_memory`.
+
+    Raises:
+        ValueError: an array of the wrong shape, dtype or layout, or steps outside the references.
     """
     q_ref, qd_ref, joint_torque, disturbance_voltage, at_armature = references
+    k, joints = len(law.kp), params.NJOINTS
+    nstate = mujoco.mj_stateSize(model, STATE_SPEC)
+    written_array("states", states, (k, nstate))
+    written_array("controls", controls, (k, mujoco.mj_stateSize(model, CONTROL_SPEC)))
+    if model.nu != joints or model.nv != joints:
+        raise ValueError(f"the servo loop drives {joints} motors on {joints} joints, got a model with nu={model.nu}, "
+                         f"nv={model.nv}")
+    per_step = [read_array(name, a, (len(q_ref), joints)) for name, a in
+                (("q_ref", q_ref), ("qd_ref", qd_ref), ("joint_torque", joint_torque),
+                 ("disturbance_voltage", disturbance_voltage))]
+    if not (isinstance(start, int | np.integer) and isinstance(stop, int | np.integer)
+            and 0 <= start <= stop <= len(q_ref)):
+        raise ValueError(f"steps start={start!r}..stop={stop!r} must lie within the {len(q_ref)} reference steps")
+    kp, ki, kd, *law_state, no_extra, effects, constants, per_joint = law.compiled_arguments()
+    for name, array in zip(ServoLaw._STATE, law_state, strict=True):
+        written_array(f"the law's {name}", array, (k, joints))
+    kp, ki, kd, no_extra = (read_array(f"the law's {name}", array, (k, joints))
+                            for name, array in (("kp", kp), ("ki", ki), ("kd", kd), ("extra", no_extra)))
+    constants, per_joint = read_array("the law's constants", constants, (6,)), read_array(
+        "the law's per-joint constants", per_joint, (3, joints))
     keep = kept is not None
-    kept = kept if keep else np.empty((0, 0, states.shape[1]))
+    kept = written_array("kept", kept, (k, stop - start, nstate)) if keep else np.empty((0, 0, nstate))
     qpos, qvel = state_slices(model)
-    _steps(model._address, data._address, states, controls, kept, keep, start, stop, qpos.start, qvel.start, q_ref,
-           qd_ref, joint_torque, disturbance_voltage, at_armature, np.zeros(model.nv), *law.compiled_arguments())
+    _steps(model._address, data._address, states, controls, kept, keep, int(start), int(stop), qpos.start,
+           qvel.start, *per_step, bool(at_armature), np.zeros(model.nv), kp, ki, kd, *law_state, no_extra, effects,
+           constants, per_joint)
+
+
+def check_step_memory(model: mujoco.MjModel) -> None:
+    """Raise, here in Python, if a step of `model` could fail inside the compiled loop (see the module docs).
+
+    The one MuJoCo error a valid model meets while stepping is the stack overflowing its arena
+    (`mj_stackAlloc`), and the memory a step needs grows with its constraints. Without contacts and
+    tendon limits, the only constraints that come and go are the joint limits, so the step with every
+    joint beyond its upper limit needs the most. It is taken here through the bindings, which raise
+    `mujoco.FatalError` where the loop would end the process; and it must keep all its constraints
+    (MuJoCo drops them, with a warning, when they do not fit, which would change the physics).
+
+    Raises:
+        ValueError: the model has contacts or limited tendons, or its memory cannot hold that step.
+    """
+    log_mujoco_warnings()
+    limited_tendons = model.ntendon and np.any(model.tendon_limited)
+    if not model.opt.disableflags & mujoco.mjtDisableBit.mjDSBL_CONTACT or limited_tendons:
+        raise ValueError("the compiled servo loop needs a model whose constraints are bounded by its joint limits: "
+                         "contacts disabled (<flag contact=\"disable\"/>) and no limited tendons")
+    data = mujoco.MjData(model)
+    slides = (model.jnt_type == mujoco.mjtJoint.mjJNT_HINGE) | (model.jnt_type == mujoco.mjtJoint.mjJNT_SLIDE)
+    for joint in np.flatnonzero(model.jnt_limited.astype(bool) & slides):
+        data.qpos[model.jnt_qposadr[joint]] = model.jnt_range[joint, 1] + 1.0
+    try:
+        mujoco.mj_step(model, data)
+    except mujoco.FatalError as err:
+        raise ValueError(f"the model's memory ({model.narena} bytes of arena) cannot hold its largest step "
+                         f"(every joint limit active): {str(err).strip()}; give it more (<size memory=...>)") from None
+    full = data.warning[mujoco.mjtWarning.mjWARN_CNSTRFULL].number
+    if full:
+        raise ValueError(f"the model's memory ({model.narena} bytes of arena) cannot hold the constraints of its "
+                         f"largest step (every joint limit active); give it more (<size memory=...>)")
+
+
+_BINDINGS_CHECK_MODEL = """
+<mujoco>
+  <option timestep="0.001"><flag contact="disable" warmstart="disable"/></option>
+  <worldbody>
+    <body><joint name="a" axis="0 1 0" range="-1 1" damping="0.1" frictionloss="0.01"/>
+      <geom type="capsule" size="0.02" fromto="0 0 0 0.3 0 0"/>
+      <body pos="0.3 0 0"><joint axis="0 1 0"/><geom type="capsule" size="0.02" fromto="0 0 0 0.2 0 0"/></body>
+    </body>
+  </worldbody>
+  <actuator><motor joint="a"/></actuator>
+</mujoco>
+"""
+
+
+def _check_bindings() -> None:
+    """The private `_address` of the bindings' MjModel and MjData still points at MuJoCo's structs: a known
+    step through this module's calls equals the bindings' own `mj_step` bit for bit."""
+    model = mujoco.MjModel.from_xml_string(_BINDINGS_CHECK_MODEL)
+    ours, theirs = mujoco.MjData(model), mujoco.MjData(model)
+    addresses = [getattr(model, "_address", None), getattr(ours, "_address", None)]
+    problem = None
+    if not all(isinstance(a, int) and a for a in addresses):
+        problem = "MjModel._address or MjData._address is gone"
+    elif _mj_state_size(addresses[0], _FULLPHYSICS) != mujoco.mj_stateSize(model, STATE_SPEC):
+        problem = "MjModel._address does not point at the model"
+    else:
+        for data in (ours, theirs):
+            data.qpos[:] = 0.4, -0.3
+            data.ctrl[:] = 0.7
+        mujoco.mj_step(model, theirs)
+        _mj_step(addresses[0], addresses[1])
+        state = [np.empty(mujoco.mj_stateSize(model, STATE_SPEC)) for _ in range(2)]
+        mujoco.mj_getState(model, theirs, state[0], STATE_SPEC)
+        _mj_get_state(addresses[0], addresses[1], state[1].ctypes.data, _FULLPHYSICS)
+        if state[0].tobytes() != state[1].tobytes():
+            problem = "a step through MjData._address differs from mujoco.mj_step"
+    if problem is not None:
+        raise ImportError(f"mujoco {mujoco.__version__}: {problem}, so the digital servo's compiled loop cannot "
+                          f"run with these bindings (tested with mujoco {', '.join(TESTED_MUJOCO)})")
+
+
+_check_bindings()

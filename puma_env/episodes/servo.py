@@ -225,11 +225,15 @@ class ServoLaw:
         (n, 6) if given, else into the law's own buffer, valid until the
         next call; the array written is returned.
         """
-        out = self._voltage if out is None else out
+        n = len(self.kp)
+        out = self._voltage if out is None else written_array("out", out, (n, params.NJOINTS))
         kp, ki, kd, integral, velocity, last_measurement, pending, no_extra, *rest = self.compiled_arguments()
-        sample_law(q, qvel, q_ref.reshape(-1, params.NJOINTS), qd_ref.reshape(-1, params.NJOINTS),
-                   no_extra if extra is None else extra, kp, ki, kd, integral, velocity, last_measurement, pending,
-                   out, *rest)
+        q, qvel = (read_array(name, a, (n, params.NJOINTS)) for name, a in (("q", q), ("qvel", qvel)))
+        q_ref, qd_ref = (read_array(name, a, ((params.NJOINTS,), (1, params.NJOINTS), (n, params.NJOINTS)))
+                         for name, a in (("q_ref", q_ref), ("qd_ref", qd_ref)))
+        extra = no_extra if extra is None else read_array("extra", extra, (n, params.NJOINTS))
+        sample_law(q, qvel, q_ref.reshape(-1, params.NJOINTS), qd_ref.reshape(-1, params.NJOINTS), extra, kp, ki, kd,
+                   integral, velocity, last_measurement, pending, out, *rest)
         return out
 
     def compiled_arguments(self) -> tuple:
@@ -238,3 +242,38 @@ class ServoLaw:
         effects, constants, per_joint."""
         return (self.kp, self.ki, self.kd, self.integral, self.velocity, self.last_measurement, self.pending,
                 self._no_extra, self._effects, self._constants, self._per_joint)
+
+
+def _shape_error(name: str, array: np.ndarray, shapes: tuple) -> ValueError:
+    allowed = " or ".join(str(shape) for shape in shapes)
+    return ValueError(f"{name} must have shape {allowed}, got {array.shape}")
+
+
+def read_array(name: str, values: object, shapes: tuple) -> np.ndarray:
+    """`values` as the C-contiguous float64 array compiled code reads, if its shape is one of `shapes`.
+
+    Compiled loops index without bounds checks, so a wrong shape would read
+    past an array instead of failing: checked here, with a ValueError that
+    names the array and the shapes allowed. `shapes` is one shape or a tuple of them.
+    """
+    shapes = (shapes,) if isinstance(shapes[0], int) else shapes
+    array = np.asarray(values)
+    if array.dtype.kind not in "fiub":
+        raise ValueError(f"{name} must hold real numbers, got dtype {array.dtype}")
+    if array.shape not in shapes:
+        raise _shape_error(name, array, shapes)
+    return np.ascontiguousarray(array, dtype=np.float64)
+
+
+def written_array(name: str, array: object, shape: tuple[int, ...]) -> np.ndarray:
+    """`array` itself, which compiled code writes in place, if it is a writeable C-contiguous float64 array
+    of `shape`."""
+    if not isinstance(array, np.ndarray):
+        raise ValueError(f"{name} must be a numpy array (it is written in place), got {type(array).__name__}")
+    if array.dtype != np.float64 or not array.flags.c_contiguous or not array.flags.writeable:
+        raise ValueError(f"{name} must be a writeable C-contiguous float64 array (it is written in place), got "
+                         f"dtype {array.dtype}, C-contiguous {array.flags.c_contiguous}, "
+                         f"writeable {array.flags.writeable}")
+    if array.shape != shape:
+        raise _shape_error(name, array, (shape,))
+    return array
