@@ -61,7 +61,8 @@ def task_costs(cluster) -> tuple[float, float, float]:
     key = tokenize(tiny.options)
 
     def flood() -> None:
-        futures = cluster.client.map(run_chunk, [key] * FLOOD, [tiny.options] * FLOOD, [one] * FLOOD, pure=False)
+        futures = cluster.client.map(run_chunk, [key] * FLOOD, [tiny.options] * FLOOD, [one] * FLOOD,
+                                      [cluster.fingerprint] * FLOOD, pure=False)
         cluster.client.gather(futures)
 
     per_task = best_of(flood, 3) / FLOOD

@@ -8,11 +8,13 @@ still alive.
 import csv
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
 import threading
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -28,6 +30,7 @@ from puma_env.episodes.gains import TABLE1_GAINS, gain_bounds, untuned_gains  # 
 from puma_env.reproduction.tuning import tune  # noqa: E402
 from tuners import read_checkpoint  # noqa: E402
 
+ROOT = Path(__file__).resolve().parents[1]
 LOOPBACK = "127.0.0.1"
 NO_OPEN_PORT = f"{LOOPBACK}:0"
 """Where the schedulers' and workers' HTTP servers listen in these tests (Dask's default is every interface)."""
@@ -201,11 +204,12 @@ def test_a_mismatched_worker_is_refused_at_connect_with_the_reason(tmp_path, ini
         worker = _start_worker(scheduler.scheduler_address, fake, tmp_path)
         with distributed.Client(scheduler, set_as_default=False) as watcher:
             watcher.wait_for_workers(1, timeout=60)
-        with pytest.raises(WorkerRefused, match="refused") as refused:
-            connect(scheduler.scheduler_address)
-        assert says in str(refused.value)
-        assert "\n" not in str(refused.value)
-        assert worker.wait(timeout=60) == 0, "the refused worker closes itself"
+            with pytest.raises(WorkerRefused, match="refused") as refused:
+                connect(scheduler.scheduler_address)
+            assert says in str(refused.value)
+            assert "\n" not in str(refused.value)
+            assert worker.poll() is None, "the worker stays up for the clients whose software it runs"
+            _assert_nothing_left_on(watcher)
     finally:
         scheduler.close()
         if worker is not None:
@@ -213,23 +217,113 @@ def test_a_mismatched_worker_is_refused_at_connect_with_the_reason(tmp_path, ini
             worker.wait()
 
 
-def test_a_mismatched_worker_joining_later_is_turned_away_and_the_run_goes_on(cluster, tmp_path, caplog):
+def _assert_nothing_left_on(client):
+    """No plugin and, once released, no task of a client that has gone is left on the scheduler."""
+    deadline = time.time() + 10
+    while client.run_on_scheduler(lambda dask_scheduler: len(dask_scheduler.tasks)) and time.time() < deadline:
+        time.sleep(0.05)
+    left = client.run_on_scheduler(lambda dask_scheduler: (
+        sorted(name for name in dask_scheduler.worker_plugins if "puma560" in name),
+        sorted(map(str, dask_scheduler.tasks))))
+    assert left == ([], [])
+
+
+def test_a_mismatched_worker_joining_later_is_left_out_and_the_run_goes_on(cluster, tmp_path, caplog):
     fake = _fake_project(tmp_path / "fake", OTHER_VERSION)
     worker = _start_worker(cluster.address, fake, tmp_path)
     try:
-        assert worker.wait(timeout=60) == 0, "the refused worker closes itself"
+        cluster.client.wait_for_workers(3, timeout=60)
+        episode = Episode(trajectory="circle", **SHORT)
+        gains = _random_gains(6, seed=2)
+        # A chunk sent to the fake project's worker would fail: it has no puma_env.distributed.
+        _assert_same_result(episode.run(gains, cluster=cluster), episode.run(gains))
+        assert "0.0.0-other here" in caplog.text, "the client logs the refusal"
+        assert len(cluster.workers()) == 2 and len(cluster.client.nthreads()) == 3
     finally:
         worker.kill()
         worker.wait()
-    assert "0.0.0-other here" in worker.stderr.read()
-    deadline = time.time() + 10
-    while "refused" not in caplog.text and time.time() < deadline:
-        time.sleep(0.05)
-    assert "0.0.0-other here" in caplog.text, "the client logs the refusal"
-    assert len(cluster.client.nthreads()) == 2
+
+
+def _other_project(root):
+    """A copy of the project with one source line changed: other software of the same version."""
+    for package in ("puma_env", "tuners"):
+        shutil.copytree(ROOT / package, root / package, ignore=shutil.ignore_patterns("__pycache__"))
+    metrics = root / "puma_env" / "episodes" / "metrics.py"
+    metrics.write_text(metrics.read_text() + "\n# another build\n")
+    return root
+
+
+OTHER_CLIENT = """
+import sys
+import numpy as np
+import puma_env
+from puma_env.distributed import WorkerRefused, connect
+from puma_env.episodes.engine import Episode
+
+try:
+    with connect(sys.argv[1]) as cluster:
+        result = Episode(trajectory="circle", duration=0.5).run(np.tile(puma_env.untuned_gains(), (4, 1)),
+                                                                 cluster=cluster)
+        print("ran on", *sorted(cluster.workers()), result.itse[0])
+except WorkerRefused as err:
+    print("refused:", err)
+"""
+
+
+def _other_client(address, other, cwd):
+    env = {**os.environ, "PYTHONPATH": str(other)}
+    done = subprocess.run([sys.executable, "-c", OTHER_CLIENT, address], capture_output=True, text=True, env=env,
+                          cwd=cwd, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return done.stdout.strip().splitlines()[-1]
+
+
+def test_clients_with_other_software_run_only_on_their_own_workers(cluster, tmp_path):
+    other = _other_project(tmp_path / "other")
+    said = _other_client(cluster.address, other, tmp_path)
+    assert said.startswith("refused:") and "sources" in said and "on the client" in said
+    _assert_nothing_left_on(cluster.client)
     episode = Episode(trajectory="circle", **SHORT)
-    gains = _random_gains(4, seed=2)
-    _assert_same_result(episode.run(gains, cluster=cluster), episode.run(gains))
+    gains = _random_gains(4, seed=5)
+    _assert_same_result(episode.run(gains, cluster=cluster), episode.run(gains))   # a correct client after it
+    worker = _start_worker(cluster.address, other, tmp_path)
+    try:
+        cluster.client.wait_for_workers(3, timeout=60)
+        own = (set(cluster.client.nthreads()) - set(cluster.workers())).pop()
+        said = _other_client(cluster.address, other, tmp_path)
+        assert said.startswith(f"ran on {own} "), said
+        _assert_same_result(episode.run(gains, cluster=cluster), episode.run(gains))
+        assert own not in cluster.workers()
+    finally:
+        worker.kill()
+        worker.wait()
+
+
+def test_a_batch_without_workers_ends_in_one_line_after_its_timeout(tmp_path):
+    scheduler = distributed.LocalCluster(n_workers=0, host=LOOPBACK, dashboard_address=NO_OPEN_PORT)
+    try:
+        with connect(scheduler.scheduler_address, wait_timeout=0.5) as cluster:
+            with pytest.raises(ClusterError, match=r"no worker joined the cluster at .* within 0.5 s") as ended:
+                Episode(trajectory="circle", **SHORT).run(untuned_gains(), cluster=cluster)
+            assert "\n" not in str(ended.value)
+    finally:
+        scheduler.close()
+
+
+def test_worker_side_episodes_are_closed_when_the_worker_shuts_down():
+    from puma_env.distributed import tasks
+
+    local = distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp", host=LOOPBACK,
+                                     dashboard_address=NO_OPEN_PORT)
+    try:
+        with connect(local.scheduler_address) as cluster:
+            before = tasks.cached_episodes()
+            Episode(trajectory="circle", **SHORT).run(_random_gains(2, seed=6), cluster=cluster)
+            Episode(trajectory="butterfly", **SHORT).run(_random_gains(2, seed=6), cluster=cluster)
+            assert tasks.cached_episodes() == before + 2
+    finally:
+        local.close()
+    assert tasks.cached_episodes() == 0, "the worker's shutdown closes its episodes"
 
 
 def test_a_lost_scheduler_ends_the_run_in_one_line_and_it_resumes_locally(tmp_path):

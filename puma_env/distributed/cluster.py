@@ -12,10 +12,17 @@ Faults are Dask's to handle where it can: a task whose worker dies is run
 again elsewhere, with the same result. Where it cannot, the run ends with a
 `ClusterError` (a RuntimeError) in one line: the scheduler went away
 (`SchedulerLost`), a chunk killed worker after worker (`distributed.KilledWorker`),
-or a worker runs other software than the client (`WorkerRefused`, raised when
-connecting; a worker that joins later is turned away and a warning logged).
-Checkpoints are the client's, so an ended run resumes, here or on another
-cluster.
+no worker runs the client's software (`WorkerRefused`), or a wait on the
+cluster outlasted its timeout (`wait_timeout` for the version check and the
+first worker, `batch_timeout` for a batch). Checkpoints are the client's, so
+an ended run resumes, here or on another cluster.
+
+The version check (`puma_env.distributed.versions`) is this client's own:
+every worker it sends work to is first checked against its fingerprint, a
+worker that differs is left out (and a warning logged) but left running for
+the clients it does match, and every task checks again on its worker. A
+client registers nothing on the scheduler, so a refused client leaves
+nothing behind.
 
 Dask is imported only when a cluster is asked for: without one nothing here
 opens a socket, and the project runs without the `cluster` extra.
@@ -45,7 +52,11 @@ LOCAL_PREFIX = "local:"
 """`local:N` asks for N single-threaded worker processes on this machine, on 127.0.0.1 only."""
 INSTALL_HINT = "pip install 'puma560-mujoco[cluster]'"
 THREADS_REFRESH = 1.0
-"""Seconds between asking the scheduler how many worker threads there are (workers come and go)."""
+"""Seconds between asking the scheduler which workers there are (workers come and go)."""
+WAIT_TIMEOUT = 60.0
+"""Seconds to wait for workers to answer the version check, and for a first matching worker to join."""
+BATCH_TIMEOUT = 3600.0
+"""Seconds a batch may take on the cluster before the run ends (it resumes from its checkpoint)."""
 
 logger = logging.getLogger("puma_env.distributed")
 
@@ -59,7 +70,8 @@ class SchedulerLost(ClusterError):
 
 
 class WorkerRefused(ClusterError):
-    """A worker runs another version of the project, MuJoCo or NumPy than the client, or lacks the project."""
+    """No worker runs the client's software: another version of the project, MuJoCo, NumPy, numba or SciPy,
+    or no project at all."""
 
 
 def scheduler_address(argument: str | None) -> str | None:
@@ -86,7 +98,8 @@ def _local_workers(address: str) -> int:
     return int(count)
 
 
-def connect(address: str, *, security: Security | None = None, timeout: float | None = None) -> Cluster:
+def connect(address: str, *, security: Security | None = None, timeout: float | None = None,
+            wait_timeout: float = WAIT_TIMEOUT, batch_timeout: float = BATCH_TIMEOUT) -> Cluster:
     """A `Cluster` on the scheduler at `address` (tcp://host:port, tls://host:port, or local:N).
 
     `local:N` starts a `distributed.LocalCluster` of N worker processes with one
@@ -94,6 +107,7 @@ def connect(address: str, *, security: Security | None = None, timeout: float | 
     `security` (a `distributed.Security`) is for TLS, `timeout` the seconds to
     wait for the scheduler; by default Dask's configuration decides both
     (`distributed.comm.tls.*`, `distributed.comm.timeouts.connect`; see docs/cluster.md).
+    `wait_timeout` and `batch_timeout` bound the other waits (see `Cluster`).
     """
     try:
         from distributed import Client, LocalCluster
@@ -110,7 +124,7 @@ def connect(address: str, *, security: Security | None = None, timeout: float | 
         if local is not None:
             local.close()
         raise ClusterError(f"cannot reach the Dask scheduler at {address}: {err}") from None
-    return Cluster(client, local)
+    return Cluster(client, local, wait_timeout=wait_timeout, batch_timeout=batch_timeout)
 
 
 class Cluster:
@@ -118,9 +132,17 @@ class Cluster:
 
     >>> with connect("local:2") as cluster:
     ...     result = Episode(trajectory="butterfly").run(gains, cluster=cluster)
+
+    `wait_timeout`: seconds to wait for workers to answer the version check and, in a batch, for a
+    first matching worker to join; `batch_timeout`: seconds a batch may take. Each ends the wait with
+    a one-line `ClusterError`.
+
+    Raises:
+        WorkerRefused: the cluster has workers, and none runs this client's software.
     """
 
-    def __init__(self, client: Client, local: LocalCluster | None = None):
+    def __init__(self, client: Client, local: LocalCluster | None = None, *, wait_timeout: float = WAIT_TIMEOUT,
+                 batch_timeout: float = BATCH_TIMEOUT):
         import cloudpickle
 
         from puma_env.distributed import versions
@@ -129,28 +151,94 @@ class Cluster:
         self.address: str = client.scheduler.address
         """The scheduler's address (tcp://127.0.0.1:port for local:N)."""
         self._local = local
-        self._threads = (float("-inf"), 1)
+        self.wait_timeout = float(wait_timeout)
+        self.batch_timeout = float(batch_timeout)
         # By value: a worker that lacks the project can still unpickle the check and say so.
         cloudpickle.register_pickle_by_value(versions)
-        client.subscribe_topic(versions.REFUSED_TOPIC, _log_refusal)
+        self.fingerprint = versions.software_fingerprint()
+        """This client's software (`versions.software_fingerprint`), which every worker it uses must share."""
+        self._accepted: dict[str, int] = {}
+        """Workers checked and found to run this client's software: address -> threads."""
+        self._refused: dict[str, str] = {}
+        """Workers checked and found not to: address -> why, in one line."""
+        self._checked_at = float("-inf")
         try:
-            client.register_plugin(versions.VersionCheck(versions.software_fingerprint()))
-        except Exception as err:
+            self._check_workers(force=True)
+            if self._refused and not self._accepted:
+                raise WorkerRefused(next(iter(self._refused.values())))
+        except BaseException:
             self.close()
-            raise WorkerRefused(str(err).splitlines()[0]) from None
+            raise
+
+    def workers(self) -> dict[str, int]:
+        """The workers this client uses (address -> threads): those that run its software, at most 1 s old."""
+        self._check_workers()
+        return dict(self._accepted)
 
     def threads(self) -> int:
-        """Worker threads connected (at least 1: a batch waits for the first worker to join), at most 1 s old."""
-        asked, count = self._threads
-        if time.monotonic() - asked > THREADS_REFRESH:
-            count = max(1, sum(self.client.nthreads().values()))
-            self._threads = (time.monotonic(), count)
-        return count
+        """Worker threads this client can use (at least 1: a batch waits for the first worker to join)."""
+        return max(1, sum(self.workers().values()))
+
+    def _check_workers(self, force: bool = False) -> None:
+        """Check every worker not checked yet against this client's fingerprint, on the worker itself."""
+        from distributed import wait
+
+        from puma_env.distributed import versions
+
+        if not force and time.monotonic() - self._checked_at <= THREADS_REFRESH:
+            return
+        present = self.client.nthreads()
+        self._accepted = {a: present[a] for a in self._accepted if a in present}
+        self._refused = {a: why for a, why in self._refused.items() if a in present}
+        new = [a for a in present if a not in self._accepted and a not in self._refused]
+        mismatch = versions.mismatch
+
+        def check(expected: dict[str, str]) -> str | None:
+            # Local, so Dask pickles it by value (cloudpickle), and `mismatch` with it: a worker without the
+            # project can run it.
+            return mismatch(expected)
+
+        futures = [self.client.submit(check, self.fingerprint, workers=[a], allow_other_workers=False, pure=False)
+                   for a in new]
+        try:
+            with self.client.as_current():  # distributed.wait asks for the current client
+                wait(futures, timeout=self.wait_timeout)
+        except TimeoutError:
+            pass  # the workers that did not answer are asked again next time
+        for address, future in zip(new, futures, strict=True):
+            if future.status == "finished":
+                problem = future.result()
+            elif future.status == "error":
+                problem = f"the version check failed: {str(future.exception()).splitlines()[0]}"
+            else:
+                future.cancel()
+                logger.warning("worker %s did not answer the version check within %g s", address, self.wait_timeout)
+                continue
+            if problem is None:
+                self._accepted[address] = present[address]
+            else:
+                self._refused[address] = f"worker {address} refused: {problem}"
+                logger.warning(self._refused[address])
+        self._checked_at = time.monotonic()
+
+    def _wait_for_workers(self) -> list[str]:
+        """The workers to send a batch to, waiting up to `wait_timeout` for a first one."""
+        deadline = time.monotonic() + self.wait_timeout
+        self._check_workers()
+        while not self._accepted:
+            if time.monotonic() > deadline:
+                if self._refused:
+                    raise WorkerRefused(f"no worker of the cluster at {self.address} runs this client's software "
+                                        f"after {self.wait_timeout:g} s: {'; '.join(self._refused.values())}")
+                raise ClusterError(f"no worker joined the cluster at {self.address} within {self.wait_timeout:g} s")
+            time.sleep(0.1)
+            self._check_workers(force=True)
+        return list(self._accepted)
 
     def run(self, options: EpisodeOptions, gains: np.ndarray) -> EpisodeResult:
         """Scores of the gain sets (18,) or (n, 18) on the episode `options`, equal to `Episode.run`'s."""
         from dask.base import tokenize
-        from distributed import KilledWorker
+        from distributed import KilledWorker, wait
         from distributed.comm import CommClosedError
 
         from puma_env.distributed.tasks import run_chunk
@@ -159,9 +247,20 @@ class Cluster:
         try:
             if self.client.status in ("closing", "closed"):
                 raise CommClosedError(f"the client is {self.client.status}")
-            chunks = np.array_split(gains, max(1, min(len(gains), self.threads())))
-            futures = self.client.map(run_chunk, [tokenize(options)] * len(chunks), [options] * len(chunks),
-                                      chunks, pure=False)
+            workers = self._wait_for_workers()
+            threads = sum(self._accepted.get(a, 0) for a in workers)
+            chunks = np.array_split(gains, max(1, min(len(gains), threads)))
+            n = len(chunks)
+            futures = self.client.map(run_chunk, [tokenize(options)] * n, [options] * n, chunks,
+                                      [self.fingerprint] * n, pure=False, workers=workers, allow_other_workers=False)
+            try:
+                with self.client.as_current():
+                    wait(futures, timeout=self.batch_timeout)
+            except TimeoutError:
+                self.client.cancel(futures)
+                raise ClusterError(f"a batch of {len(gains)} episodes did not finish on the cluster at {self.address} "
+                                   f"within {self.batch_timeout:g} s (batch_timeout); a checkpointed run resumes "
+                                   f"from its last finished iteration") from None
             results = self.client.gather(futures)
         except (CancelledError, CommClosedError) as err:
             raise SchedulerLost(f"lost the Dask scheduler at {self.address} ({type(err).__name__}); "
@@ -190,10 +289,6 @@ def concatenate(results: list[EpisodeResult]) -> EpisodeResult:
         f.name: (np.concatenate([getattr(r, f.name) for r in results])
                  if isinstance(getattr(results[0], f.name), np.ndarray) else getattr(results[0], f.name))
         for f in dataclasses.fields(EpisodeResult)})
-
-
-def _log_refusal(event: tuple[float, dict]) -> None:
-    logger.warning(event[1]["message"])
 
 
 @contextmanager
