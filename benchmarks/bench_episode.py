@@ -5,17 +5,25 @@ PID, chunked rollouts, scoring), (b) bare `mujoco.rollout` of the same
 compiled models with the same open-loop controls, whole episodes, no scoring
 (the floor), (c) the plain-Python paper loop of tests/reference (PID in
 numpy, one `mj_step` per call); the engine's 1 -> 2 thread speed-up;
-episodes per second; the peak RSS of a 60-episode butterfly batch with
-disturbance; the projected wall time of the paper's GA protocol
+episodes per second; the projected wall time of the paper's GA protocol
 (60 x 500 episodes); and the hardware preset's cost against the paper
 preset's for the same 60 gain sets (its servo stepped outside the model), with
 every episode simulated (Ms bound off) and as the preset runs them (gain sets
 breaking the bound are not simulated), and for the small batches that CMA-ES and the per-joint
-tuner evaluate. Run: python benchmarks/bench_episode.py
+tuner evaluate.
+
+Then the footprint, each figure in a fresh interpreter: the time `import puma_env` takes and whether it
+loaded numba or scipy.signal; the peak RSS of a 60-episode butterfly batch with disturbance on the paper
+and on the hardware preset; and the digital servo's compiled loop, per arm and step (60 butterfly+D
+episodes, Ms bound off, one thread). With `--against DIR` (another checkout of the project, e.g. an older
+commit) the servo loop of DIR is timed beside this one's, alternately, and their ratio printed.
+
+Run: python benchmarks/bench_episode.py [--footprint-only] [--against DIR]
 """
 
 from __future__ import annotations
 
+import argparse
 import os
 import subprocess
 import sys
@@ -47,17 +55,77 @@ def _population(seed: int = 0) -> np.ndarray:
     return np.exp(rng.uniform(np.log(lo), np.log(hi), size=(POPULATION, 18)))
 
 
-def _peak_rss_mb() -> float:
+ROOT = Path(__file__).resolve().parent.parent
+_VMHWM = ("print(next(line.split()[1] for line in open('/proc/self/status') if line.startswith('VmHWM')))\n")
+"""VmHWM: the process's own peak (ru_maxrss would include the parent's at fork)."""
+
+
+def _fresh(code: str, pythonpath: Path = ROOT) -> str:
+    """The last line `code` prints in a fresh interpreter that imports the project from `pythonpath`."""
+    env = {**os.environ, "PYTHONPATH": str(pythonpath)}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env,
+                         cwd=pythonpath)
+    return out.stdout.strip().splitlines()[-1]
+
+
+def _import_seconds(pythonpath: Path = ROOT) -> tuple[float, list[str]]:
+    """Best of REPEATS: seconds `import puma_env` takes, and which of numba and scipy.signal it loaded."""
+    code = ("import sys, time\nstart = time.perf_counter()\nimport puma_env\nseconds = time.perf_counter() - start\n"
+            "print(seconds, *[m for m in ('numba', 'scipy.signal') if m in sys.modules])\n")
+    runs = [_fresh(code, pythonpath).split() for _ in range(REPEATS)]
+    return min(float(run[0]) for run in runs), runs[0][1:]
+
+
+def _peak_rss_mb(preset: str, pythonpath: Path = ROOT) -> float:
     code = (
         "import numpy as np\n"
         "from puma_env.episodes.engine import evaluate\n"
         "from puma_env.episodes.gains import untuned_gains\n"
-        f"evaluate(np.tile(untuned_gains(), ({POPULATION}, 1)), 'butterfly', True)\n"
-        # VmHWM: this process's own peak (ru_maxrss would include the parent's at fork).
-        "print(next(line.split()[1] for line in open('/proc/self/status') if line.startswith('VmHWM')))\n"
+        f"evaluate(np.tile(untuned_gains({preset!r}), ({POPULATION}, 1)), 'butterfly', True, preset={preset!r})\n"
+        + _VMHWM
     )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    return int(out.stdout.strip()) / 1024
+    return int(_fresh(code, pythonpath)) / 1024
+
+
+SERVO_LOOP = f"""
+import time
+import numpy as np
+from puma_env.episodes.engine import Episode
+from puma_env.episodes.gains import gain_bounds
+
+lo, hi = gain_bounds()
+gains = np.exp(np.random.default_rng(0).uniform(np.log(lo), np.log(hi), size=({POPULATION}, 18)))
+episode = Episode(trajectory="butterfly", disturbance=True, preset="hardware", ms_bound=None)
+episode.run(gains[:2], nthread=1)  # compiles the loop
+best = float("inf")
+for _ in range({REPEATS}):
+    start = time.perf_counter()
+    episode.run(gains, nthread=1)
+    best = min(best, time.perf_counter() - start)
+print(best / ({POPULATION} * episode.nsteps) * 1e6)
+"""
+"""The servo loop's cost per arm and step, us, with only the API every version of it has."""
+
+
+def _footprint(against: Path | None) -> None:
+    print("\nfootprint (each in a fresh interpreter)" + ("" if against is None else f"; beside it, {against}"))
+    for where in [ROOT] + ([] if against is None else [against]):
+        seconds, loaded = _import_seconds(where)
+        print(f"  {where.name}: import puma_env {seconds:.3f} s (best of {REPEATS}), "
+              f"loads {', '.join(loaded) if loaded else 'neither numba nor scipy.signal'}")
+        for preset in ("paper", "hardware"):
+            print(f"  {where.name}: peak RSS, {POPULATION} butterfly+D episodes, {preset} preset: "
+                  f"{_peak_rss_mb(preset, where):.0f} MB")
+    here, there = [], []
+    for _ in range(REPEATS):  # alternately, so that both see the same load on a shared machine
+        here.append(float(_fresh(SERVO_LOOP)))
+        if against is not None:
+            there.append(float(_fresh(SERVO_LOOP, against)))
+    print(f"  {ROOT.name}: servo loop, {POPULATION} butterfly+D hardware episodes (Ms bound off), 1 thread: "
+          f"{min(here):.3f} us per arm and step (best of {REPEATS} runs of {REPEATS})")
+    if against is not None:
+        print(f"  {against.name}: the same, {min(there):.3f} us per arm and step; "
+              f"{ROOT.name} / {against.name}: {min(here) / min(there):.3f}")
 
 
 def _bench(trajectory: str, gains: np.ndarray) -> None:
@@ -109,14 +177,19 @@ def _bench_hardware(trajectory: str, gains: np.ndarray) -> None:
 
 
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--footprint-only", action="store_true", help="only the import, memory and servo figures")
+    parser.add_argument("--against", type=Path, help="another checkout whose servo loop to time beside this one's")
+    args = parser.parse_args()
     cores = os.cpu_count() or 1
     print(f"MuJoCo {mujoco.__version__}, {cores} cores, population {POPULATION}, best of {REPEATS}")
-    gains = _population()
-    for trajectory in ("circle", "butterfly"):
-        _bench(trajectory, gains)
-    for trajectory in ("circle", "butterfly"):
-        _bench_hardware(trajectory, gains)
-    print(f"\npeak RSS, {POPULATION} butterfly episodes with disturbance: {_peak_rss_mb():.0f} MB")
+    if not args.footprint_only:
+        gains = _population()
+        for trajectory in ("circle", "butterfly"):
+            _bench(trajectory, gains)
+        for trajectory in ("circle", "butterfly"):
+            _bench_hardware(trajectory, gains)
+    _footprint(args.against.resolve() if args.against else None)
 
 
 if __name__ == "__main__":
