@@ -25,6 +25,7 @@ psutil = pytest.importorskip("psutil", reason="the cluster tests need the 'clust
 import puma_env  # noqa: E402
 from puma_env.cli import main  # noqa: E402
 from puma_env.distributed import ClusterError, SchedulerLost, WorkerRefused, connect, scheduler_address  # noqa: E402
+from puma_env.distributed.cluster import THREADS_REFRESH  # noqa: E402
 from puma_env.episodes.engine import Episode  # noqa: E402
 from puma_env.episodes.gains import TABLE1_GAINS, gain_bounds, untuned_gains  # noqa: E402
 from puma_env.reproduction.tuning import tune  # noqa: E402
@@ -233,6 +234,7 @@ def test_a_mismatched_worker_joining_later_is_left_out_and_the_run_goes_on(clust
     worker = _start_worker(cluster.address, fake, tmp_path)
     try:
         cluster.client.wait_for_workers(3, timeout=60)
+        time.sleep(THREADS_REFRESH)  # the client asks again which workers there are at its next batch
         episode = Episode(trajectory="circle", **SHORT)
         gains = _random_gains(6, seed=2)
         # A chunk sent to the fake project's worker would fail: it has no puma_env.distributed.
