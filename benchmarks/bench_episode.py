@@ -11,7 +11,8 @@ disturbance; the projected wall time of the paper's GA protocol
 preset's for the same 60 gain sets (its servo stepped outside the model), with
 every episode simulated (Ms bound off) and as the preset runs them (gain sets
 breaking the bound are not simulated), and for the small batches that CMA-ES and the per-joint
-tuner evaluate; and the inverse-dynamics feedforward's cost (`bench_feedforward`).
+tuner evaluate; the inverse-dynamics feedforward's cost (`bench_feedforward`); and computed torque's
+cost against the PID's on both presets (`bench_computed_torque`).
 Run: python benchmarks/bench_episode.py
 """
 
@@ -155,6 +156,25 @@ def bench_feedforward(trajectory: str = "butterfly") -> None:
         episode.close()
 
 
+def bench_computed_torque(trajectory: str = "butterfly") -> None:
+    """Cost of a computed-torque episode against a PID episode of the same preset, the same number of episodes
+    (60 butterfly+D, 2 threads, every episode simulated: the hardware preset's Ms bound off). The budget is 2x."""
+    from puma_env.episodes.controllers import gain_bounds as controller_bounds
+
+    lo, hi = controller_bounds("computed_torque")
+    torque_gains = np.exp(np.random.default_rng(0).uniform(np.log(lo), np.log(hi), size=(POPULATION, len(lo))))
+    print(f"\ncomputed torque against the PID, {trajectory} with disturbance, {POPULATION} gain sets, 2 threads")
+    for preset in ("paper", "hardware"):
+        options = {"trajectory": trajectory, "disturbance": True, "preset": preset, "ms_bound": None}
+        with Episode(**options) as pid, Episode(**options, controller="computed_torque") as torque:
+            pid.run(_population())
+            torque.run(torque_gains)
+            base = _timed(lambda pid=pid: pid.run(_population(), nthread=2))
+            cost = _timed(lambda torque=torque: torque.run(torque_gains, nthread=2))
+        print(f"  {preset:8s}: PID {base / POPULATION * 1e3:.2f} ms, computed torque {cost / POPULATION * 1e3:.2f} ms "
+              f"per episode (ratio {cost / base:.2f}, budget 2)")
+
+
 def main() -> None:
     cores = os.cpu_count() or 1
     print(f"MuJoCo {mujoco.__version__}, {cores} cores, population {POPULATION}, best of {REPEATS}")
@@ -164,6 +184,7 @@ def main() -> None:
     for trajectory in ("circle", "butterfly"):
         _bench_hardware(trajectory, gains)
     bench_feedforward()
+    bench_computed_torque()
     print(f"\npeak RSS, {POPULATION} butterfly episodes with disturbance: {_peak_rss_mb():.0f} MB")
 
 

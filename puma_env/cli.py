@@ -21,6 +21,7 @@ import mujoco
 import numpy as np
 
 from puma_env.envs.train import ALGOS
+from puma_env.episodes.controllers import CONTROLLERS
 from puma_env.episodes.feedforward import FEEDFORWARDS
 from puma_env.episodes.presets import PRESETS
 from puma_env.episodes.tracking import ACTION_MODES
@@ -82,6 +83,19 @@ def _feedforward_options() -> argparse.ArgumentParser:
                        help="add the nominal model's inverse-dynamics voltages along the path to the PID's "
                             "(docs/episodes.md; default: the PID alone)")
     return parser
+
+
+def _controller_options() -> argparse.ArgumentParser:
+    parser, group = _parent("controller")
+    group.add_argument("--controller", choices=CONTROLLERS, default="pid",
+                       help="the paper's PID (default; gains [kp1..6, ki1..6, kd1..6]) or computed torque on the "
+                            "nominal model (gains [wn1..6, zeta1..6]; docs/episodes.md)")
+    return parser
+
+
+def _controller(args: argparse.Namespace) -> dict:
+    """The episode option of `--controller`, only when not the PID (so that runs without it keep their identity)."""
+    return {} if args.controller == "pid" else {"controller": args.controller}
 
 
 def _feedforward(args: argparse.Namespace) -> dict:
@@ -166,17 +180,17 @@ def _print_scores(label: str, scores: dict) -> None:
         print(f"{name:14s} {s.itse[0]:12.6g} {s.isex[0]:10.5g} {s.isey[0]:10.5g}{flag}")
 
 
-def _load_gains(spec: str, preset: str) -> np.ndarray:
+def _load_gains(spec: str, preset: str, controller: str = "pid") -> np.ndarray:
     """`load_gains`, with the file named in every error."""
-    from puma_env.episodes.gains import load_gains
+    from puma_env.episodes.controllers import load_gains
 
     try:
-        return load_gains(spec, preset)
+        return load_gains(spec, preset, controller)
     except json.JSONDecodeError as err:
         raise ValueError(f"the gains file is not valid JSON: {err.msg} at line {err.lineno} column {err.colno} "
                          f"({spec})") from None
     except (KeyError, TypeError, IndexError):
-        raise ValueError(f"the gains file has no list of 18 gains under the key \"gains\" ({spec})") from None
+        raise ValueError(f"the gains file has no list of gains under the key \"gains\" ({spec})") from None
     except OSError as err:
         raise ValueError(f"cannot read the gains file: {err.strerror} ({spec})") from None
     except ValueError as err:
@@ -190,12 +204,15 @@ def _tune(args: argparse.Namespace) -> None:
     with cluster_for(args.scheduler) as cluster:
         run = tune(args.method, args.trajectory, args.disturbance, seed=args.seed, max_evals=args.max_evals,
                    generations=args.generations, out=args.out, resume=args.resume, overwrite=args.overwrite,
-                   quiet=args.quiet, nthread=args.nthread, cluster=cluster, preset=args.preset, **_feedforward(args))
+                   quiet=args.quiet, nthread=args.nthread, cluster=cluster, preset=args.preset, **_feedforward(args),
+                   **_controller(args))
     r = run.result
     print(f"{r.method}: best ITSE {r.fun:.6g} after {r.nfev} episodes, {r.nit} iterations, "
           f"{r.wall_time:.1f} s ({r.message})")
-    print("gains [kp1..kp6, ki1..ki6, kd1..kd6]:", np.array2string(r.x, precision=4, max_line_width=120))
+    order = "kp1..kp6, ki1..ki6, kd1..kd6" if args.controller == "pid" else "wn1..wn6, zeta1..zeta6"
+    print(f"gains [{order}]:", np.array2string(r.x, precision=4, max_line_width=120))
     with_ff = "" if args.feedforward is None else f", {args.feedforward} feedforward"
+    with_ff += "" if args.controller == "pid" else f", {args.controller}"
     _print_scores(f"tuned gains on the paper's four scenarios ({args.preset} preset{with_ff}):", run.scenarios)
     if args.out:
         print(f"wrote {args.out}/gains.json, history.csv, scenarios.csv, convergence.png")
@@ -205,18 +222,19 @@ def _evaluate(args: argparse.Namespace) -> None:
     from puma_env.distributed import cluster_for
     from puma_env.episodes.engine import Episode
 
-    gains = _load_gains(args.gains, args.preset)
+    gains = _load_gains(args.gains, args.preset, args.controller)
     scenarios = {name: (t, d) for name, (t, d) in SCENARIOS.items()
                  if args.trajectory in (t, "all") and args.disturbance in (None, d)}
     with cluster_for(args.scheduler) as cluster:
         def scores(**options: object) -> dict:
-            return {name: Episode(trajectory=t, disturbance=d, preset=args.preset, **options).run(
+            return {name: Episode(trajectory=t, disturbance=d, preset=args.preset, **_controller(args), **options).run(
                 gains, cluster=cluster) for name, (t, d) in scenarios.items()}
 
         plain = scores()
         with_ff = scores(**_feedforward(args)) if args.feedforward else None
     if with_ff is None:
-        _print_scores(f"gains {args.gains}, {args.preset} preset:", plain)
+        controller = "" if args.controller == "pid" else f", {args.controller}"
+        _print_scores(f"gains {args.gains}, {args.preset} preset{controller}:", plain)
     else:
         _print_beside(f"gains {args.gains}, {args.preset} preset: the PID alone and with the {args.feedforward} "
                       "feedforward (ratio: ITSE with / ITSE alone):", plain, with_ff)
@@ -278,7 +296,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The `puma560` argument parser: commands built from the shared option groups."""
     scenario, seed, budget, preset = _scenario_options(), _seed_options(), _budget_options(), _preset_options()
     run, compute, cluster, messages = _run_options(), _compute_options(), _cluster_options(), _log_options()
-    feedforward = _feedforward_options()
+    feedforward, controller = _feedforward_options(), _controller_options()
     parser = argparse.ArgumentParser(prog=PROG, description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -290,12 +308,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     command("info", _info, "load the model and print its key figures")
 
-    tune = command("tune", _tune, "tune the 18 PID gains with one method (budget default: the paper's GA protocol)",
-                   scenario, preset, feedforward, seed, budget, run, compute, cluster)
+    tune = command("tune", _tune, "tune the controller's gains (the PID's 18 by default) with one method (budget "
+                   "default: the paper's GA protocol)", scenario, preset, controller, feedforward, seed, budget, run,
+                   compute, cluster)
     tune.add_argument("--method", required=True, choices=list(METHODS))
 
     ev = command("evaluate", _evaluate, "print ITSE, ISEX, ISEY of a gain set (with --feedforward: beside the PID "
-                 "alone)", preset, feedforward, cluster)
+                 "alone)", preset, controller, feedforward, cluster)
     ev.add_argument("--gains", required=True, help="'untuned', 'table1' or a gains.json from `tune`")
     ev.add_argument("--trajectory", default="all", choices=[*TRAJECTORIES, "all"])
     ev.add_argument("--disturbance", action=argparse.BooleanOptionalAction, default=None,

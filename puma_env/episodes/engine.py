@@ -32,10 +32,12 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
+from puma_env.episodes.computed_torque import ComputedTorqueEpisode
+from puma_env.episodes.controllers import check_gains
 from puma_env.episodes.disturbance import Disturbance
 from puma_env.episodes.hardware import ServoEpisode, uses_servo
 from puma_env.episodes.metrics import EpisodeResult, MetricsAccumulator
-from puma_env.episodes.pid import check_gains, controller_settings, set_model_gains
+from puma_env.episodes.pid import controller_settings, set_model_gains
 from puma_env.episodes.setup import CONTROL_SPEC, EpisodeOptions, EpisodeSetup, state_slices
 from puma_env.episodes.trajectories import JointReference
 from puma_env.model.kinematics import tool_position
@@ -71,10 +73,12 @@ class Episode:
         else:
             self.options = replace(options, **overrides) if overrides else options
         self.setup = EpisodeSetup(self.options, inputs="pid")
-        # Servo options the on-board PID cannot express run the controller outside the model.
-        self.servo: ServoEpisode | None = (ServoEpisode(self.options, self.setup.reference, self.setup.torques,
-                                                        self.setup.feedforward)
-                                           if uses_servo(self.options) else None)
+        # Computed torque, and servo options the on-board PID cannot express, run the controller outside the model.
+        self.servo: ServoEpisode | None = None
+        if self.options.controller == "computed_torque":
+            self.servo = ComputedTorqueEpisode(self.options, self.setup.reference, self.setup.torques)
+        elif uses_servo(self.options):
+            self.servo = ServoEpisode(self.options, self.setup.reference, self.setup.torques, self.setup.feedforward)
         # The open-loop controls (1, nsteps, 24) every candidate shares: setpoints, then torques (`CONTROL_SPEC`).
         self.controls = np.concatenate([self.setup.setpoints, self.setup.torques], axis=1)[None]
         self._models: list[mujoco.MjModel] = []
@@ -137,7 +141,7 @@ class Episode:
         if cluster is not None:
             return cluster.run(self.options, gains)
         o = self.options
-        n = len(check_gains(gains))
+        n = len(check_gains(gains, o.controller))
         nthread = min(os.cpu_count() or 1, n) if nthread is None else int(nthread)
         if nthread < 1:
             raise ValueError(f"nthread must be at least 1, got {nthread}")
@@ -204,7 +208,7 @@ def trace(episode: Episode, gains: np.ndarray) -> EpisodeTrace:
     """Simulate one gain set and keep every sample, including t = 0 (not for batches: memory grows with n)."""
     ref = episode.reference
     if episode.servo is not None:
-        q = episode.servo.simulate(check_gains(gains)[:1], keep=True)[1][0]
+        q = episode.servo.simulate(episode.servo.check(gains)[:1], keep=True)[1][0]
         return EpisodeTrace(ref.t, q, ref.q, tool_position(q), ref.position)
     model = episode.candidate_models(np.atleast_2d(gains)[:1])[0]
     states, _ = rollout.rollout(model, mujoco.MjData(model), episode.initial_state[None], episode.controls,
@@ -222,10 +226,11 @@ def evaluate(
     nthread: int | None = None,
     **options: object,
 ) -> EpisodeResult:
-    """Score gain sets (18,) or (n, 18) on a tracking episode.
+    """Score gain sets (18,) or (n, 18) on a tracking episode (computed torque: (12,) or (n, 12)).
 
     Args:
-        gains: [kp1..kp6, ki1..ki6, kd1..kd6], positive and finite.
+        gains: [kp1..kp6, ki1..ki6, kd1..kd6], positive and finite (`controller="computed_torque"`:
+            [wn1..wn6, zeta1..zeta6], `puma_env.episodes.controllers`).
         trajectory: "circle", "butterfly", a callable of time or sampled poses
             (see `puma_env.episodes.trajectories.joint_reference`).
         disturbance: False, True (the paper's D(t)) or a callable of time.

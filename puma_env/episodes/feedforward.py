@@ -48,6 +48,10 @@ _R = np.array([m.R for m in params.MOTORS])
 _L = np.array([m.L for m in params.MOTORS])
 _KE = np.array([m.Ke for m in params.MOTORS])
 _KM = np.array([m.Km for m in params.MOTORS])
+MOTOR_INVERSION = np.stack([_N * _KM, _KE * _N, _R, _L, _SYMMETRIC_COULOMB, _COULOMB_OFFSET])
+"""The constants of the torque model's Coulomb term and of `armature_voltage`, per joint (6, 6): N·Km (N·m/A),
+Ke·N (V per rad/s), R (Ω), L (H), N·b and N·c (N·m), for laws that invert the motor sample by sample in
+compiled code (`puma_env.episodes.computed_torque`) with the same operations."""
 
 
 def check_feedforward(feedforward: str | None) -> str | None:
@@ -63,21 +67,31 @@ def nominal_options(options: ModelOptions) -> ModelOptions:
     return replace(ModelOptions(**model_fields), payload=0.0, mass_scale=1.0, friction_scale=1.0)
 
 
+def nominal_model(options: ModelOptions) -> mujoco.MjModel:
+    """The nominal model without its Coulomb constraints: its inverse dynamics give the rigid body, the rotors'
+    inertia (the joints' armature) and the viscous friction (their damping)."""
+    return load_model(replace(nominal_options(options), coulomb=False), inputs="voltage")
+
+
+def has_coulomb(options: ModelOptions) -> bool:
+    """Whether the episode's model, hence the torque model, has Coulomb friction."""
+    return bool(options.friction and options.coulomb)
+
+
 def joint_torques(options: ModelOptions, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
     """Joint torques (n, 6), N·m, that the nominal model needs for the motion q, q̇, q̈ (n, 6).
 
     Rigid body, rotor inertia and viscous friction by `mj_inverse` (on the model without its Coulomb
     constraints), plus Coulomb friction in closed form where the episode's model has it.
     """
-    nominal = nominal_options(options)
-    model = load_model(replace(nominal, coulomb=False), inputs="voltage")
+    model = nominal_model(options)
     data = mujoco.MjData(model)
     out = np.empty((len(q), params.NJOINTS))
     for k in range(len(q)):
         data.qpos[:], data.qvel[:], data.qacc[:] = q[k], qd[k], qdd[k]
         mujoco.mj_inverse(model, data)
         out[k] = data.qfrc_inverse
-    if nominal.friction and nominal.coulomb:
+    if has_coulomb(options):
         out += _SYMMETRIC_COULOMB * np.sign(qd) + _COULOMB_OFFSET
     return out
 
@@ -91,7 +105,12 @@ def armature_voltage(torque: np.ndarray, qd: np.ndarray, timestep: float) -> np.
     return _KE * _N * qd + _R * current + _L * slope
 
 
+def reference_acceleration(qd: np.ndarray, timestep: float) -> np.ndarray:
+    """q̈ (n, 6), rad/s², of joint velocities (n, 6) sampled `timestep` apart: second-order central
+    differences (0 for fewer than 3 samples)."""
+    return np.gradient(qd, timestep, axis=0, edge_order=2) if len(qd) > 2 else np.zeros_like(qd)
+
+
 def feedforward_voltage(options: ModelOptions, q: np.ndarray, qd: np.ndarray, timestep: float) -> np.ndarray:
     """Feedforward voltages (n, 6), V, along a sampled motion q, q̇ (n, 6) (q̈ by central differences)."""
-    qdd = (np.gradient(qd, timestep, axis=0, edge_order=2) if len(qd) > 2 else np.zeros_like(qd))
-    return armature_voltage(joint_torques(options, q, qd, qdd), qd, timestep)
+    return armature_voltage(joint_torques(options, q, qd, reference_acceleration(qd, timestep)), qd, timestep)

@@ -140,6 +140,14 @@ class ServoEpisode:
             executor.shutdown()
         self._executors.clear()
 
+    def check(self, gains: np.ndarray) -> np.ndarray:
+        """The controller's gain sets (n, 18), validated (a runner of another controller overrides this)."""
+        return check_gains(gains)
+
+    def group(self, gains: np.ndarray, states: np.ndarray) -> _Group:
+        """The arms of `states` (k, nstate) under gain sets `gains` (k, 18), stepped together on one thread."""
+        return _Group(self, gains, states)
+
     def violations(self, gains: np.ndarray) -> np.ndarray:
         """(n,) how far each gain set's loops are from the Ms bound: > 0 where it breaks it (0 without a bound)."""
         g = check_gains(gains)
@@ -150,7 +158,7 @@ class ServoEpisode:
 
     def run(self, gains: np.ndarray, nthread: int) -> EpisodeResult:
         """Score every gain set; those breaking the Ms bound are flagged and not simulated."""
-        g = check_gains(gains)
+        g = self.check(gains)
         o = self.options
         metrics = MetricsAccumulator(len(g), o.timestep, o.settle_time, o.max_speed)
         metrics.violation[:] = self.violations(g)
@@ -175,7 +183,7 @@ class ServoEpisode:
         o = self.options
         k = len(gains)
         states = np.tile(self.initial_state, (k, 1))
-        groups = [_Group(self, gains[rows], states[rows]) for rows in np.array_split(np.arange(k), min(nthread, k))]
+        groups = [self.group(gains[rows], states[rows]) for rows in np.array_split(np.arange(k), min(nthread, k))]
         executor = self._executors.setdefault(len(groups), ThreadPoolExecutor(max_workers=len(groups)))
         metrics = MetricsAccumulator(k, o.timestep, o.settle_time, o.max_speed)
         kept = np.empty((k, self.nsteps + 1, params.NJOINTS)) if keep else None
@@ -184,7 +192,7 @@ class ServoEpisode:
         na = self.approach_steps
         list(executor.map(lambda group: group.advance(0, na, None), groups))
         ref = self.reference
-        bounds = np.cumsum([0] + [len(group.law.kp) for group in groups])
+        bounds = np.cumsum([0] + [len(group.state) for group in groups])
         for first in range(1, self.nsteps + 1, SCORE_CHUNK):
             last = min(first + SCORE_CHUNK, self.nsteps + 1)
             chunk = np.empty((k, last - first, len(self.initial_state)))

@@ -22,6 +22,7 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from puma_env.episodes.controllers import check_controller
 from puma_env.episodes.disturbance import DEFAULT_JOINTS, Disturbance, joint_torques
 from puma_env.episodes.feedforward import check_feedforward, feedforward_voltage
 from puma_env.episodes.gains import untuned_gains
@@ -92,6 +93,9 @@ class EpisodeOptions(ModelOptions):
         feedforward: None (the paper's PID alone) or "inverse_dynamics": the
             nominal model's armature voltages along the reference, added to
             the PID's (`puma_env.episodes.feedforward`, docs/episodes.md).
+        controller: "pid" (the paper's, gains (18,)) or "computed_torque" (the
+            nominal model's inverse dynamics at the measured state every sample,
+            gains (12,): `puma_env.episodes.computed_torque`, docs/episodes.md).
     """
 
     preset: str = "paper"
@@ -117,6 +121,7 @@ class EpisodeOptions(ModelOptions):
     disturbance_entry: str = PRESET_DEFAULT
     ms_bound: float | None = PRESET_DEFAULT
     feedforward: str | None = None
+    controller: str = "pid"
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -128,6 +133,9 @@ class EpisodeOptions(ModelOptions):
             raise ValueError(f"initial_q must be 6 finite joint angles, got {self.initial_q!r}")
         object.__setattr__(self, "initial_q", initial_q)
         check_feedforward(self.feedforward)
+        if check_controller(self.controller) != "pid" and self.feedforward is not None:
+            raise ValueError(f"feedforward is the PID's: controller {self.controller!r} computes its own model "
+                             f"torques, so feedforward must be None, got {self.feedforward!r}")
 
 
 def split_options(kwargs: Mapping[str, Any], *kinds: type) -> tuple[Any, ...]:

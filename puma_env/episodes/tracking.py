@@ -115,6 +115,9 @@ class TrackingBatch:
         self._arguments = {"num": num, "nthread": nthread, **options}
         self.tracking, self.options = tracking_options(**options)
         o, t = self.options, self.tracking
+        if o.controller != "pid":
+            raise ValueError(f"the tracking environments act on the PID (controller 'pid'); controller "
+                             f"{o.controller!r} runs in whole episodes (`puma_env.Episode`, `evaluate`)")
         self.num = int(num)
         self.action_mode = t.action_mode
         self.substeps = round(t.control_dt / o.timestep) if np.isfinite(t.control_dt) else 0

@@ -1,10 +1,13 @@
-"""Tuning the 18 PID gains: the episode engine as the tuners' black-box objective.
+"""Tuning a controller's gains (the PID's 18, computed torque's 12): the episode engine as the tuners' black-box
+objective.
 
 The objective of a gain set is its episode's ITSE (eq. 7); a diverged episode
 scores inf, which every method treats as the worst possible value. The
-search box is the paper's [k0/3, 3·k0] mapped log-uniformly onto the unit
-cube (`tuners.space.Box(log=True)`), so u = 0.5 is the untuned k0 and every
-method starts from, or includes, k0 (`x0`).
+search box is the controller's under the preset (the PID's: the paper's
+[k0/3, 3·k0]; `puma_env.episodes.controllers`) mapped log-uniformly onto the
+unit cube (`tuners.space.Box(log=True)`), so u = 0.5 is the untuned gains and
+every method starts from, or includes, them (`x0`). The episode option
+`controller` sets the dimension.
 
 Budgets: by default every method gets the evaluations of the paper's GA
 protocol, `PAPER_EVALS` = 60 + 499·57 = 28,503 (500 generations of 60 with
@@ -23,10 +26,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from puma_env.episodes.controllers import gain_bounds, gain_names, untuned_gains
 from puma_env.episodes.engine import Episode
-from puma_env.episodes.gains import gain_bounds, untuned_gains
 from puma_env.episodes.metrics import EpisodeResult
-from puma_env.episodes.pid import GAIN_NAMES
 from puma_env.reproduction.figures import convergence_plot
 from puma_env.reproduction.paper import GA_GENERATIONS, SCENARIOS
 from puma_env.reproduction.rundir import run_directory, write_csv, write_text
@@ -60,9 +62,9 @@ def scenario_name(trajectory: str, disturbance: bool) -> str:
     return f"{trajectory}{'+D' if disturbance else ''}"
 
 
-def search_box(preset: str = "paper") -> Box:
-    """The preset's box (the paper's by default), log-scaled."""
-    lower, upper = gain_bounds(preset)
+def search_box(preset: str = "paper", controller: str = "pid") -> Box:
+    """The controller's box under the preset (the PID's in the paper's by default), log-scaled."""
+    lower, upper = gain_bounds(controller, preset)
     return Box(lower, upper, log=True)
 
 
@@ -73,7 +75,8 @@ ones, the nearer to feasible ranks first (Deb's feasibility rules)."""
 
 
 class ITSEObjective:
-    """Batch objective: ITSE of each gain set (n, 18) on one episode, here or on a cluster.
+    """Batch objective: ITSE of each gain set (n, 18), or (n, 12) for computed torque, on one episode, here or
+    on a cluster.
 
     A gain set that breaks the episode's Ms bound (hardware preset) has
     ITSE inf in its `EpisodeResult`; here it scores `VIOLATION_SCORE` plus
@@ -82,7 +85,7 @@ class ITSEObjective:
 
     With `per_joint`, each joint's ITSE (n, 6) instead: block scores whose row
     sum is the ITSE, for methods that search the joints' gains as blocks
-    (`tuners.per_joint`); joint j's block is gains (j, j + 6, j + 12). An
+    (`tuners.per_joint`); joint j's block is gains (j, j + 6, j + 12), for computed torque (j, j + 6). An
     infeasible gain set's score is shared equally among its six blocks.
     """
 
@@ -110,6 +113,7 @@ class TuningRun:
     trajectory: str
     disturbance: bool
     scenarios: dict[str, EpisodeResult]
+    controller: str = "pid"
 
 
 def evaluate_scenarios(gains: np.ndarray, nthread: int | None = None, cluster: Cluster | None = None,
@@ -135,7 +139,7 @@ def tune(
     cluster: Cluster | None = None,
     **episode_options: object,
 ) -> TuningRun:
-    """Tune the PID gains with one method and, with `out`, write the run's files.
+    """Tune a controller's gains (the PID's by default) with one method and, with `out`, write the run's files.
 
     Args:
         method: a name from `tuners.METHODS` (ga, sa, gps, ga-sa, ga-gps, cma, de, dual-annealing, per-joint;
@@ -153,7 +157,8 @@ def tune(
         cluster: run the batches of episodes on this Dask cluster (`puma_env.distributed.connect`);
             the result is the same bit for bit, and the checkpoint stays in `out`.
         episode_options: any field of `EpisodeOptions`; `preset="hardware"` also selects that preset's
-            search box and k0 (`puma_env.episodes.presets`).
+            search box and k0 (`puma_env.episodes.presets`), `controller="computed_torque"` that
+            controller's gains, box and untuned start (`puma_env.episodes.controllers`).
 
     Raises:
         puma_env.reproduction.rundir.RunDirectoryError: `out` holds a run or another process runs in it.
@@ -170,18 +175,18 @@ def tune(
     check_integer("max_evals", max_evals, optional=True)  # bad budgets are refused before the directory is touched
     check_integer("generations", generations, optional=True)
     episode = Episode(trajectory=trajectory, disturbance=disturbance, **episode_options)
-    preset = episode.options.preset
+    preset, controller = episode.options.preset, episode.options.controller
     directory = contextlib.nullcontext() if out is None else run_directory(out, resume=resume, overwrite=overwrite)
     with directory as out_dir:
         result = minimize(
             optimizer, ITSEObjective(episode, nthread, cluster, per_joint=optimizer.block_scores),
-            search_box(preset), seed=seed,
-            x0=untuned_gains(preset), max_evals=max_evals, max_iter=generations,
+            search_box(preset, controller), seed=seed,
+            x0=untuned_gains(controller, preset), max_evals=max_evals, max_iter=generations,
             checkpoint=None if out_dir is None else out_dir / CHECKPOINT_NAME, resume=resume, quiet=quiet,
             identity={"trajectory": trajectory, "disturbance": disturbance,
                       "options": repr(sorted(_without_paper_preset(episode_options).items()))})
         scenarios = evaluate_scenarios(result.x, nthread=nthread, cluster=cluster, **episode_options)
-        run = TuningRun(result, trajectory, disturbance, scenarios)
+        run = TuningRun(result, trajectory, disturbance, scenarios, controller)
         if out_dir is not None:
             write_run(run, out_dir)
     return run
@@ -197,7 +202,7 @@ def write_run(run: TuningRun, out_dir: Path) -> None:
     """gains.json, history.csv, scenarios.csv and convergence.png of a run, each written atomically.
 
     gains.json is the result's `to_dict` with `x` named "gains" and `fun` named "itse", beside the gain
-    names, the tuning scenario and the scores on the four scenarios; `read_run` reads it back exactly.
+    names, the controller, the tuning scenario and the scores on the four scenarios; `read_run` reads it back exactly.
     """
     r = run.result
     scores = {name: {"itse": float(s.itse[0]), "isex": float(s.isex[0]), "isey": float(s.isey[0]),
@@ -211,8 +216,9 @@ def write_run(run: TuningRun, out_dir: Path) -> None:
                          title=f"{r.method} on {scenario_name(run.trajectory, run.disturbance)}: "
                                f"best ITSE {r.fun:.4g} after {r.nfev} episodes")
     summary = {_RENAMED.get(k, k): v for k, v in r.to_dict().items()}
-    summary |= {"gain_names": list(GAIN_NAMES), "trajectory": run.trajectory, "disturbance": run.disturbance,
-                "scenarios": scores, "history": summary.pop("history")}
+    summary |= {"gain_names": list(gain_names(run.controller)), "controller": run.controller,
+                "trajectory": run.trajectory, "disturbance": run.disturbance, "scenarios": scores,
+                "history": summary.pop("history")}
     write_text(out_dir / GAINS_NAME, json.dumps(summary, indent=2) + "\n")  # last: it marks the run finished
 
 

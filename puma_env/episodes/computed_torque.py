@@ -1,0 +1,201 @@
+"""Computed-torque control: the nominal model's inverse dynamics at the measured state, every sample.
+
+With y and v the measured joint angles and velocities (the true state on the paper preset; the decoded
+encoder counts and the filtered difference of the hardware preset's servo, `puma_env.episodes.servo`),
+e = q_ref - y and ė = q̇_ref - v, the law asks each joint for the acceleration
+
+    a = q̈_ref + Kp·e + Kd·ė,     Kp = ωn²,  Kd = 2·ζ·ωn   (gains: `puma_env.episodes.controllers`),
+
+and for the joint torques that the nominal model says produce it at the measured state,
+
+    τ = M(y)·a + c(y, v) + g(y) + B·N²·v + N·Tc(v),
+
+M with the rotors' inertia Jm·N², the torque model of the feedforward (`puma_env.episodes.feedforward`)
+at the measured state instead of the reference. The paper's motor inverted, as for the feedforward, turns
+them into armature voltage: I = τ/(N·Km), E = Ke·N·v + R·I + L·dI/dt, with dI/dt the backward difference
+of the commanded current (a sample law knows no later sample; 0 at the first sample). On an exact model
+with an ideal motor, every joint's error then obeys ë + 2·ζ·ωn·ė + ωn²·e = 0, decoupled from the others.
+
+The model is the nominal one (no payload, mass or friction scale), as the feedforward's. The voltage goes
+through the same amplifier as the servo PID's: the ±`voltage_limit` clamp, the one-sample delay and the
+current band around the back-EMF, where the episode has them. The law has no integrator, so no anti-windup.
+
+How: one compiled loop per group of arms (`numba`, MuJoCo's C functions through the `ctypes` handles of
+`puma_env.episodes.native`). Per arm and sample, on a nominal model's own `MjData`: `mj_kinematics`,
+`mj_comPos`, `mj_comVel`, then `mj_rne` with the acceleration a (the links' M·a + c + g); the joints'
+armature·a and damping·v and the Coulomb friction are added in closed form. Then the plant's `mj_step` as
+in the servo runner. The runner is the servo runner (`puma_env.episodes.hardware.ServoEpisode`) with this
+group in place of the PID's, on both presets (on the paper preset with no servo effect on).
+"""
+
+from __future__ import annotations
+
+import ctypes
+
+import mujoco
+import numpy as np
+from numba import njit
+
+from puma_env.episodes.controllers import check_gains
+from puma_env.episodes.feedforward import MOTOR_INVERSION, has_coulomb, nominal_model, reference_acceleration
+from puma_env.episodes.hardware import ServoEpisode
+from puma_env.episodes.native import (
+    _CONTROLS,
+    _FULLPHYSICS,
+    _POINTER,
+    _WARMSTART,
+    _function,
+    _mj_get_state,
+    _mj_set_state,
+    _mj_step,
+)
+from puma_env.episodes.servo import _CURRENT_LIMIT, _DELAY, _FILTERED, _QUANTIZATION, ServoLaw, _clamp
+from puma_env.episodes.trajectories import JointReference
+from puma_env.model import params
+
+CONTROLLER = "computed_torque"
+
+_mj_kinematics = _function("mj_kinematics", _POINTER, _POINTER)
+_mj_com_pos = _function("mj_comPos", _POINTER, _POINTER)
+_mj_com_vel = _function("mj_comVel", _POINTER, _POINTER)
+_mj_rne = _function("mj_rne", _POINTER, _POINTER, ctypes.c_int, _POINTER)
+
+
+def stiffness_damping(gains: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Kp = ωn² (1/s²) and Kd = 2·ζ·ωn (1/s), each (n, 6), of gain sets [wn1..wn6, zeta1..zeta6] (n, 12)."""
+    wn, zeta = gains[:, : params.NJOINTS], gains[:, params.NJOINTS:]
+    return wn**2, 2.0 * zeta * wn
+
+
+@njit(nogil=True)  # not cached: the ctypes functions are addresses of this process
+def _steps(model, data, nominal, nominal_data, position, rate, acceleration, torque, armature, damping, states,
+           controls, kept, keep, first, last, qpos, qvel, q_ref, qd_ref, qdd_ref, joint_torque, disturbance_voltage,
+           at_armature, warmstart, kp, kd, velocity, last_measurement, pending, current, effects, constants,
+           per_joint, inversion):
+    """Steps first..last-1 of every arm in `states` (k, nstate) under computed torque, advanced in place; with
+    `keep`, the state after each step into kept (k, last - first, nstate).
+
+    position, rate, acceleration: the nominal `MjData`'s qpos, qvel, qacc; torque (6,): mj_rne's result.
+    velocity, last_measurement, pending: the servo's filter and delay state (`ServoLaw`); current (k, 6):
+    the last commanded armature currents (NaN: none yet). effects, constants, per_joint: `ServoLaw`'s
+    settings; inversion (6, 6): `MOTOR_INVERSION`, its inductance and Coulomb rows zero where the model has
+    none.
+    """
+    hold, gain, timestep, voltage_limit, _, wrist_coupling = constants
+    counts_per_radian, back_emf, current_band = per_joint
+    torque_per_amp, emf_per_speed, resistance, inductance, coulomb, coulomb_offset = inversion
+    joints = kp.shape[1]
+    y = np.empty(joints)
+    v = np.empty(joints)
+    for step in range(first, last):
+        for i in range(states.shape[0]):
+            row = states[i]
+            for j in range(joints):
+                y[j] = row[qpos + j]
+            if effects & _QUANTIZATION:
+                y[5] = np.rint((row[qpos + 5] + wrist_coupling * row[qpos + 4]) * counts_per_radian[5]) \
+                    / counts_per_radian[5]
+                for j in range(5):
+                    y[j] = np.rint(row[qpos + j] * counts_per_radian[j]) / counts_per_radian[j]
+                y[5] -= wrist_coupling * y[4]
+            for j in range(joints):
+                if effects & _FILTERED:
+                    velocity[i, j] = velocity[i, j] * hold + gain * (y[j] - last_measurement[i, j])
+                    last_measurement[i, j] = y[j]
+                    v[j] = velocity[i, j]
+                else:
+                    v[j] = row[qvel + j]
+                position[j] = y[j]
+                rate[j] = v[j]
+                acceleration[j] = (qdd_ref[step, j] + kp[i, j] * (q_ref[step, j] - y[j])
+                                   + kd[i, j] * (qd_ref[step, j] - v[j]))
+            _mj_kinematics(nominal, nominal_data)
+            _mj_com_pos(nominal, nominal_data)
+            _mj_com_vel(nominal, nominal_data)
+            _mj_rne(nominal, nominal_data, 1, torque.ctypes.data)
+            for j in range(joints):
+                tau = (torque[j] + armature[j] * acceleration[j] + damping[j] * v[j]
+                       + coulomb[j] * np.sign(v[j]) + coulomb_offset[j])
+                amps = tau / torque_per_amp[j]
+                slope = 0.0 if current[i, j] != current[i, j] else (amps - current[i, j]) / timestep
+                current[i, j] = amps
+                voltage = emf_per_speed[j] * v[j] + resistance[j] * amps + inductance[j] * slope
+                voltage = _clamp(voltage, -voltage_limit, voltage_limit)
+                if effects & _DELAY:
+                    voltage, pending[i, j] = pending[i, j], voltage
+                if effects & _CURRENT_LIMIT:
+                    emf = back_emf[j] * row[qvel + j]
+                    voltage = _clamp(voltage, emf - current_band[j], emf + current_band[j])
+                if at_armature:
+                    voltage += disturbance_voltage[step, j]
+                controls[i, j] = voltage
+                controls[i, joints + j] = joint_torque[step, j]
+            _mj_set_state(model, data, row.ctypes.data, _FULLPHYSICS)
+            _mj_set_state(model, data, warmstart.ctypes.data, _WARMSTART)
+            _mj_set_state(model, data, controls[i].ctypes.data, _CONTROLS)
+            _mj_step(model, data)
+            _mj_get_state(model, data, row.ctypes.data, _FULLPHYSICS)
+            if keep:
+                kept[i, step - first] = row
+
+
+class ComputedTorqueEpisode(ServoEpisode):
+    """One episode definition run under computed torque (see the module docstring), gain sets (n, 12).
+
+    Everything but the law is the servo runner's: the reference rows, the approach segment, the disturbance's
+    entry, the initial state, the thread groups and the scoring. The hardware preset's Ms bound is a bound on
+    the PID's linear loops and does not apply: unstable gains diverge and score inf.
+    """
+
+    def __init__(self, options, reference: JointReference, torques: np.ndarray):
+        super().__init__(options, reference, torques)
+        na = self.approach_steps
+        self.qdd_ref = np.concatenate([np.zeros((na, params.NJOINTS)),
+                                       reference_acceleration(reference.qd, reference.timestep)[:-1]])
+        self.nominal = nominal_model(options)
+        self.inversion = MOTOR_INVERSION.copy()
+        if not options.inductance:
+            self.inversion[3] = 0.0
+        if not has_coulomb(options):
+            self.inversion[4:] = 0.0
+
+    def check(self, gains: np.ndarray) -> np.ndarray:
+        return check_gains(gains, CONTROLLER)
+
+    def group(self, gains: np.ndarray, states: np.ndarray) -> _Group:
+        return _Group(self, gains, states)
+
+    def violations(self, gains: np.ndarray) -> np.ndarray:
+        return np.zeros(len(self.check(gains)))
+
+
+class _Group:
+    """Arms stepped together on one thread under computed torque: their gains, state, plant and nominal
+    `MjData`."""
+
+    def __init__(self, episode: ComputedTorqueEpisode, gains: np.ndarray, states: np.ndarray):
+        self.episode = e = episode
+        self.kp, self.kd = stiffness_damping(gains)
+        self.state = np.ascontiguousarray(states)
+        zero = np.zeros_like(self.kp)
+        # The servo's measurement and amplifier settings and state, without its PID.
+        self.law = ServoLaw(e.settings, zero, zero, zero)
+        self.law.start(self.state[:, e._qpos], self.state[:, e._qvel])
+        self.current = np.full_like(self.kp, np.nan)
+        self.controls = np.empty((len(gains), 2 * params.NJOINTS))
+        self.data = mujoco.MjData(e.model)
+        self.nominal_data = mujoco.MjData(e.nominal)
+        self.torque = np.empty(e.nominal.nv)
+
+    def advance(self, start: int, stop: int, out: np.ndarray | None) -> None:
+        """Steps start..stop-1; the state after each into out (n, stop - start, nstate)."""
+        e, law, nd = self.episode, self.law, self.nominal_data
+        keep = out is not None
+        kept = out if keep else np.empty((0, 0, self.state.shape[1]))
+        effects, constants, per_joint = law.compiled_arguments()[-3:]
+        _steps(e.model._address, self.data._address, e.nominal._address, nd._address, nd.qpos, nd.qvel, nd.qacc,
+               self.torque, e.nominal.dof_armature, e.nominal.dof_damping, self.state, self.controls, kept, keep,
+               start, stop, e._qpos.start, e._qvel.start, e.q_ref, e.qd_ref, e.qdd_ref, e.joint_torque,
+               e.disturbance_voltage, e.options.disturbance_entry == "armature_voltage", np.zeros(e.model.nv),
+               self.kp, self.kd, law.velocity, law.last_measurement, law.pending, self.current, effects, constants,
+               per_joint, e.inversion)
