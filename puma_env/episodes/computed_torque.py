@@ -8,13 +8,20 @@ e = q_ref - y and ė = q̇_ref - v, the law asks each joint for the acceleration
 
 and for the joint torques that the nominal model says produce it at the measured state,
 
-    τ = M(y)·a + c(y, v) + g(y) + B·N²·v + N·Tc(v),
+    τ = M(y)·a + c(y, v) + g(y) + B·N²·v + N·Tc(q̇_ref),
 
 M with the rotors' inertia Jm·N², the torque model of the feedforward (`puma_env.episodes.feedforward`)
-at the measured state instead of the reference. The paper's motor inverted, as for the feedforward, turns
-them into armature voltage: I = τ/(N·Km), E = Ke·N·v + R·I + L·dI/dt, with dI/dt the backward difference
-of the commanded current (a sample law knows no later sample; 0 at the first sample). On an exact model
-with an ideal motor, every joint's error then obeys ë + 2·ζ·ωn·ė + ωn²·e = 0, decoupled from the others.
+at the measured state instead of the reference, except the Coulomb friction's sign: that of the reference
+velocity, as the feedforward takes it. At the measured velocity it would flip back and forth around every
+reversal of a joint, where the plant's friction sticks (and, on the hardware preset, the filtered velocity
+of the quantized angle is noise around zero), and the law has no integrator to absorb a wrong 2·N·b:
+on the circle from the path's start the largest joint error is 4.8 mrad that way, 0.16 mrad this way.
+
+The paper's motor inverted, as for the feedforward, turns the torques into armature voltage:
+I = τ/(N·Km), E = Ke·N·v + R·I + L·dI/dt, with dI/dt the backward difference of the commanded current (a
+sample law knows no later sample; 0 at the first sample; no L term when the model has no inductance). On
+an exact model with an ideal motor, every joint's error then obeys ë + 2·ζ·ωn·ė + ωn²·e = 0, decoupled
+from the others.
 
 The model is the nominal one (no payload, mass or friction scale), as the feedforward's. The voltage goes
 through the same amplifier as the servo PID's: the ±`voltage_limit` clamp, the one-sample delay and the
@@ -115,7 +122,7 @@ def _steps(model, data, nominal, nominal_data, position, rate, acceleration, tor
             _mj_rne(nominal, nominal_data, 1, torque.ctypes.data)
             for j in range(joints):
                 tau = (torque[j] + armature[j] * acceleration[j] + damping[j] * v[j]
-                       + coulomb[j] * np.sign(v[j]) + coulomb_offset[j])
+                       + coulomb[j] * np.sign(qd_ref[step, j]) + coulomb_offset[j])
                 amps = tau / torque_per_amp[j]
                 slope = 0.0 if current[i, j] != current[i, j] else (amps - current[i, j]) / timestep
                 current[i, j] = amps
