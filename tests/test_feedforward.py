@@ -210,7 +210,7 @@ def test_every_command_takes_feedforward_and_names_the_choices(command):
         parser.parse_args([command, *required, "--feedforward", "pd"])
 
 
-def test_reproduce_reports_the_pid_beside_the_feedforward(tmp_path):
+def test_reproduce_reports_the_pid_beside_the_feedforward_and_computed_torque(tmp_path):
     import csv
 
     from puma_env.reproduction.protocol import Protocol
@@ -224,7 +224,14 @@ def test_reproduce_reports_the_pid_beside_the_feedforward(tmp_path):
     text = (out / "REPORT.md").read_text()
     assert "## Beyond the paper: model-based control" in text and "Ms bound unchanged" in text
     rows = {(r["controller"], r["condition"]): r for r in csv.DictReader(open(out / "model_based.csv"))}
-    assert len(rows) == 5 * 4
+    assert (out / "runs" / "cma-computed-torque-seed0" / "gains.json").exists()
+    assert len(rows) == 7 * 4
+    with Episode(trajectory="butterfly", disturbance=True, controller="computed_torque") as episode:
+        expected = episode.run(np.stack([np.r_[30.0, 50.0, 55.0, 60.0, 60.0, 60.0, np.ones(6)],
+                                         rep.model_based["computed_torque_gains"]])).itse
+    assert float(rows["untuned computed torque", "butterfly+D"]["itse"]) == pytest.approx(expected[0], rel=1e-12)
+    assert float(rows["tuned computed torque", "butterfly+D"]["itse"]) == pytest.approx(expected[1], rel=1e-12)
+    assert "computed torque" in text and "does not screen it" in text
     with Episode(trajectory="butterfly", disturbance=True, feedforward=FF) as episode:
         expected = episode.run(np.stack([untuned_gains(), rep.gains["gps"][0]])).itse
     assert float(rows["untuned PID + feedforward", "butterfly+D"]["itse"]) == pytest.approx(expected[0], rel=1e-12)

@@ -6,13 +6,16 @@ The controllers compared, under the reproduction's preset:
   tuning objective), each alone and with the inverse-dynamics feedforward
   (`puma_env.episodes.feedforward`);
 * the PID re-tuned with the feedforward on, as `puma560 tune --feedforward inverse_dynamics` does: one
-  CMA-ES run with the protocol's budget, seed 0, in `runs/cma-feedforward-seed0`.
+  CMA-ES run with the protocol's budget, seed 0, in `runs/cma-feedforward-seed0`;
+* computed torque (`puma_env.episodes.computed_torque`), untuned (ωn the PID's bandwidths, ζ = 1) and
+  tuned as `puma560 tune --controller computed_torque` does: one CMA-ES run with the protocol's budget,
+  seed 0, in `runs/cma-computed-torque-seed0`.
 
 A reproduction that is itself run with the feedforward tunes every run with it: then the best run is the
 re-tuned PID + feedforward, and the one CMA-ES run (`runs/cma-no-feedforward-seed0`) is the PID tuned alone.
 Each controller is scored on the four scenarios (ITSE, ISEX, ISEY) and, with the robustness study, under
-its conditions on the tuning scenario. The feedforward always comes from the nominal model, so the
-robustness rows show how much it relies on that model.
+its conditions on the tuning scenario. The feedforward and computed torque always come from the nominal
+model, so the robustness rows show how much they rely on that model.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from puma_env.episodes.controllers import untuned_gains as untuned_controller_gains
 from puma_env.episodes.engine import Episode
 from puma_env.episodes.feedforward import FEEDFORWARDS
 from puma_env.episodes.gains import untuned_gains
@@ -33,14 +37,28 @@ if TYPE_CHECKING:
     from puma_env.distributed import Cluster
 
 FEEDFORWARD = FEEDFORWARDS[0]
+COMPUTED_TORQUE = "computed_torque"
 RETUNING_METHOD = "cma"
 CONTROLLERS = ("untuned PID", "best tuned PID", "untuned PID + feedforward", "best tuned PID + feedforward",
-               "PID re-tuned with feedforward")
+               "PID re-tuned with feedforward", "untuned computed torque", "tuned computed torque")
 """Rows of the section's tables."""
+COMPUTED_TORQUE_RUN = f"{RETUNING_METHOD}-computed-torque-seed0"
+"""The computed-torque tuning run's directory under `runs/`."""
 
 
 def _with(feedforward: str | None) -> dict:
     return {} if feedforward is None else {"feedforward": feedforward}
+
+
+def _tuned(run_dir: Path, rep: Reproduction, *, resume: bool, quiet: bool, nthread: int | None,
+           cluster: Cluster | None, **options: object):
+    """One CMA-ES run on the tuning scenario with the protocol's budget, seed 0, or its result if finished."""
+    result = read_run(run_dir) if resume else None
+    if result is None:
+        result = tune(rep.protocol.method(RETUNING_METHOD), *rep.tune_on, seed=0, out=run_dir, resume=resume,
+                      quiet=quiet, nthread=nthread, cluster=cluster, preset=rep.preset, **options,
+                      **rep.protocol.budget(RETUNING_METHOD)).result
+    return result
 
 
 def _best_tuned(rep: Reproduction) -> np.ndarray:
@@ -52,21 +70,22 @@ def _best_tuned(rep: Reproduction) -> np.ndarray:
 
 def model_based_study(out: Path, rep: Reproduction, *, resume: bool, quiet: bool, nthread: int | None,
                       robustness: bool, cluster: Cluster | None) -> None:
-    """Tune (or load) the other feedforward setting's PID, score every controller; results into `rep.model_based`."""
+    """Tune (or load) the other feedforward setting's PID and computed torque, score every controller; results
+    into `rep.model_based`."""
     if not rep.runs:
         return
     preset, other = rep.preset, (None if rep.feedforward else FEEDFORWARD)
     run_dir = out / "runs" / f"{RETUNING_METHOD}-{'feedforward' if other else 'no-feedforward'}-seed0"
-    result = read_run(run_dir) if resume else None
-    if result is None:
-        result = tune(rep.protocol.method(RETUNING_METHOD), *rep.tune_on, seed=0, out=run_dir, resume=resume,
-                      quiet=quiet, nthread=nthread, cluster=cluster, preset=preset, **_with(other),
-                      **rep.protocol.budget(RETUNING_METHOD)).result
+    common = {"resume": resume, "quiet": quiet, "nthread": nthread, "cluster": cluster}
+    result = _tuned(run_dir, rep, **common, **_with(other))
+    torque = _tuned(out / "runs" / COMPUTED_TORQUE_RUN, rep, **common, controller=COMPUTED_TORQUE)
     best = _best_tuned(rep)
     alone, retuned = (best, result.x) if rep.feedforward is None else (result.x, best)
     k0 = untuned_gains(preset)
-    controllers = dict(zip(CONTROLLERS, [(k0, None), (alone, None), (k0, FEEDFORWARD), (alone, FEEDFORWARD),
-                                         (retuned, FEEDFORWARD)], strict=True))
+    pid, with_ff, ct = {}, _with(FEEDFORWARD), {"controller": COMPUTED_TORQUE}
+    controllers = dict(zip(CONTROLLERS, [(k0, pid), (alone, pid), (k0, with_ff), (alone, with_ff),
+                                         (retuned, with_ff), (untuned_controller_gains(COMPUTED_TORQUE, preset), ct),
+                                         (torque.x, ct)], strict=True))
     conditions = {scenario: {"trajectory": t, "disturbance": d} for scenario, (t, d) in paper.SCENARIOS.items()}
     if robustness:
         tuning = {"trajectory": rep.tune_on[0], "disturbance": rep.tune_on[1]}
@@ -74,10 +93,12 @@ def model_based_study(out: Path, rep: Reproduction, *, resume: bool, quiet: bool
                            for variant, options in ROBUSTNESS_VARIANTS.items()})
     scores: dict[str, dict[str, tuple[float, float, float]]] = {name: {} for name in CONTROLLERS}
     for condition, options in conditions.items():
-        for feedforward in (None, FEEDFORWARD):
-            names = [name for name, (_, ff) in controllers.items() if ff == feedforward]
-            with Episode(preset=preset, **options, **_with(feedforward)) as episode:
+        for controller in (pid, with_ff, ct):
+            names = [name for name, (_, these) in controllers.items() if these is controller]
+            with Episode(preset=preset, **options, **controller) as episode:
                 r = episode.run(np.stack([controllers[name][0] for name in names]), nthread=nthread, cluster=cluster)
             for i, name in enumerate(names):
                 scores[name][condition] = (float(r.itse[i]), float(r.isex[i]), float(r.isey[i]))
-    rep.model_based = {"scores": scores, "retuned_nfev": result.nfev, "retuned_fun": result.fun}
+    rep.model_based = {"scores": scores, "retuned_nfev": result.nfev, "retuned_fun": result.fun,
+                       "computed_torque_nfev": torque.nfev, "computed_torque_fun": torque.fun,
+                       "computed_torque_gains": [float(g) for g in torque.x]}

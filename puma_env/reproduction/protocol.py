@@ -87,6 +87,7 @@ class Reproduction:
     wall_time: dict[str, list[float]] = field(default_factory=dict)
     model_based: dict = field(default_factory=dict)
     """The PID beside model-based control (`puma_env.reproduction.model_based`): "scores" per controller and
-    condition (ITSE, ISEX, ISEY), and the re-tuning run's "retuned_nfev" and "retuned_fun"."""
+    condition (ITSE, ISEX, ISEY), the re-tuning run's "retuned_nfev" and "retuned_fun", and the computed-torque
+    tuning run's "computed_torque_nfev", "computed_torque_fun" and "computed_torque_gains"."""
     total_time: float = 0.0
     command: str = "puma_env.reproduction.reproduce.reproduce(...)"

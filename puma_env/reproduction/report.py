@@ -25,7 +25,7 @@ from puma_env.episodes.presets import PRESET_OPTIONS
 from puma_env.episodes.setup import DEFAULT_SETTLE_TIME
 from puma_env.reproduction import paper, runtime_report
 from puma_env.reproduction.figures import cartesian_tracking, convergence_over_seeds, itse_bars, joint_tracking
-from puma_env.reproduction.model_based import CONTROLLERS, FEEDFORWARD, RETUNING_METHOD
+from puma_env.reproduction.model_based import COMPUTED_TORQUE_RUN, CONTROLLERS, FEEDFORWARD, RETUNING_METHOD
 from puma_env.reproduction.protocol import TUNED_METHODS, Reproduction
 from puma_env.reproduction.rundir import write_csv, write_text
 from puma_env.reproduction.tuning import scenario_name
@@ -330,7 +330,12 @@ def _render_model_based(t: Table | None, rep: Reproduction) -> list[str]:
              f"{'tuned alone' if rep.feedforward else 're-tuned with the feedforward'}: {RETUNING_METHOD} "
              f"({rep.model_based['retuned_nfev']} episodes, seed 0, tuned on {scenario_name(*rep.tune_on)}). "
              f"{rep.preset.capitalize()} preset; ITSE / ISEX / ISEY per scenario. The feedforward lies outside the "
-             "loop, so it leaves every loop's stability and the hardware preset's Ms bound unchanged.", "",
+             "loop, so it leaves every loop's stability and the hardware preset's Ms bound unchanged. Computed "
+             "torque (`--controller computed_torque`, `docs/episodes.md`): the nominal model's inverse dynamics at "
+             "the measured state every sample, per joint ωn and ζ; untuned: ωn the PID's bandwidths, ζ = 1; tuned: "
+             f"{RETUNING_METHOD} ({rep.model_based['computed_torque_nfev']} episodes, seed 0, tuned on "
+             f"{scenario_name(*rep.tune_on)}, `runs/{COMPUTED_TORQUE_RUN}`). The Ms bound is the PID's and does "
+             "not screen it.", "",
              *markdown_table(("controller", *SCENARIOS), cells), ""]
     variants = [c.removeprefix("robustness: ") for c in rep.model_based["scores"][CONTROLLERS[0]]
                 if c.startswith("robustness: ")]
@@ -341,7 +346,7 @@ def _render_model_based(t: Table | None, rep: Reproduction) -> list[str]:
         cells = [[name, *(_fmt(itse(name, v)) + _degradation(itse(name, v) / itse(name, "nominal"), v)
                           for v in variants)] for name in CONTROLLERS]
         lines += [f"ITSE on {scenario_name(*rep.tune_on)} under the robustness conditions (ratio to nominal). The "
-                  "feedforward keeps the nominal model while the plant changes:", "",
+                  "feedforward and computed torque keep the nominal model while the plant changes:", "",
                   *markdown_table(("controller", *variants), cells), ""]
     return lines
 
