@@ -182,7 +182,7 @@ def _print_scores(label: str, scores: dict) -> None:
 
 def _load_gains(spec: str, preset: str, controller: str = "pid") -> np.ndarray:
     """`load_gains`, with the file named in every error."""
-    from puma_env.episodes.controllers import load_gains
+    from puma_env.episodes.controllers import gain_names, load_gains
 
     try:
         return load_gains(spec, preset, controller)
@@ -190,7 +190,8 @@ def _load_gains(spec: str, preset: str, controller: str = "pid") -> np.ndarray:
         raise ValueError(f"the gains file is not valid JSON: {err.msg} at line {err.lineno} column {err.colno} "
                          f"({spec})") from None
     except (KeyError, TypeError, IndexError):
-        raise ValueError(f"the gains file has no list of gains under the key \"gains\" ({spec})") from None
+        raise ValueError(f"the gains file has no list of {len(gain_names(controller))} gains under the key "
+                         f"\"gains\" ({spec})") from None
     except OSError as err:
         raise ValueError(f"cannot read the gains file: {err.strerror} ({spec})") from None
     except ValueError as err:
