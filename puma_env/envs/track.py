@@ -80,7 +80,10 @@ class Puma560TrackEnv(gym.Env):
     camera="workspace", **options)`: `width` and `height` are the rendered
     frame's size in pixels; `options` are the fields of
     `puma_env.episodes.tracking.TrackingOptions` (`action_mode="gains"`,
-    `control_dt=0.01`, `voltage_scale=40.0`, `gains=None`, `initial_noise=0.0`)
+    `control_dt=0.01`, `voltage_scale=40.0`, `gains=None`, `initial_noise=0.0`,
+    `randomize=None`: domain randomization of payload, link masses, friction and
+    the disturbance's amplitude and phase, drawn per reset from `np_random` and
+    reported in `info`, `puma_env.episodes.randomization`)
     and of the engine's `puma_env.EpisodeOptions` (`trajectory="circle"`,
     `disturbance=False`, `duration`, `rotation`, `config`, `initial_q`,
     `disturbance_joints`, `voltage_limit`, `integral_limit`, and the model's
@@ -131,7 +134,7 @@ class Puma560TrackEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         super().reset(seed=seed)
         b = self.batch
-        b.reset(np.ones(1, bool), b.initial_state(self.np_random)[None])
+        b.restart(np.ones(1, bool), [self.np_random])
         self._done = False
         info = self._info()
         self._trace = [info["tool_position"]]
@@ -153,7 +156,7 @@ class Puma560TrackEnv(gym.Env):
 
     def _info(self) -> dict:
         info = {key: value[0] for key, value in self.batch.infos().items()}
-        for key in ("itse", "isex", "isey", "time"):
+        for key in ("itse", "isex", "isey", "time", *self.batch.variation):
             info[key] = float(info[key])
         info["diverged"] = bool(info["diverged"])
         return info

@@ -67,8 +67,7 @@ class Puma560TrackVectorEnv(VectorEnv):
         return b.observations(), reward, terminated, truncated, self._infos()
 
     def _restart(self, which: np.ndarray) -> None:
-        states = np.stack([self.batch.initial_state(self._rngs[i]) for i in np.flatnonzero(which)])
-        self.batch.reset(which, states)
+        self.batch.restart(which, [self._rngs[i] for i in np.flatnonzero(which)])
 
     def _infos(self) -> dict:
         infos = self.batch.infos()

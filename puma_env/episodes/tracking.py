@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import copy
 import os
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -37,14 +38,17 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
+from puma_env.episodes.disturbance import joint_torques
 from puma_env.episodes.hardware import ServoEpisode, uses_servo
 from puma_env.episodes.metrics import MetricsAccumulator
 from puma_env.episodes.pid import SETPOINTS_PER_MOTOR, controller_settings, set_model_gains
 from puma_env.episodes.presets import BOX_FACTORS
+from puma_env.episodes.randomization import MODEL_PARAMETERS, Randomization
 from puma_env.episodes.servo import ServoLaw
 from puma_env.episodes.setup import CONTROL_SPEC, EpisodeOptions, EpisodeSetup, split_options, state_slices
 from puma_env.model import params
 from puma_env.model.kinematics import tool_position
+from puma_env.model.load import load_model
 
 ACTION_MODES = ("gains", "voltage", "residual")
 DEFAULT_CONTROL_DT = 0.01
@@ -61,7 +65,7 @@ OBS_SIZE = 6 * params.NJOINTS + 1
 
 _INPUTS = {"gains": "pid", "voltage": "voltage", "residual": "pid+voltage"}
 
-_PROGRESS = ("state", "step_index", "integral", "_last_action", "metrics", "servo_law")
+_PROGRESS = ("state", "step_index", "integral", "_last_action", "metrics", "servo_law", "variation")
 """What an episode in progress is, beyond what the constructor builds: kept by pickling and copying."""
 
 
@@ -75,6 +79,8 @@ class TrackingOptions:
         voltage_scale: volts per unit of a "voltage" or "residual" action.
         gains: the fixed PID gains (18,) of the "residual" mode (default k0).
         initial_noise: each joint starts offset uniformly within ±initial_noise, rad.
+        randomize: domain randomization, {name: (low, high)} of the parameters drawn per
+            reset (`puma_env.episodes.randomization`); None (default) draws nothing.
     """
 
     action_mode: str = "gains"
@@ -82,6 +88,7 @@ class TrackingOptions:
     voltage_scale: float = DEFAULT_VOLTAGE_SCALE
     gains: np.ndarray | None = None
     initial_noise: float = 0.0
+    randomize: Mapping[str, tuple[float, float]] | None = None
 
     def __post_init__(self) -> None:
         if self.action_mode not in ACTION_MODES:
@@ -122,6 +129,10 @@ class TrackingBatch:
         self.control_dt = self.substeps * o.timestep
         self.voltage_scale = float(t.voltage_scale)
         self.initial_noise = float(t.initial_noise)
+        self.randomization = None if t.randomize is None else Randomization.of(t.randomize)
+        if self.randomization is not None and self.randomization.changes_disturbance and o.disturbance in (None, False):
+            raise ValueError("randomize: disturbance_scale and disturbance_phase need a disturbance (disturbance=True "
+                             "or a callable)")
         self.setup = EpisodeSetup(o, inputs=_INPUTS[t.action_mode], gains=t.gains)
         self.k0 = self.setup.untuned_gains
         self.box_factor = BOX_FACTORS[o.preset]
@@ -138,15 +149,20 @@ class TrackingBatch:
             fixed = np.zeros(3 * params.NJOINTS) if t.action_mode == "voltage" else self.setup.gains
             law_gains = np.tile(fixed, (self.num, 1))
             self.servo_law = ServoLaw(self.servo.settings, law_gains[:, :6], law_gains[:, 6:12], law_gains[:, 12:])
+        self._last_action = np.full((self.num, self.action_size), np.nan)
+        # Until an arm's first reset draws its own, each randomized parameter sits at its range's low end.
+        ranges = {} if self.randomization is None else self.randomization.ranges
+        self.variation = {name: np.full(self.num, lo) for name, (lo, _) in ranges.items()}
         self.models = [copy.copy(self.model) for _ in range(self.num)]
+        if self.randomization is not None and self.randomization.changes_model:
+            self._apply_variation(np.arange(self.num))
         self.nthread = min(os.cpu_count() or 1, self.num) if nthread is None else int(nthread)
         self._pool = rollout.Rollout(nthread=self.nthread if self.nthread > 1 else 0)
-        self._datas = [mujoco.MjData(self.model) for _ in range(self.nthread)]
+        self._datas = [mujoco.MjData(self.models[0]) for _ in range(self.nthread)]
         self.nstate = len(self._start_state())
         self.state = np.zeros((self.num, self.nstate))
         self.step_index = np.zeros(self.num, dtype=int)
         self.integral = np.zeros((self.num, params.NJOINTS))
-        self._last_action = np.full((self.num, self.action_size), np.nan)
         self.metrics = MetricsAccumulator(self.num, o.timestep, o.settle_time, o.max_speed)
         self._qpos, self._qvel = state_slices(self.model)
 
@@ -158,6 +174,8 @@ class TrackingBatch:
         self.__init__(arguments.pop("num"), **arguments)
         for name in _PROGRESS:
             setattr(self, name, saved[name])
+        if self.randomization is not None and self.randomization.changes_model:
+            self._apply_variation(np.arange(self.num))
         if self.action_mode == "gains":
             self._apply_gains(np.flatnonzero(np.isfinite(self._last_action).all(axis=1)))
 
@@ -186,6 +204,45 @@ class TrackingBatch:
             state[self._qpos] = np.clip(q, params.QMIN, params.QMAX)
             return state
         return start.copy()
+
+    def restart(self, which: np.ndarray, rngs: Sequence[np.random.Generator | None]) -> None:
+        """Restart the episodes `which` (bool mask (N,)), each from its own rng (one per True in `which`).
+
+        Per arm: its initial state (`initial_state`), then its randomized parameters (if any), drawn in that order.
+        """
+        rows = np.flatnonzero(which)
+        states = np.stack([self.initial_state(rng) for rng in rngs])
+        if self.randomization is not None:
+            for i, rng in zip(rows, rngs, strict=True):
+                for name, value in self.randomization.draw(rng).items():
+                    self.variation[name][i] = value
+            if self.randomization.changes_model:
+                self._apply_variation(rows)
+        self.reset(which, states)
+
+    def _apply_variation(self, rows: np.ndarray) -> None:
+        """Rebuild the models of the arms `rows` with their drawn model parameters (`variation`)."""
+        o = self.options
+        controller = None
+        if self.servo is None and self.action_mode != "voltage":
+            controller = controller_settings(self.setup.gains, o.voltage_limit, o.integral_limit)[0]
+        inputs = "voltage" if self.servo is not None else _INPUTS[self.action_mode]
+        for i in rows:
+            overrides = {name: self.variation[name][i] for name in MODEL_PARAMETERS if name in self.variation}
+            self.models[i] = load_model(o, inputs=inputs, controller=controller, **overrides)
+        if self.action_mode == "gains":
+            self._apply_gains(rows[np.isfinite(self._last_action[rows]).all(axis=1)])
+
+    def _disturbance(self, idx: np.ndarray, steps: np.ndarray) -> np.ndarray:
+        """Disturbance torques (*steps.shape, 6), N·m, of the arms idx at the samples steps (first axis: arms)."""
+        if self.randomization is None or not self.randomization.changes_disturbance:
+            return self.setup.torques[steps]
+        o = self.options
+        shape = (idx.size,) + (1,) * (steps.ndim - 1)
+        phase = self.variation.get("disturbance_phase", np.zeros(self.num))[idx].reshape(shape)
+        t = self.setup.reference.t[steps] + phase
+        torques = joint_torques(o.disturbance, t.ravel(), o.disturbance_joints).reshape(*steps.shape, params.NJOINTS)
+        return torques * self.variation.get("disturbance_scale", np.ones(self.num))[idx].reshape(shape)[..., None]
 
     def reset(self, which: np.ndarray, states: np.ndarray) -> None:
         """Restart the episodes `which` (bool mask (N,)) from `states` (k, nstate)."""
@@ -279,13 +336,20 @@ class TrackingBatch:
         state = self.state[idx]
         buffer = np.empty((idx.size, 1, self.nstate))
         ctrl = np.empty((idx.size, 1, 2 * params.NJOINTS))
-        models = [self.model] * idx.size
+        models = [self.models[i] for i in idx]
+        varied = self.randomization is not None and self.randomization.changes_disturbance
+        entry = self.options.disturbance_entry
         for j in range(n):
             steps = np.minimum(start + j, self.nsteps - 1)
             ctrl[:, 0, :6] = law.command(state[:, self._qpos], state[:, self._qvel], servo.q_ref[steps],
                                          servo.qd_ref[steps], extra)
-            ctrl[:, 0, :6] += servo.disturbance_voltage[steps]
-            ctrl[:, 0, 6:] = servo.joint_torque[steps]
+            if varied:
+                d = self._disturbance(idx, steps)
+                ctrl[:, 0, :6] += d if entry == "armature_voltage" else 0.0
+                ctrl[:, 0, 6:] = {"joint": d, "motor_shaft": params.GEAR * d}.get(entry, 0.0)
+            else:
+                ctrl[:, 0, :6] += servo.disturbance_voltage[steps]
+                ctrl[:, 0, 6:] = servo.joint_torque[steps]
             self._pool.rollout(models, self._datas, state, ctrl, control_spec=CONTROL_SPEC, nstep=1, state=buffer,
                                skip_checks=True)
             state = buffer[:, 0].copy()
@@ -296,7 +360,7 @@ class TrackingBatch:
     def _controls(self, idx: np.ndarray, a: np.ndarray, start: np.ndarray, n: int) -> np.ndarray:
         """Open-loop controls (k, n, ncontrol) of one control step; past an episode's end its last row repeats."""
         steps = np.minimum(start[:, None] + np.arange(n)[None], self.nsteps - 1)
-        torques = self.setup.torques[steps]
+        torques = self._disturbance(idx, steps)
         if self.action_mode == "voltage":
             volts = np.broadcast_to((a[idx] * self.voltage_scale)[:, None, :], (idx.size, n, params.NJOINTS))
             return np.concatenate([volts, torques], axis=2)
@@ -327,6 +391,7 @@ class TrackingBatch:
             "tool_position": tool_position(self.state[:, self._qpos]),
             "reference_position": self.setup.reference.position[k],
             "diverged": m.diverged.copy(),
+            **{name: values.copy() for name, values in self.variation.items()},
         }
 
     def close(self) -> None:
