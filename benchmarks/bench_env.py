@@ -1,15 +1,22 @@
-"""Puma560Track-v0 speed: the single environment, and the batched vector env beside Gymnasium's wrappers.
+"""Puma560Track-v0 speed: the single environment, the batched vector env beside Gymnasium's wrappers, and training.
 
 Prints single-environment steps per second (one step = `control_dt` = 10
 physics steps), then, at 16 environments on this machine's cores, the
 environment steps per second of the batched vector env
 (`vectorization_mode="vector_entry_point"`), `SyncVectorEnv` and
-`AsyncVectorEnv` of the single env, and the ratios. Run:
-python benchmarks/bench_env.py
+`AsyncVectorEnv` of the single env, and the ratios. With Stable-Baselines3
+installed it then prints end-to-end training steps per second (env steps
+over the wall time of `model.learn`, updates included) of PPO and SAC with
+1, 8 and 16 envs on `Puma560SB3VecEnv` beside `DummyVecEnv` and
+`SubprocVecEnv` of the single env (circle, residual mode, the settings of
+puma_env/envs/hyperparams.json, one torch thread). Run:
+python benchmarks/bench_env.py            (about 3 minutes)
+python benchmarks/bench_env.py --no-train (the env figures only)
 """
 
 from __future__ import annotations
 
+import argparse
 import os
 import time
 
@@ -56,13 +63,75 @@ def _vector_steps_per_second(mode: str) -> float:
     return best
 
 
+TRAIN_ENVS = (1, 8, 16)
+PPO_ROLLOUT = 2048
+"""Env steps per PPO rollout in the training benchmark (n_steps = 2048 / n_envs): two rollouts and updates are timed."""
+SAC_STEPS = 1024
+"""Env steps of SAC timed after its learning_starts (gradient steps as hyperparams.json)."""
+
+
+def _venv(kind: str, n: int):
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    from puma_env.envs.sb3 import Puma560SB3VecEnv
+
+    options = {"action_mode": "residual"}
+    if kind == "Puma560SB3VecEnv":
+        return Puma560SB3VecEnv(n, **options)
+    fns = [lambda: gym.make("Puma560Track-v0", **options) for _ in range(n)]
+    return DummyVecEnv(fns) if kind == "DummyVecEnv" else SubprocVecEnv(fns)
+
+
+def _training_steps_per_second(algo: str, kind: str, n: int) -> float:
+    from puma_env.envs.train import build_model, hyperparameters
+
+    hp = hyperparameters(algo)
+    if algo == "ppo":
+        hp["hyperparameters"].update(n_steps=PPO_ROLLOUT // n, batch_size=min(256, PPO_ROLLOUT))
+        warmup, timed = 0, 2 * PPO_ROLLOUT
+    else:
+        warmup = hp["hyperparameters"]["learning_starts"] = 256
+        timed = SAC_STEPS
+    venv = _venv(kind, n)
+    venv.seed(0)
+    model = build_model(algo, venv, 0, hp, residual=True)
+    if warmup:
+        model.learn(warmup)
+    start = time.perf_counter()
+    model.learn(timed, reset_num_timesteps=False)
+    elapsed = time.perf_counter() - start
+    venv.close()
+    return (model.num_timesteps - warmup) / elapsed
+
+
+def _training_table() -> None:
+    import torch
+
+    torch.set_num_threads(1)
+    kinds = ("Puma560SB3VecEnv", "DummyVecEnv", "SubprocVecEnv")
+    print(f"SB3 training, env steps per second end to end (circle, residual; PPO: 2 rollouts of {PPO_ROLLOUT} steps "
+          f"and their updates; SAC: {SAC_STEPS} steps after 256 random ones):")
+    print(f"| algo | envs | {' | '.join(kinds)} | adapter / DummyVecEnv |")
+    print(f"|---|---|{'---|' * len(kinds)}---|")
+    for algo in ("ppo", "sac"):
+        for n in TRAIN_ENVS:
+            rates = {kind: _training_steps_per_second(algo, kind, n) for kind in kinds}
+            cells = " | ".join(f"{rates[k]:,.0f}" for k in kinds)
+            print(f"| {algo} | {n} | {cells} | {rates['Puma560SB3VecEnv'] / rates['DummyVecEnv']:.2f}x |", flush=True)
+
+
 def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--no-train", action="store_true", help="skip the SB3 training figures")
+    args = parser.parse_args()
     print(f"{os.cpu_count()} cores; one env step = 10 ms of simulated time (10 physics steps); best of {REPEATS}")
     print(f"single environment: {_single_steps_per_second():,.0f} steps/s")
     rates = {mode: _vector_steps_per_second(mode) for mode in ("vector_entry_point", "sync", "async")}
     print(f"{NUM_ENVS} environments, {STEPS} vector steps (environment steps per second):")
     for mode, rate in rates.items():
         print(f"  {mode:20s} {rate:10,.0f}   {rate / rates['sync']:5.2f}x SyncVectorEnv")
+    if not args.no_train:
+        _training_table()
 
 
 if __name__ == "__main__":

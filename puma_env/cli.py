@@ -190,6 +190,12 @@ def _evaluate(args: argparse.Namespace) -> None:
     from puma_env.distributed import cluster_for
     from puma_env.episodes.engine import Episode
 
+    if args.policy is not None:
+        return _evaluate_policy(args)
+    if args.gains is None:
+        raise ValueError("evaluate needs --gains (a gain set) or --policy (a policy directory of `train`)")
+    args.preset = args.preset or "paper"
+    args.trajectory = args.trajectory or "all"
     gains = _load_gains(args.gains, args.preset)
     with cluster_for(args.scheduler) as cluster:
         scores = {name: Episode(trajectory=t, disturbance=d, preset=args.preset).run(gains, cluster=cluster)
@@ -208,17 +214,35 @@ def _render(args: argparse.Namespace) -> None:
           f"ISEY {info['isey']:.5g}")
 
 
+def _print_policy_scores(scores: dict) -> None:
+    print(f"{'controller':34s} {'ITSE':>12s} {'ISEX':>10s} {'ISEY':>10s}")
+    for label, s in scores.items():
+        flag = "  diverged" if s["diverged"] else ""
+        print(f"{label:34s} {s['itse']:12.6g} {s['isex']:10.5g} {s['isey']:10.5g}{flag}")
+
+
 def _train(args: argparse.Namespace) -> None:
     from puma_env.envs.train import train
 
+    options = {} if args.voltage_scale is None else {"voltage_scale": args.voltage_scale}
     summary = train(args.algo, args.action_mode, args.timesteps, trajectory=args.trajectory,
-                    disturbance=args.disturbance, seed=args.seed, out=args.out, tuned_gains=args.tuned_gains,
-                    quiet=args.quiet, preset=args.preset)
-    print(f"{'controller':34s} {'ITSE':>12s} {'ISEX':>10s} {'ISEY':>10s}")
-    for label, s in summary["scores"].items():
-        flag = "  diverged" if s["diverged"] else ""
-        print(f"{label:34s} {s['itse']:12.6g} {s['isex']:10.5g} {s['isey']:10.5g}{flag}")
-    print(f"wrote {args.out}/policy.zip and evaluation.json")
+                    disturbance=args.disturbance, seed=args.seed, out=args.out, base_gains=args.base_gains,
+                    resume=args.resume, overwrite=args.overwrite, eval_freq=args.eval_freq, nthread=args.nthread,
+                    quiet=args.quiet, preset=args.preset, **options)
+    _print_policy_scores(summary["scores"])
+    print(f"wrote {args.out}/policy.npz, obs_rms.npz, policy.json, base_gains.json, progress.csv and "
+          f"evaluation.json")
+
+
+def _evaluate_policy(args: argparse.Namespace) -> None:
+    from puma_env.envs.saved_policy import load_policy
+
+    policy = load_policy(args.policy)
+    overrides = {name: value for name, value in (("preset", args.preset), ("trajectory", args.trajectory),
+                                                 ("disturbance", args.disturbance)) if value is not None}
+    scores = policy.compare(**overrides)
+    print(f"policy {args.policy} on {policy.scenario(**overrides)}:")
+    _print_policy_scores(scores)
 
 
 def _reproduce(args: argparse.Namespace) -> None:
@@ -257,9 +281,17 @@ def build_parser() -> argparse.ArgumentParser:
                    scenario, preset, seed, budget, run, compute, cluster)
     tune.add_argument("--method", required=True, choices=list(METHODS))
 
-    ev = command("evaluate", _evaluate, "print ITSE, ISEX, ISEY of a gain set", preset, cluster)
-    ev.add_argument("--gains", required=True, help="'untuned', 'table1' or a gains.json from `tune`")
-    ev.add_argument("--trajectory", default="all", choices=[*TRAJECTORIES, "all"])
+    ev = command("evaluate", _evaluate, "print ITSE, ISEX, ISEY of a gain set, or of a policy beside its base PID",
+                 cluster)
+    ev.add_argument("--preset", choices=PRESETS,
+                    help="the episode's preset (default: paper for --gains, the policy's own for --policy)")
+    what = ev.add_mutually_exclusive_group(required=True)
+    what.add_argument("--gains", help="'untuned', 'tuned', 'table1' or a gains.json from `tune`")
+    what.add_argument("--policy", metavar="DIR",
+                      help="a policy directory of `train` (policy.npz, obs_rms.npz, base_gains.json): scored "
+                           "beside its base PID, on its own scenario unless --trajectory/--disturbance/--preset")
+    ev.add_argument("--trajectory", choices=[*TRAJECTORIES, "all"],
+                    help="default: all for --gains, the policy's own for --policy")
     ev.add_argument("--disturbance", action=argparse.BooleanOptionalAction, default=None,
                     help="only with (--disturbance) or without (--no-disturbance); default both")
 
@@ -271,12 +303,23 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--fps", type=_positive_int, default=30)
     render.add_argument("--camera", default="workspace")
 
-    tr = command("train", _train, "train a Stable-Baselines3 policy (needs the 'rl' extra)", scenario, preset, seed)
+    tr = command("train", _train, "train a Stable-Baselines3 policy on the batched simulation (needs the 'rl' "
+                 "extra; settings: puma_env/envs/hyperparams.json)", scenario, preset, seed, compute)
     tr.add_argument("--algo", default="ppo", choices=ALGOS)
-    tr.add_argument("--action-mode", default="gains", choices=ACTION_MODES)
-    tr.add_argument("--timesteps", type=_positive_int, default=100_000)
-    tr.add_argument("--out", default="runs/sb3")
-    tr.add_argument("--tuned-gains", default="table1", help="the tuned PID to compare with (gains.json or table1)")
+    tr.add_argument("--action-mode", default="residual", choices=ACTION_MODES,
+                    help="residual (default): voltages added to the PID at --base-gains; gains: gain scheduling; "
+                         "voltage: no PID")
+    tr.add_argument("--base-gains", default="tuned",
+                    help="the residual's PID: 'tuned' (the preset's best committed gains, default), 'untuned', "
+                         "'table1' or a gains.json")
+    tr.add_argument("--timesteps", type=_positive_int, default=100_000, help="env steps of the whole run")
+    tr.add_argument("--eval-freq", type=_positive_int, help="env steps between evaluations (default: hyperparams)")
+    tr.add_argument("--voltage-scale", type=float, help="volts per unit of action (default: hyperparams)")
+    tr.add_argument("--out", default="runs/sb3", help="the run directory (a policy directory)")
+    flags = tr.add_mutually_exclusive_group()
+    flags.add_argument("--resume", action="store_true", help="continue the run that --out holds")
+    flags.add_argument("--overwrite", action="store_true",
+                       help="start over: the run that --out holds is first moved aside to <out>.<timestamp>")
 
     rp = command("reproduce", _reproduce,
                  f"the paper's tables and figures in this model, beside the paper's (--out default: "
@@ -342,7 +385,7 @@ def _one_line(err: BaseException) -> str:
 
 
 def _resume_hint(args: argparse.Namespace) -> str:
-    if args.command not in ("tune", "reproduce"):
+    if args.command not in ("tune", "reproduce", "train"):
         return ""
     if args.command == "tune" and not args.out:
         return "; nothing was kept (no --out)"

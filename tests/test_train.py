@@ -1,44 +1,141 @@
-"""Stable-Baselines3 smoke test: a few thousand steps of PPO, a saved policy, its scores beside the PID."""
+"""Training on the batched simulation: the zero-residual start, policy files without pickle, resume, the CLI."""
 
+import csv
 import importlib.util
 import json
 import subprocess
 import sys
+import zipfile
 
+import gymnasium as gym
+import numpy as np
 import pytest
 
 needs_sb3 = pytest.mark.skipif(importlib.util.find_spec("stable_baselines3") is None,
                                reason="the 'rl' extra is not installed (pip install torch==2.13.0, then "
                                       "pip install -e '.[rl]')")
 
+@pytest.fixture(autouse=True)
+def _one_torch_thread():
+    """The machine's cores are for the simulation; one torch thread keeps small networks fast and runs alike."""
+    torch = pytest.importorskip("torch") if importlib.util.find_spec("torch") else None
+    if torch is None:
+        yield
+        return
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+SHORT = {"duration": 0.3}
+"""30 control steps per episode: a PPO rollout (16 arms x 256 steps) holds 136 of them."""
+
 
 def test_unknown_algorithm_is_rejected():
     """Checked before Stable-Baselines3 is imported: runs without the 'rl' extra."""
     from puma_env.envs.train import train
 
-    with pytest.raises(ValueError, match="algo must be one of ppo, sac"):
+    with pytest.raises(ValueError, match="algo must be one of ppo, sac, td3"):
         train("dqn")
 
 
+def test_hyperparameters_give_a_reason_for_every_choice():
+    from puma_env.envs.train import ALGOS, HYPERPARAMS_FILE
+
+    spec = json.loads(HYPERPARAMS_FILE.read_text())
+    for algo in ALGOS:
+        entry = spec[algo]
+        chosen = {*entry["hyperparameters"], *entry["policy_kwargs"], *entry.get("env", {})}
+        chosen |= {"action_noise_std"} if "action_noise_std" in entry else set()
+        assert chosen <= set(entry["reasons"]), f"{algo}: no reason for {chosen - set(entry['reasons'])}"
+    assert {*spec["common"]["env"], "eval_freq"} <= set(spec["common"]["reasons"])
+
+
 @needs_sb3
-def test_train_command_trains_saves_and_scores_a_policy(tmp_path):
+@pytest.mark.parametrize(("algo", "preset"), [("ppo", "paper"), ("sac", "paper"), ("td3", "paper"),
+                                               ("ppo", "hardware")])
+def test_untrained_residual_policy_is_exactly_the_base_pid(algo, preset):
+    """Before any update the deterministic return is -ITSE of the base gains (the engine's, run whole) to 1e-9."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from puma_env.envs.sb3 import Puma560SB3VecEnv
+    from puma_env.envs.train import build_model, hyperparameters
+    from puma_env.episodes.engine import Episode
+    from puma_env.episodes.gains import tuned_gains
+
+    base = tuned_gains(preset)
+    options = {"preset": preset, "trajectory": "butterfly", "disturbance": True, "duration": 0.4,
+               "action_mode": "residual", "gains": base, "voltage_scale": 5.0}
+    venv = VecNormalize(Puma560SB3VecEnv(2, nthread=1, **options), norm_reward=False)
+    model = build_model(algo, venv, 0, hyperparameters(algo), residual=True)
+    env = gym.make("Puma560Track-v0", **options)
+    obs, _ = env.reset(seed=0)
+    venv.reset()
+    total, done = 0.0, False
+    while not done:
+        action, _ = model.predict(venv.normalize_obs(obs[None]), deterministic=True)
+        assert np.all(action == 0.0)
+        obs, reward, terminated, truncated, _ = env.step(action[0])
+        total += reward
+        done = terminated or truncated
+    reference = Episode(preset=preset, trajectory="butterfly", disturbance=True, duration=0.4).run(base)
+    assert total == pytest.approx(-float(reference.itse[0]), rel=1e-9)
+
+
+def test_optimizer_state_round_trips_through_npz(tmp_path):
+    torch = pytest.importorskip("torch")
+    from puma_env.envs.policy_files import load_optimizers, save_optimizers
+
+    net = torch.nn.Linear(3, 2)
+    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
+    net(torch.ones(4, 3)).sum().backward()
+    opt.step()
+    save_optimizers(tmp_path / "opt.npz", {"policy": opt})
+    other = torch.optim.Adam(torch.nn.Linear(3, 2).parameters(), lr=5.0)
+    load_optimizers(tmp_path / "opt.npz", {"policy": other})
+    a, b = opt.state_dict(), other.state_dict()
+    assert a["param_groups"] == b["param_groups"]
+    for i in a["state"]:
+        for key in a["state"][i]:
+            assert torch.equal(a["state"][i][key], b["state"][i][key])
+
+
+@needs_sb3
+def test_train_writes_a_policy_directory_that_loads_without_pickle_and_resumes(tmp_path):
+    from puma_env.envs.saved_policy import load_policy
+    from puma_env.envs.train import train
+
+    out = tmp_path / "run"
+    first = train("ppo", "residual", 4096, out=out, eval_freq=4096, quiet=True, **SHORT)
+    for name in ("policy.npz", "obs_rms.npz", "checkpoint/optimizers.npz"):
+        with np.load(out / name, allow_pickle=False) as f:  # raises if an object array (a pickle) is inside
+            assert f.files
+        assert zipfile.is_zipfile(out / name)
+    json.loads((out / "policy.json").read_text())
+    assert json.loads((out / "base_gains.json").read_text())["source"] == "tuned"
+    policy = load_policy(out)
+    assert policy.obs_rms["count"] > 4096, "the statistics of every observation seen in training"
+    assert policy.score()["itse"] == first["scores"]["ppo policy (residual)"]["itse"]
+
+    resumed = train("ppo", "residual", 8192, out=out, eval_freq=4096, quiet=True, resume=True, **SHORT)
+    with (out / "progress.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert [int(r["env_steps"]) for r in rows] == [0, 4096, 8192]
+    base = resumed["scores"]["base PID (tuned)"]["itse"]
+    assert float(rows[0]["eval_itse"]) == pytest.approx(base, rel=1e-9), "step 0 is the base PID"
+    with pytest.raises(RuntimeError, match="already holds a run"):
+        train("ppo", "residual", 4096, out=out, quiet=True, **SHORT)
+
+
+@needs_sb3
+def test_train_and_evaluate_commands(tmp_path):
     out = tmp_path / "ppo"
-    done = subprocess.run([sys.executable, "-m", "puma_env.cli", "train", "--algo", "ppo", "--timesteps", "2048",
-                           "--seed", "1", "--out", str(out)], capture_output=True, text=True, check=True)
-    assert "total_timesteps" in done.stdout, "SB3 logs its progress"
-    assert (out / "policy.zip").stat().st_size > 0
-    summary = json.loads((out / "evaluation.json").read_text())
-    scores = summary["scores"]
-    assert set(scores) == {"ppo policy (gains)", "untuned PID", "tuned PID (table1)"}
-    for s in scores.values():
-        assert s["itse"] > 0 and s["isex"] > 0 and s["isey"] > 0
-
-    import gymnasium as gym
-    from stable_baselines3 import PPO
-
-    from puma_env.envs.train import rollout_policy
-
-    reloaded = PPO.load(out / "policy.zip")
-    info = rollout_policy(reloaded, gym.make("Puma560Track-v0"))
-    assert info["itse"] == pytest.approx(scores["ppo policy (gains)"]["itse"], rel=1e-9)
-
+    cmd = [sys.executable, "-m", "puma_env.cli"]
+    done = subprocess.run([*cmd, "train", "--algo", "ppo", "--timesteps", "4096", "--eval-freq", "4096", "--quiet",
+                           "--out", str(out)], capture_output=True, text=True,
+                          check=True)
+    assert "ppo policy (residual)" in done.stdout and "base PID (tuned)" in done.stdout
+    shown = subprocess.run([*cmd, "evaluate", "--policy", str(out), "--trajectory", "circle", "--disturbance"],
+                           capture_output=True, text=True, check=True)
+    assert "circle+D (paper preset)" in shown.stdout and "base PID (tuned)" in shown.stdout

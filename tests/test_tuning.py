@@ -105,7 +105,7 @@ def test_evaluate_command_rejects_unknown_gains():
     bad = subprocess.run([sys.executable, "-m", "puma_env.cli", "evaluate", "--gains", "nonsense"],
                          capture_output=True, text=True)
     assert bad.returncode == 1
-    assert "gains must be 'untuned', 'table1' or an existing gains.json file" in bad.stderr
+    assert "gains must be 'untuned', 'tuned', 'table1' or an existing gains.json file" in bad.stderr
 
 
 def test_a_result_round_trips_exactly_through_json():

@@ -1,22 +1,49 @@
-"""Train a Stable-Baselines3 policy on Puma560Track-v0 and score it beside the PID.
+"""Train a Stable-Baselines3 policy on the batched simulation and score it beside the PID.
 
 Needs the optional `rl` extra: `pip install torch==2.13.0` first (a CPU
 build), then `pip install -e ".[rl]"`.
+
+    >>> from puma_env.envs.train import train
+    >>> train("ppo", "residual", 100_000, preset="hardware", trajectory="butterfly", disturbance=True)
+
+Training runs on `Puma560SB3VecEnv` (all arms in one batched simulation)
+with the settings of `hyperparams.json` beside this module, normalizes the
+observations, scales the reward, evaluates one deterministic episode every
+`eval_freq` env steps into `progress.csv`, and checkpoints there so that
+`resume=True` continues a stopped run. In "residual" mode the last layer of
+the action's mean is zeroed before training (`zero_residual`), so the
+untrained policy is exactly the base PID: training starts from it.
+
+The run directory `out` is a policy directory (`puma_env.envs.policy_files`:
+nothing in it unpickles): `policy.json` (settings), `policy.npz` (weights),
+`obs_rms.npz` (normalization), `base_gains.json` (the PID under the
+residual, `gains.json` format), `progress.csv`, `evaluation.json`, and
+`checkpoint/` (optimizers, replay buffer, counters) for resuming.
 """
 
 from __future__ import annotations
 
+import copy
+import csv
 import json
+import math
+import time
 from pathlib import Path
+from typing import Any
 
-import gymnasium as gym
 import numpy as np
 
+from puma_env.envs import policy_files
 from puma_env.episodes.engine import Episode
 from puma_env.episodes.gains import load_gains
 from puma_env.episodes.tracking import tracking_options
+from puma_env.reproduction.rundir import run_directory, write_csv, write_text
 
-ALGOS = ("ppo", "sac")
+ALGOS = ("ppo", "sac", "td3")
+HYPERPARAMS_FILE = Path(__file__).with_name("hyperparams.json")
+PROGRESS_COLUMNS = ("env_steps", "wall_time", "eval_itse", "eval_isex", "eval_isey", "eval_diverged")
+POLICY_FORMAT = 1
+"""Version of the policy directory's layout (policy.json "format")."""
 
 
 def _sb3():
@@ -28,71 +55,380 @@ def _sb3():
     return stable_baselines3
 
 
-def rollout_policy(policy, env: gym.Env) -> dict:
-    """One deterministic episode of a policy; the final info (running ITSE, ISEX, ISEY)."""
-    obs, info = env.reset(seed=0)
-    done = False
-    while not done:
-        action, _ = policy.predict(obs, deterministic=True)
-        obs, _, terminated, truncated, info = env.step(action)
-        done = terminated or truncated
-    return info
+def hyperparameters(algo: str) -> dict[str, Any]:
+    """The settings of `algo` from `hyperparams.json`: its entry, with the common `env` and `eval_freq` merged in."""
+    if algo not in ALGOS:
+        raise ValueError(f"algo must be one of {', '.join(ALGOS)}, got {algo!r}")
+    spec = json.loads(HYPERPARAMS_FILE.read_text())
+    entry = spec[algo]
+    return {"version": spec["version"], "env": {**spec["common"]["env"], **entry.get("env", {})},
+            "eval_freq": spec["common"]["eval_freq"], "hyperparameters": dict(entry["hyperparameters"]),
+            "policy_kwargs": dict(entry["policy_kwargs"]), "action_noise_std": entry.get("action_noise_std")}
+
+
+def zero_residual(model: Any) -> None:
+    """Zero the weights and bias of the layer that outputs the action's mean (Silver et al. 2018, residual RL).
+
+    PPO's deterministic action is that mean, SAC's tanh of it and TD3's
+    actor ends in tanh of it: all are 0 however the observation looks, so the
+    untrained policy adds no residual and the controller is the base PID.
+    The layers before still get gradients once the zeroed layer moves.
+    """
+    import torch
+
+    algo = type(model).__name__
+    if algo == "PPO":
+        layer = model.policy.action_net
+    elif algo == "SAC":
+        layer = model.actor.mu
+    elif algo == "TD3":
+        layer = [m for m in model.actor.mu if isinstance(m, torch.nn.Linear)][-1]
+    else:
+        raise ValueError(f"zero_residual knows PPO, SAC and TD3, got {algo}")
+    with torch.no_grad():
+        layer.weight.zero_()
+        layer.bias.zero_()
+    if algo == "TD3":
+        model.actor_target.load_state_dict(model.actor.state_dict())
+
+
+def build_model(algo: str, venv: Any, seed: int, hp: dict[str, Any], residual: bool) -> Any:
+    """The SB3 model of `algo` on `venv` with the settings `hp` (`hyperparameters`); zero residual if `residual`."""
+    sb3 = _sb3()
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    kwargs = dict(hp["hyperparameters"])
+    if algo == "td3":
+        size = venv.action_space.shape[0]
+        kwargs["action_noise"] = NormalActionNoise(np.zeros(size), np.full(size, hp["action_noise_std"]))
+    algo_class = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}[algo]
+    model = algo_class("MlpPolicy", venv, seed=seed, verbose=0, policy_kwargs=copy.deepcopy(hp["policy_kwargs"]),
+                       device="cpu", **kwargs)
+    if residual:
+        zero_residual(model)
+    return model
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"not JSON serializable: {value!r}")
+
+
+class PolicyRun:
+    """One training run in a directory: the model, its environments, and its files (see the module docstring)."""
+
+    def __init__(self, settings: dict[str, Any], out: Path, nthread: int | None = None):
+        from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+        from puma_env.envs.sb3 import Puma560SB3VecEnv
+
+        self.settings = s = settings
+        self.out = out
+        hp = s["hyperparams"]
+        env_options = {**s["env_options"], "gains": np.asarray(s["base_gains"])}
+        self.env_options = env_options
+        self.raw = Puma560SB3VecEnv(hp["env"]["num_envs"], nthread=nthread, **env_options)
+        self.raw.seed(s["seed"])
+        scaled = _scaled_reward(VecMonitor(self.raw), s["reward_scale"])
+        self.venv = VecNormalize(scaled, norm_obs=hp["env"]["normalize_observations"], norm_reward=False,
+                                 clip_obs=hp["env"]["clip_observations"])
+        nominal = {k: v for k, v in env_options.items() if k not in ("randomize", "initial_noise")}
+        self.eval_env = Puma560SB3VecEnv(1, nthread=1, **nominal)
+        self.model = build_model(s["algo"], self.venv, s["seed"], hp, residual=env_options["action_mode"] == "residual")
+        self.wall_time = 0.0
+
+    # -- evaluation ------------------------------------------------------------------------------
+
+    def normalize(self, obs: np.ndarray) -> np.ndarray:
+        return self.venv.normalize_obs(obs)
+
+    def evaluate(self) -> dict[str, Any]:
+        """One deterministic episode on a fresh arm, observations normalized with the current statistics."""
+        return rollout(self.model, self.eval_env, self.normalize)
+
+    # -- files -----------------------------------------------------------------------------------
+
+    def save_policy(self, num_timesteps: int) -> None:
+        out = self.out
+        policy_files.save_state_dict(out / "policy.npz", self.model.policy.state_dict())
+        rms = self.venv.obs_rms
+        policy_files.save_obs_rms(out / "obs_rms.npz", rms.mean, rms.var, rms.count, self.venv.clip_obs,
+                                  self.venv.epsilon)
+        write_text(out / "policy.json", json.dumps({**self.settings, "num_timesteps": num_timesteps},
+                                                   indent=2, default=_jsonable) + "\n")
+
+    def save_checkpoint(self, num_timesteps: int) -> None:
+        """Everything `resume` needs beyond the policy: optimizers, replay buffer, counters, RNG-free."""
+        ckpt = self.out / "checkpoint"
+        ckpt.mkdir(exist_ok=True)
+        self.save_policy(num_timesteps)
+        policy_files.save_optimizers(ckpt / "optimizers.npz", _optimizers(self.model))
+        buffer = getattr(self.model, "replay_buffer", None)
+        if buffer is not None:
+            _save_replay_buffer(ckpt / "replay_buffer.npz", buffer)
+        extra = {}
+        if getattr(self.model, "log_ent_coef", None) is not None:
+            extra["log_ent_coef"] = float(self.model.log_ent_coef.detach().cpu().numpy()[0])
+        write_text(ckpt / "state.json", json.dumps({"num_timesteps": num_timesteps,
+                                                     "n_updates": self.model._n_updates,
+                                                     "wall_time": self.wall_time, **extra}) + "\n")
+
+    def load_checkpoint(self) -> int:
+        """Restore the last checkpoint into the freshly built model; return its env steps."""
+        import torch
+
+        ckpt = self.out / "checkpoint"
+        state = json.loads((ckpt / "state.json").read_text())
+        self.model.policy.load_state_dict(policy_files.load_state_dict(self.out / "policy.npz"))
+        if "log_ent_coef" in state:
+            with torch.no_grad():
+                self.model.log_ent_coef.fill_(state["log_ent_coef"])
+        policy_files.load_optimizers(ckpt / "optimizers.npz", _optimizers(self.model))
+        rms = policy_files.load_obs_rms(self.out / "obs_rms.npz")
+        self.venv.obs_rms.mean, self.venv.obs_rms.var, self.venv.obs_rms.count = rms["mean"], rms["var"], rms["count"]
+        buffer = getattr(self.model, "replay_buffer", None)
+        if buffer is not None and (ckpt / "replay_buffer.npz").exists():
+            _load_replay_buffer(ckpt / "replay_buffer.npz", buffer)
+        self.model.num_timesteps = state["num_timesteps"]
+        self.model._n_updates = state["n_updates"]
+        self.wall_time = state["wall_time"]
+        return state["num_timesteps"]
+
+    def close(self) -> None:
+        self.venv.close()
+        self.eval_env.close()
+
+
+def _scaled_reward(venv: Any, scale: float) -> Any:
+    """`venv` with its reward multiplied by a fixed factor (a VecEnvWrapper, defined here: SB3 is optional)."""
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    class ScaledReward(VecEnvWrapper):
+        def reset(self) -> np.ndarray:
+            return self.venv.reset()
+
+        def step_wait(self) -> Any:
+            obs, reward, done, infos = self.venv.step_wait()
+            return obs, (reward * scale).astype(np.float32), done, infos
+
+    return ScaledReward(venv)
+
+
+def _optimizers(model: Any) -> dict[str, Any]:
+    found = {"policy": getattr(model.policy, "optimizer", None),
+             "actor": getattr(model.actor, "optimizer", None) if hasattr(model, "actor") else None,
+             "critic": getattr(model.critic, "optimizer", None) if hasattr(model, "critic") else None,
+             "ent_coef": getattr(model, "ent_coef_optimizer", None)}
+    return {name: opt for name, opt in found.items() if opt is not None}
+
+
+_BUFFER_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
+
+
+def _save_replay_buffer(path: Path, buffer: Any) -> None:
+    size = buffer.buffer_size if buffer.full else buffer.pos
+    np.savez(path, pos=np.int64(buffer.pos), full=np.bool_(buffer.full),
+             **{name: getattr(buffer, name)[:size] for name in _BUFFER_ARRAYS})
+
+
+def _load_replay_buffer(path: Path, buffer: Any) -> None:
+    with np.load(path, allow_pickle=False) as f:
+        for name in _BUFFER_ARRAYS:
+            values = f[name]
+            getattr(buffer, name)[: len(values)] = values
+        buffer.pos, buffer.full = int(f["pos"]), bool(f["full"])
+
+
+def rollout(model: Any, venv: Any, normalize: Any = None) -> dict[str, Any]:
+    """One deterministic episode of `model` on the one-arm `venv`; the final info (ITSE, ISEX, ISEY, diverged)."""
+    venv.seed(0)
+    obs = venv.reset()
+    while True:
+        action, _ = model.predict(obs if normalize is None else normalize(obs), deterministic=True)
+        obs, _, done, infos = venv.step(action)
+        if done[0]:
+            info = infos[0]
+            return {key: info[key] for key in ("itse", "isex", "isey", "diverged")}
+
+
+def _progress_callback(run: PolicyRun, total: int, eval_freq: int, quiet: bool) -> Any:
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Evaluation(BaseCallback):
+        """Deterministic evaluation every `eval_freq` env steps into progress.csv, a checkpoint, and the bar.
+
+        Evaluations happen at the start of a rollout, after every update so far; the last one after the last
+        update (replacing a row taken at the same env steps before it).
+        """
+
+        def _on_training_start(self) -> None:
+            self.started = time.perf_counter()
+            self.wall_before = run.wall_time
+            self.next_eval = (self.num_timesteps // eval_freq + 1) * eval_freq
+            self.bar = _bar(total, self.num_timesteps, quiet)
+            if not (run.out / "progress.csv").exists():
+                self._evaluate()
+
+        def _evaluate(self, replace_same_steps: bool = False) -> None:
+            run.wall_time = self.wall_before + time.perf_counter() - self.started
+            score = run.evaluate()
+            row = [self.num_timesteps, run.wall_time, score["itse"], score["isex"], score["isey"], score["diverged"]]
+            _append_csv(run.out / "progress.csv", row, replace_same_steps)
+            run.save_checkpoint(self.num_timesteps)
+            self.bar.set_postfix_str(f"eval ITSE {score['itse']:.4g}")
+            self.bar.refresh()
+
+        def _on_rollout_start(self) -> None:
+            if self.num_timesteps >= self.next_eval:
+                self._evaluate()
+                self.next_eval = (self.num_timesteps // eval_freq + 1) * eval_freq
+
+        def _on_step(self) -> bool:
+            self.bar.update(self.num_timesteps - self.bar.n)
+            return True
+
+        def _on_training_end(self) -> None:
+            self._evaluate(replace_same_steps=True)
+            self.bar.close()
+
+    return Evaluation()
+
+
+def _bar(total: int, initial: int, quiet: bool) -> Any:
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=initial, unit="step", disable=quiet, dynamic_ncols=True, leave=True)
+
+
+def _append_csv(path: Path, row: list[Any], replace_same_steps: bool = False) -> None:
+    """Add a row to progress.csv (atomically rewritten); with `replace_same_steps`, in place of a last row at its
+    env steps."""
+    rows: list[list[str]] = []
+    if path.exists():
+        with path.open(newline="") as fh:
+            rows = list(csv.reader(fh))[1:]
+    if replace_same_steps and rows and int(rows[-1][0]) == row[0]:
+        rows.pop()
+    write_csv(path, PROGRESS_COLUMNS, [*rows, row])
+
+
+def read_progress(path: str | Path) -> list[dict[str, float]]:
+    """The rows of a progress.csv, as floats."""
+    with Path(path).open() as fh:
+        return [{k: float(v) if k != "eval_diverged" else v == "True" for k, v in row.items()}
+                for row in csv.DictReader(fh)]
+
+
+def base_reference(action_mode: str, base_gains: str, preset: str) -> tuple[np.ndarray, str]:
+    """The PID a policy is measured from: the base of "residual", k0 (action 0) for "gains" and "voltage"."""
+    spec = base_gains if action_mode == "residual" else "untuned"
+    return load_gains(spec, preset), spec
 
 
 def train(
     algo: str = "ppo",
-    action_mode: str = "gains",
+    action_mode: str = "residual",
     timesteps: int = 100_000,
     *,
+    preset: str = "paper",
     trajectory: str = "circle",
     disturbance: bool = False,
+    base_gains: str = "tuned",
     seed: int = 0,
     out: str | Path = "runs/sb3",
-    tuned_gains: str = "table1",
+    resume: bool = False,
+    overwrite: bool = False,
+    eval_freq: int | None = None,
+    nthread: int | None = None,
     quiet: bool = False,
-    **env_options: object,
+    **env_options: Any,
 ) -> dict:
-    """Train, save `out/policy.zip`, and write `out/evaluation.json` (policy vs untuned vs tuned PID)."""
-    if algo not in ALGOS:
-        raise ValueError(f"algo must be one of {', '.join(ALGOS)}, got {algo!r}")
+    """Train (or continue) a run in `out` and write its files; return `evaluation.json`'s contents.
+
+    Args:
+        algo: "ppo", "sac" or "td3".
+        action_mode: "residual" (voltages added to the PID at `base_gains`), "gains" or "voltage".
+        timesteps: env steps of the whole run (a resumed run trains the rest).
+        base_gains: the residual's PID: "tuned" (the preset's best committed gains), "untuned", "table1"
+            or a gains.json.
+        eval_freq: env steps between evaluations (default: hyperparams.json).
+        env_options: further options of the environment (`gym.make("Puma560Track-v0", **options)`).
+    """
+    hp = hyperparameters(algo)
     if int(timesteps) != timesteps or timesteps < 1:
         raise ValueError(f"timesteps must be a positive integer, got {timesteps!r}")
-    sb3 = _sb3()
-    from stable_baselines3.common.env_util import make_vec_env
+    eval_freq = hp["eval_freq"] if eval_freq is None else int(eval_freq)
+    if eval_freq < 1:
+        raise ValueError(f"eval_freq must be a positive number of env steps, got {eval_freq!r}")
+    _sb3()
+    import torch
 
-    kwargs = {"trajectory": trajectory, "disturbance": disturbance, "action_mode": action_mode, **env_options}
-    verbose = 0 if quiet else 1
-    if algo == "ppo":
-        venv = make_vec_env("Puma560Track-v0", n_envs=4, seed=seed, env_kwargs=kwargs)
-        model = sb3.PPO("MlpPolicy", venv, seed=seed, verbose=verbose, n_steps=512, batch_size=128)
-    else:
-        venv = make_vec_env("Puma560Track-v0", n_envs=1, seed=seed, env_kwargs=kwargs)
-        model = sb3.SAC("MlpPolicy", venv, seed=seed, verbose=verbose, learning_starts=1000)
-    model.learn(total_timesteps=int(timesteps), log_interval=4 if algo == "sac" else 1)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    model.save(out / "policy.zip")
-
-    env = gym.make("Puma560Track-v0", **kwargs)
-    try:
-        info = rollout_policy(model, env)
-    finally:
-        env.close()
-        venv.close()
-    _, episode_options = tracking_options(**kwargs)
-    rows = {f"{algo} policy ({action_mode})": (info["itse"], info["isex"], info["isey"], info["diverged"])}
+    env_options = {"preset": preset, "trajectory": trajectory, "disturbance": disturbance,
+                   "action_mode": action_mode, **env_options}
+    if action_mode != "gains":
+        env_options.setdefault("voltage_scale", hp["env"]["voltage_scale"])
+    _, episode_options = tracking_options(**env_options)
+    gains, gains_spec = base_reference(action_mode, base_gains, preset)
     with Episode(episode_options) as episode:
-        for label, spec in (("untuned PID", "untuned"), (f"tuned PID ({tuned_gains})", tuned_gains)):
-            r = episode.run(load_gains(spec, episode_options.preset))
-            rows[label] = (float(r.itse[0]), float(r.isex[0]), float(r.isey[0]), bool(r.diverged[0]))
-    summary = {"algo": algo, "action_mode": action_mode, "timesteps": int(timesteps), "seed": seed,
-               "trajectory": trajectory, "disturbance": disturbance,
-               "scores": {k: dict(zip(("itse", "isex", "isey", "diverged"), v, strict=True)) for k, v in rows.items()}}
-    (out / "evaluation.json").write_text(json.dumps(summary, indent=2, default=_jsonable) + "\n")
+        base = episode.run(gains)
+    base_itse = float(base.itse[0])
+    reward_scale = hp["env"]["reward_scale"]
+    if reward_scale == "auto":
+        if not (math.isfinite(base_itse) and base_itse > 0) or bool(base.diverged[0]):
+            raise ValueError(f"reward_scale 'auto' needs a stable base PID, but {gains_spec} scores ITSE {base_itse}")
+        reward_scale = control_steps(env_options) / base_itse
+    settings = {"format": POLICY_FORMAT, "algo": algo, "seed": seed, "timesteps": int(timesteps),
+                "env_options": env_options, "base_gains": gains.tolist(), "base_gains_source": gains_spec,
+                "base_itse": base_itse, "reward_scale": float(reward_scale), "hyperparams": hp,
+                "versions": _versions()}
+    torch.set_num_threads(1)
+    with run_directory(out, resume=resume, overwrite=overwrite) as out:
+        write_text(out / "base_gains.json", json.dumps({"gains": gains.tolist(), "source": gains_spec,
+                                                         "preset": preset}, indent=2) + "\n")
+        run = PolicyRun(settings, out, nthread=nthread)
+        try:
+            done = run.load_checkpoint() if resume and (out / "checkpoint" / "state.json").exists() else 0
+            if done < timesteps:
+                callback = _progress_callback(run, int(timesteps), eval_freq, quiet)
+                run.model.learn(total_timesteps=int(timesteps) - done, callback=callback,
+                                reset_num_timesteps=done == 0)
+            score = read_progress(out / "progress.csv")[-1]
+            score = {key: score[f"eval_{key}"] for key in ("itse", "isex", "isey", "diverged")}
+            run.save_policy(run.model.num_timesteps)
+        finally:
+            run.close()
+        summary = _summary(settings, score, base, gains_spec, run.model.num_timesteps, run.wall_time)
+        write_text(out / "evaluation.json", json.dumps(summary, indent=2, default=_jsonable) + "\n")
     return summary
 
 
-def _jsonable(value: object) -> object:
-    if isinstance(value, np.generic):
-        return value.item()
-    raise TypeError(f"not JSON serializable: {value!r}")
+def control_steps(env_options: dict[str, Any]) -> int:
+    """Control steps (env steps) of one episode with these env options."""
+    from puma_env.episodes.tracking import TrackingBatch
+
+    batch = TrackingBatch(1, nthread=1, **{k: v for k, v in env_options.items() if k != "randomize"})
+    try:
+        return math.ceil(batch.nsteps / batch.substeps)
+    finally:
+        batch.close()
+
+
+def _summary(settings: dict[str, Any], score: dict[str, Any], base: Any, gains_spec: str, steps: int,
+             wall_time: float) -> dict[str, Any]:
+    mode = settings["env_options"]["action_mode"]
+    base_label = f"base PID ({gains_spec})" if mode == "residual" else "untuned PID (action 0)"
+    scores = {f"{settings['algo']} policy ({mode})": score,
+              base_label: {"itse": float(base.itse[0]), "isex": float(base.isex[0]), "isey": float(base.isey[0]),
+                           "diverged": bool(base.diverged[0])}}
+    return {"algo": settings["algo"], "action_mode": mode, "timesteps": steps, "seed": settings["seed"],
+            "wall_time": wall_time, "env_options": settings["env_options"], "scores": scores}
+
+
+def _versions() -> dict[str, str]:
+    import stable_baselines3
+    import torch
+
+    return {"stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__}

@@ -84,14 +84,26 @@ def gain_bounds(preset: str = "paper") -> tuple[np.ndarray, np.ndarray]:
     factor = BOX_FACTORS[preset]
     return k0 / factor, k0 * factor
 
+TUNED_GAINS_DIR = Path(__file__).with_name("tuned_gains")
+"""Package data: per preset, `<preset>.json` holds its best committed tuned gains (key "gains") and their provenance."""
+
+
+def tuned_gains(preset: str = "paper") -> np.ndarray:
+    """The preset's best committed tuned gains (18,), shipped with the package; their source is in the JSON file."""
+    check_preset(preset)
+    return check_gains(np.asarray(json.loads((TUNED_GAINS_DIR / f"{preset}.json").read_text())["gains"]))[0]
+
+
 def load_gains(spec: str, preset: str = "paper") -> np.ndarray:
-    """Gains from 'untuned' (the preset's k0), 'table1' or a gains.json file written by `tune`."""
+    """Gains from 'untuned' (the preset's k0), 'tuned' (`tuned_gains`), 'table1' or a gains.json file of `tune`."""
     if spec == "untuned":
         return untuned_gains(preset)
+    if spec == "tuned":
+        return tuned_gains(preset)
     if spec == "table1":
         return TABLE1_GAINS.copy()
     path = Path(spec)
     if not path.exists():
-        raise ValueError(f"gains must be 'untuned', 'table1' or an existing gains.json file, got {spec!r}")
+        raise ValueError(f"gains must be 'untuned', 'tuned', 'table1' or an existing gains.json file, got {spec!r}")
     data = json.loads(path.read_text())
     return check_gains(np.asarray(data["gains"], dtype=float))[0]

@@ -33,8 +33,8 @@ log = logging.getLogger(__name__)
 
 LOCK_NAME = "run.lock"
 """The lock file inside a run directory, holding the pid of the process that runs there."""
-RUN_FILES = ("gains.json", "history.csv", "checkpoint.jsonl", "checkpoint.pkl", "REPORT.md", "runs")
-"""Entries whose presence says a directory already holds a run (of `tune` or of `reproduce`)."""
+RUN_FILES = ("gains.json", "history.csv", "checkpoint.jsonl", "checkpoint.pkl", "REPORT.md", "runs", "progress.csv")
+"""Entries whose presence says a directory already holds a run (of `tune`, `reproduce` or `train`)."""
 
 
 class RunDirectoryError(RuntimeError):
