@@ -82,11 +82,15 @@ def _venv(kind: str, n: int):
     return DummyVecEnv(fns) if kind == "DummyVecEnv" else SubprocVecEnv(fns)
 
 
-def _training_steps_per_second(algo: str, kind: str, n: int) -> float:
+def _training_steps_per_second(algo: str, kind: str, n: int, sb3_defaults: bool = False) -> float:
+    """End-to-end env steps per second of `algo` on n envs of `kind`; `sb3_defaults`: PPO with SB3's own
+    settings (64x64 networks) instead of hyperparams.json's 256x256, so that env stepping weighs more."""
     from puma_env.envs.train import build_model, hyperparameters
 
     hp = hyperparameters(algo)
     if algo == "ppo":
+        if sb3_defaults:
+            hp["hyperparameters"], hp["policy_kwargs"] = {}, {}
         hp["hyperparameters"].update(n_steps=PPO_ROLLOUT // n, batch_size=min(256, PPO_ROLLOUT))
         warmup, timed = 0, 2 * PPO_ROLLOUT
     else:
@@ -113,11 +117,12 @@ def _training_table() -> None:
           f"and their updates; SAC: {SAC_STEPS} steps after 256 random ones):")
     print(f"| algo | envs | {' | '.join(kinds)} | adapter / DummyVecEnv |")
     print(f"|---|---|{'---|' * len(kinds)}---|")
-    for algo in ("ppo", "sac"):
-        for n in TRAIN_ENVS:
-            rates = {kind: _training_steps_per_second(algo, kind, n) for kind in kinds}
-            cells = " | ".join(f"{rates[k]:,.0f}" for k in kinds)
-            print(f"| {algo} | {n} | {cells} | {rates['Puma560SB3VecEnv'] / rates['DummyVecEnv']:.2f}x |", flush=True)
+    rows = [(algo, n, False) for algo in ("ppo", "sac") for n in TRAIN_ENVS] + [("ppo", TRAIN_ENVS[-1], True)]
+    for algo, n, sb3_defaults in rows:
+        rates = {kind: _training_steps_per_second(algo, kind, n, sb3_defaults) for kind in kinds}
+        cells = " | ".join(f"{rates[k]:,.0f}" for k in kinds)
+        label = f"{algo} (SB3's defaults, 64x64)" if sb3_defaults else algo
+        print(f"| {label} | {n} | {cells} | {rates['Puma560SB3VecEnv'] / rates['DummyVecEnv']:.2f}x |", flush=True)
 
 
 def main() -> None:

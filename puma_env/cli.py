@@ -391,7 +391,8 @@ def _resume_hint(args: argparse.Namespace) -> str:
         return "; nothing was kept (no --out)"
     argv = [a for a in args.argv if a != "--overwrite"]
     resume = " ".join([PROG, *argv, *([] if "--resume" in argv else ["--resume"])])
-    return f"; every finished iteration is checkpointed, resume with: {resume}"
+    kept = "the last evaluation is" if args.command == "train" else "every finished iteration is"
+    return f"; {kept} checkpointed, resume with: {resume}"
 
 
 def main(argv: list[str] | None = None) -> int:

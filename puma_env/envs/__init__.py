@@ -4,7 +4,9 @@
 - `vector_env`: `Puma560TrackVectorEnv`, N arms stepped in one batched simulation.
 - `render`: off-screen scene rendering with the desired path and the tool's trace.
 - `video`: an episode to MP4.
-- `train`: Stable-Baselines3 training and evaluation (optional `rl` extra).
+- `sb3`: `Puma560SB3VecEnv`, Stable-Baselines3's `VecEnv` over the batched simulation (optional `rl` extra).
+- `train`: Stable-Baselines3 training on it, with `hyperparams.json` (optional `rl` extra).
+- `policy_files`, `saved_policy`: a trained policy's files (npz and JSON, nothing unpickled) and loading them.
 """
 
 from puma_env.envs.track import Puma560TrackEnv
