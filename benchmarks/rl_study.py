@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import csv
 import datetime
+import json
 import logging
 import platform
 import shutil
@@ -42,7 +43,7 @@ from puma_env.envs.saved_policy import POLICY_FILES, load_policy
 from puma_env.envs.train import ALGOS, control_steps, read_progress, train
 from puma_env.episodes.disturbance import load_step_and_chirp
 from puma_env.episodes.engine import Episode
-from puma_env.episodes.gains import load_gains
+from puma_env.episodes.gains import TUNED_GAINS_DIR, load_gains
 from puma_env.episodes.presets import PRESETS
 from puma_env.reproduction.rundir import write_csv, write_text
 from puma_env.reproduction.tuning import tune
@@ -97,22 +98,28 @@ def _baselines(preset: str) -> dict[str, float]:
 
 
 def _learning_curves(out: Path, preset: str, groups: dict[str, list[Path]], baselines: dict[str, float]) -> Path:
-    fig = Figure(figsize=(7, 4.5))
-    ax = fig.add_subplot()
+    fig = Figure(figsize=(12, 4.5))
+    whole, near = fig.subplots(1, 2)
     for label, runs in groups.items():
         curves = [read_progress(r / "progress.csv") for r in runs]
         steps = sorted(set.intersection(*[{row["env_steps"] for row in c} for c in curves]))
         values = np.array([[next(row["eval_itse"] for row in c if row["env_steps"] == s) for s in steps]
                            for c in curves])
-        line, = ax.plot(steps, np.median(values, axis=0), label=f"{label} (median of {len(runs)})")
-        ax.fill_between(steps, values.min(axis=0), values.max(axis=0), color=line.get_color(), alpha=0.2)
+        for ax, scale in ((whole, 1.0), (near, baselines["tuned"])):
+            line, = ax.plot(steps, np.median(values, axis=0) / scale, label=f"{label} (median of {len(runs)})")
+            ax.fill_between(steps, values.min(axis=0) / scale, values.max(axis=0) / scale, color=line.get_color(),
+                            alpha=0.2)
     for spec, style in (("untuned", ":"), ("tuned", "--")):
-        ax.axhline(baselines[spec], color="k", linestyle=style, label=f"{spec} PID ({baselines[spec]:.4g})")
-    ax.set_yscale("log")
-    ax.set_xlabel("env steps")
-    ax.set_ylabel("eval ITSE (butterfly+D)")
-    ax.set_title(f"{preset} preset: deterministic evaluation, band = min-max over seeds")
-    ax.legend(fontsize=8)
+        whole.axhline(baselines[spec], color="k", linestyle=style, label=f"{spec} PID ({baselines[spec]:.4g})")
+    near.axhline(1.0, color="k", linestyle="--", label="tuned PID")
+    near.axhline(0.7, color="k", linestyle="-.", label="target: 30% below the tuned PID")
+    whole.set_yscale("log")
+    whole.set_ylabel("eval ITSE (butterfly+D)")
+    near.set_ylabel("eval ITSE / tuned PID's ITSE")
+    for ax in (whole, near):
+        ax.set_xlabel("env steps")
+        ax.legend(fontsize=8)
+    fig.suptitle(f"{preset} preset: deterministic evaluation; band = min-max over seeds")
     path = out / "figures" / f"learning_curves_{preset}.png"
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120, bbox_inches="tight")
@@ -202,11 +209,15 @@ def study(args: argparse.Namespace) -> Path:
                   "is at or below it; the base PID's own tuning is not counted for RL).", "",
                   "| run | final ITSE | RL episodes | per-joint tuner episodes |", "|---|---|---|---|"]
         for label, itse in medians.items():
-            runs = groups[label]
-            episodes = float(np.median([_episodes_to(r, itse, steps_per_episode) for r in runs]))
+            if itse >= baselines["tuned"]:
+                lines.append(f"| {label} | {itse:.4g} | no gain over the tuned PID | {tuner[label]:.0f} |")
+                cost_rows.append([preset, label, itse, float("nan"), tuner[label]])
+                continue
+            episodes = float(np.median([_episodes_to(r, itse, steps_per_episode) for r in groups[label]]))
             lines.append(f"| {label} | {itse:.4g} | {episodes:.0f} | {tuner[label]:.0f} |")
             cost_rows.append([preset, label, itse, episodes, tuner[label]])
-        lines.append("")
+        source = json.loads((TUNED_GAINS_DIR / f"{preset}.json").read_text())["source"]
+        lines += ["", f"The tuned PID's gains (the residual's base) come from: {source}.", ""]
     write_csv(out / "final.csv", ["preset", "run", "seed", "itse", "isex", "isey", "wall_time", "env_steps"],
               final_rows)
     write_csv(out / "generalization.csv", ["preset", "algo", "scenario", "seed", "policy_itse", "tuned_pid_itse"],
