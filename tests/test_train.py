@@ -126,6 +126,8 @@ def test_train_writes_a_policy_directory_that_loads_without_pickle_and_resumes(t
     assert float(rows[0]["eval_itse"]) == pytest.approx(base, rel=1e-9), "step 0 is the base PID"
     with pytest.raises(RuntimeError, match="already holds a run"):
         train("ppo", "residual", 4096, out=out, quiet=True, **SHORT)
+    with pytest.raises(ValueError, match="--resume: the run in this directory has algo 'ppo', not 'sac'"):
+        train("sac", "residual", 4096, out=out, quiet=True, resume=True, **SHORT)
 
 
 @needs_sb3

@@ -368,29 +368,24 @@ def train(
 
     env_options = {"preset": preset, "trajectory": trajectory, "disturbance": disturbance,
                    "action_mode": action_mode, **env_options}
-    if action_mode != "gains":
-        env_options.setdefault("voltage_scale", hp["env"]["voltage_scale"])
-    _, episode_options = tracking_options(**env_options)
-    gains, gains_spec = base_reference(action_mode, base_gains, preset)
-    with Episode(episode_options) as episode:
-        base = episode.run(gains)
-    base_itse = float(base.itse[0])
-    reward_scale = hp["env"]["reward_scale"]
-    if reward_scale == "auto":
-        if not (math.isfinite(base_itse) and base_itse > 0) or bool(base.diverged[0]):
-            raise ValueError(f"reward_scale 'auto' needs a stable base PID, but {gains_spec} scores ITSE {base_itse}")
-        reward_scale = control_steps(env_options) / base_itse
-    settings = {"format": POLICY_FORMAT, "algo": algo, "seed": seed, "timesteps": int(timesteps),
-                "env_options": env_options, "base_gains": gains.tolist(), "base_gains_source": gains_spec,
-                "base_itse": base_itse, "reward_scale": float(reward_scale), "hyperparams": hp,
-                "versions": _versions()}
     torch.set_num_threads(1)
     with run_directory(out, resume=resume, overwrite=overwrite) as out:
+        saved = _saved_settings(out, algo, env_options) if resume else None
+        if saved is not None:
+            hp, gains, gains_spec = saved["hyperparams"], np.asarray(saved["base_gains"]), saved["base_gains_source"]
+        else:
+            gains, gains_spec = base_reference(action_mode, base_gains, preset)
+        if action_mode != "gains":
+            env_options.setdefault("voltage_scale", hp["env"]["voltage_scale"])
+        _, episode_options = tracking_options(**env_options)
+        with Episode(episode_options) as episode:
+            base = episode.run(gains)
+        settings = _settings(algo, seed, timesteps, env_options, gains, gains_spec, base, hp)
         write_text(out / "base_gains.json", json.dumps({"gains": gains.tolist(), "source": gains_spec,
                                                          "preset": preset}, indent=2) + "\n")
         run = PolicyRun(settings, out, nthread=nthread)
         try:
-            done = run.load_checkpoint() if resume and (out / "checkpoint" / "state.json").exists() else 0
+            done = run.load_checkpoint() if saved is not None else 0
             if done < timesteps:
                 callback = _progress_callback(run, int(timesteps), eval_freq, quiet)
                 run.model.learn(total_timesteps=int(timesteps) - done, callback=callback,
@@ -403,6 +398,40 @@ def train(
         summary = _summary(settings, score, base, gains_spec, run.model.num_timesteps, run.wall_time)
         write_text(out / "evaluation.json", json.dumps(summary, indent=2, default=_jsonable) + "\n")
     return summary
+
+
+def _saved_settings(out: Path, algo: str, env_options: dict[str, Any]) -> dict[str, Any] | None:
+    """The settings of the run `out` holds (None: no checkpoint yet), refused if it is another problem.
+
+    A resumed run keeps its own hyperparameters and base gains, whatever hyperparams.json or `--base-gains tuned`
+    say now.
+    """
+    if not (out / "checkpoint" / "state.json").exists():
+        return None
+    saved = json.loads((out / "policy.json").read_text())
+    options = dict(env_options)
+    if options["action_mode"] != "gains":
+        options.setdefault("voltage_scale", saved["hyperparams"]["env"]["voltage_scale"])
+    asked = json.loads(json.dumps({"algo": algo, "env_options": options}, default=_jsonable))
+    for key, value in asked.items():
+        if saved[key] != value:
+            raise ValueError(f"--resume: the run in this directory has {key} {saved[key]!r}, not {value!r} ({out})")
+    return saved
+
+
+def _settings(algo: str, seed: int, timesteps: int, env_options: dict[str, Any], gains: np.ndarray, gains_spec: str,
+              base: Any, hp: dict[str, Any]) -> dict[str, Any]:
+    """policy.json's contents: everything that rebuilds the run's model and environments."""
+    base_itse = float(base.itse[0])
+    reward_scale = hp["env"]["reward_scale"]
+    if reward_scale == "auto":
+        if not (math.isfinite(base_itse) and base_itse > 0) or bool(base.diverged[0]):
+            raise ValueError(f"reward_scale 'auto' needs a stable base PID, but {gains_spec} scores ITSE {base_itse}")
+        reward_scale = control_steps(env_options) / base_itse
+    return {"format": POLICY_FORMAT, "algo": algo, "seed": seed, "timesteps": int(timesteps),
+            "env_options": env_options, "base_gains": gains.tolist(), "base_gains_source": gains_spec,
+            "base_itse": base_itse, "reward_scale": float(reward_scale), "hyperparams": hp,
+            "versions": _versions()}
 
 
 def control_steps(env_options: dict[str, Any]) -> int:
