@@ -53,7 +53,9 @@ log = logging.getLogger("rl_study")
 SCENARIO = {"trajectory": "butterfly", "disturbance": True}
 """The main scenario: every run trains and is evaluated on it."""
 TIMESTEPS = 300_000
-"""Env steps per run: 477 butterfly episodes; 3 seeds x 5 runs x 2 presets fit this 2-core machine in a day."""
+"""Env steps per run: 477 butterfly episodes. Measured on this 2-core machine (shared, one run at a time): PPO
+trains at about 270 env steps/s under the hardware preset and 700 under the paper's, SAC and TD3 at about 27-35
+(their gradient steps bound them), so the whole study (3 seeds x 5 runs x 2 presets) takes about 36 h."""
 SEEDS = 3
 TUNER_EPISODES = 3000
 """The per-joint tuner's budget on the main scenario (it reaches 1.01x its best within it on the circle)."""
