@@ -161,7 +161,11 @@ class PolicyRun:
                                                    indent=2, default=_jsonable) + "\n")
 
     def save_checkpoint(self, num_timesteps: int) -> None:
-        """Everything `resume` needs beyond the policy: optimizers, replay buffer, counters, RNG-free."""
+        """Everything `resume` needs: the policy files, optimizers, replay buffer (off-policy) and counters.
+
+        Random generator states are not kept: a resumed run continues from the checkpoint, not bit for bit as an
+        uninterrupted run would.
+        """
         ckpt = self.out / "checkpoint"
         ckpt.mkdir(exist_ok=True)
         self.save_policy(num_timesteps)
