@@ -6,7 +6,9 @@
 - `plane`: the path's plane in millimetres, whole and magnified, drawn beside the scene.
 - `view`: one controller's frame: the scene under a heads-up line, over the plane panel.
 - `video`: episodes to MP4, several controllers side by side.
-- `train`: Stable-Baselines3 training and evaluation (optional `rl` extra).
+- `sb3`: `Puma560SB3VecEnv`, Stable-Baselines3's `VecEnv` over the batched simulation (optional `rl` extra).
+- `train`: Stable-Baselines3 training on it, with `hyperparams.json` (optional `rl` extra).
+- `policy_files`, `saved_policy`: a trained policy's files (npz and JSON, nothing unpickled) and loading them.
 """
 
 from puma_env.envs.track import Puma560TrackEnv
