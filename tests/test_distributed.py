@@ -461,8 +461,10 @@ def test_reproduce_on_the_cluster_runs_concurrently_to_the_local_results(cluster
     reproduce(tmp_path / "cluster", protocol=tiny, methods=("gps", "cma", "per-joint"), robustness=False,
               videos=False, quiet=True, cluster=cluster)
     runs = sorted(p.name for p in (tmp_path / "cluster" / "runs").iterdir())
-    assert runs == ["cma-seed0", "cma-seed1", "gps-seed0", "per-joint-seed0", "per-joint-seed1"]
-    for run in runs:
+    # Beside the methods' runs, the model-based section's two CMA-ES runs (`puma_env.reproduction.model_based`).
+    assert runs == ["cma-computed-torque-seed0", "cma-feedforward-seed0", "cma-seed0", "cma-seed1", "gps-seed0",
+                    "per-joint-seed0", "per-joint-seed1"]
+    for run in runs[2:]:
         method, seed = run.split("-seed")
         tune(tiny.method(method), "circle", seed=int(seed), out=tmp_path / "local" / run, quiet=True,
              **tiny.budget(method))
