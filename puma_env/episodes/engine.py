@@ -125,15 +125,20 @@ class Episode:
         metrics.add(out[..., 0], out[..., qpos], out[..., qvel], ref.t[start + 1 : stop + 1],
                     ref.q[start + 1 : stop + 1], ref.position[start + 1 : stop + 1])
 
-    def run(self, gains: np.ndarray, *, nthread: int | None = None, cluster: Cluster | None = None) -> EpisodeResult:
+    def run(self, gains: np.ndarray, *, nthread: int | None = None, cluster: Cluster | None = None,
+            residuals: bool = False) -> EpisodeResult:
         """Run one episode per gain set and score it; never raises for unstable gains.
 
         With `cluster` (`puma_env.distributed.connect(...)`), the batch runs on its
         workers instead of `nthread` threads here, with the identical result.
+        With `residuals`, the result also holds every sample's weighted errors
+        t_k·e_j(k) (`EpisodeResult.residuals`, n x nsteps x 6 doubles).
         """
         if self._executor is None:
             raise RuntimeError("this Episode is closed; build a new one to run episodes")
         if cluster is not None:
+            if residuals:
+                raise ValueError("residuals=True runs here, not on a cluster (its workers return scores only)")
             return cluster.run(self.options, gains)
         o = self.options
         n = len(check_gains(gains))
@@ -141,14 +146,14 @@ class Episode:
         if nthread < 1:
             raise ValueError(f"nthread must be at least 1, got {nthread}")
         if self.servo is not None:
-            return self.servo.run(gains, nthread)
+            return self.servo.run(gains, nthread, residuals)
         models = self.candidate_models(gains)
         pool = self._pool(nthread)
         datas = self._datas[:nthread]
         ref = self.reference
         nstate = len(self.initial_state)
         qpos, qvel = state_slices(self.base_model)
-        metrics = MetricsAccumulator(n, ref.timestep, o.settle_time, o.max_speed)
+        metrics = MetricsAccumulator(n, ref.timestep, o.settle_time, o.max_speed, ref.nsteps if residuals else 0)
         state = np.tile(self.initial_state, (n, 1))
         chunks = [(k, min(k + CHUNK_STEPS, ref.nsteps)) for k in range(0, ref.nsteps, CHUNK_STEPS)]
         buffers = [np.empty((n, stop - start, nstate)) for start, stop in chunks[:2]]

@@ -126,25 +126,28 @@ class ServoEpisode:
         s = self.settings
         return bound_violation(g, self.options.ms_bound, s.timestep, s.delay, s.derivative_filter)
 
-    def run(self, gains: np.ndarray, nthread: int) -> EpisodeResult:
-        """Score every gain set; those breaking the Ms bound are flagged and not simulated."""
+    def run(self, gains: np.ndarray, nthread: int, residuals: bool = False) -> EpisodeResult:
+        """Score every gain set; those breaking the Ms bound are flagged and not simulated.
+
+        With `residuals`, also every sample's weighted errors (`EpisodeResult.residuals`)."""
         g = check_gains(gains)
         o = self.options
-        metrics = MetricsAccumulator(len(g), o.timestep, o.settle_time, o.max_speed)
+        metrics = MetricsAccumulator(len(g), o.timestep, o.settle_time, o.max_speed, self.nsteps if residuals else 0)
         metrics.violation[:] = self.violations(g)
         metrics.violated[:] = metrics.violation > 0
         live = np.flatnonzero(~metrics.violated)
         if len(live):
-            scored = self.simulate(g[live], nthread)[0]
+            scored = self.simulate(g[live], nthread, residuals=residuals)[0]
             for name in ("itse", "ise", "isex", "isey", "isex_settled", "isey_settled", "max_joint", "max_cart",
-                         "diverged"):
+                         "diverged") + (("residuals",) if residuals else ()):
                 getattr(metrics, name)[live] = getattr(scored, name)
         metrics.nsteps = self.nsteps
         return metrics.result()
 
-    def simulate(self, gains: np.ndarray, nthread: int = 1,
-                 keep: bool = False) -> tuple[MetricsAccumulator, np.ndarray | None]:
-        """Simulate gain sets (k, 18); the scores and, with `keep`, the joints (k, nsteps + 1, 6).
+    def simulate(self, gains: np.ndarray, nthread: int = 1, keep: bool = False,
+                 residuals: bool = False) -> tuple[MetricsAccumulator, np.ndarray | None]:
+        """Simulate gain sets (k, 18); the scores (with `residuals`, the weighted errors too) and, with `keep`,
+        the joints (k, nsteps + 1, 6).
 
         The arms are stepped in `nthread` groups, each on its own thread, and
         scored together here every `SCORE_CHUNK` samples, so that the scores'
@@ -155,7 +158,7 @@ class ServoEpisode:
         states = np.tile(self.initial_state, (k, 1))
         groups = [_Group(self, gains[rows], states[rows]) for rows in np.array_split(np.arange(k), min(nthread, k))]
         executor = self._executors.setdefault(len(groups), ThreadPoolExecutor(max_workers=len(groups)))
-        metrics = MetricsAccumulator(k, o.timestep, o.settle_time, o.max_speed)
+        metrics = MetricsAccumulator(k, o.timestep, o.settle_time, o.max_speed, self.nsteps if residuals else 0)
         kept = np.empty((k, self.nsteps + 1, params.NJOINTS)) if keep else None
         if keep:
             kept[:, 0] = states[:, self._qpos]

@@ -8,6 +8,9 @@ e_j(k) = q_ref,j(t_k) - q_j(t_k):
 * ``ise`` = h·Σ_j Σ_k e_j(k)², the integral of squared joint error;
 * ``isex`` = Σ_k (x_d(k) - x(k))², ``isey`` likewise (eqs. 9, 10, no dt),
   with (x, y) the tool position from the forward kinematics of the actual joints;
+* ``residuals`` (only on request): the weighted errors t_k·e_j(k), (n, samples, 6), whose
+  sum of squares is ``itse`` (to rounding: the engine sums e²·t² chunk by chunk), for
+  least-squares tuners;
 * ``max_joint_error`` (per joint) and ``max_cartesian_error`` (3-D tool
   position error), both over t >= `settle_time` so that the opening step
   (the arm starts at rest away from the path) does not mask the tracking;
@@ -54,12 +57,15 @@ class EpisodeResult:
     """(n,) bool: the gain set breaks the episode's robustness constraint (not simulated)."""
     violation: np.ndarray
     """(n,) how far from satisfying the constraint (0 where it is satisfied or there is none)."""
+    residuals: np.ndarray | None = None
+    """(n, nsteps, 6) t_k·e_j(k), rad·s, if asked for (inf for a diverged or violated episode), else None."""
 
 
 class MetricsAccumulator:
     """Accumulates scores over consecutive chunks of n episodes."""
 
-    def __init__(self, n: int, timestep: float, settle_time: float, max_speed: float):
+    def __init__(self, n: int, timestep: float, settle_time: float, max_speed: float, residual_steps: int = 0):
+        """`residual_steps` > 0 also keeps the weighted errors t_k·e_j(k) of that many samples (`residuals`)."""
         self.h = timestep
         self.settle_time = settle_time
         self.max_speed = max_speed
@@ -76,6 +82,7 @@ class MetricsAccumulator:
         self.diverged = np.zeros(n, dtype=bool)
         self.nsteps = 0
         self.last_time = np.full(n, -np.inf)
+        self.residuals = np.zeros((n, residual_steps, 6)) if residual_steps else None
 
     def add(self, time: np.ndarray, q: np.ndarray, qvel: np.ndarray, t: np.ndarray,
             q_ref: np.ndarray, p_ref: np.ndarray, rows: np.ndarray | slice = slice(None)) -> None:
@@ -90,6 +97,8 @@ class MetricsAccumulator:
             e = q_ref[None] - q
             e2 = e**2
             self.itse[rows] += np.einsum("nmj,m->nj", e2, t**2)
+            if self.residuals is not None:
+                self.residuals[rows, self.nsteps : self.nsteps + len(t)] = e * t[:, None]
             self.ise[rows] += self.h * e2.sum(axis=(1, 2))
             d = p_ref[None] - tool_position(q)
             self.isex[rows] += (d[..., 0] ** 2).sum(axis=1)
@@ -134,4 +143,5 @@ class MetricsAccumulator:
             isey_settled=mask(self.isey_settled),
             violated=self.violated.copy(),
             violation=self.violation.copy(),
+            residuals=None if self.residuals is None else mask(self.residuals),
         )

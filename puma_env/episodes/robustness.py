@@ -94,15 +94,24 @@ def _characteristic(g: np.ndarray, polys: np.ndarray) -> np.ndarray:
             + kd[..., None] * polys[None, :, 3])
 
 
-def _margins(gains: np.ndarray, timestep: float, delay: bool,
-             derivative_filter: float | None) -> tuple[np.ndarray, np.ndarray]:
-    """Per joint (n, 6): the peak of |S| over the sweep, and the closed loop's spectral radius."""
-    g = np.atleast_2d(gains)
+@cache
+def _frequency_responses(timestep: float, delay: bool, derivative_filter: float | None) -> np.ndarray:
+    """(6, 4, FREQUENCIES) A0..A3 of each joint on the sweep's points e^(jωh), computed once per loop structure
+    (tuners call `bound_margins` for single points many times)."""
     polys = loop_polynomials(timestep, delay, derivative_filter)
     omega = np.geomspace(1e-2, np.pi / timestep, FREQUENCIES)
     z = np.exp(1j * omega * timestep)
     powers = z[None, :] ** np.arange(polys.shape[-1])[:, None]
-    response = polys @ powers  # (6, 4, nw)
+    response = polys @ powers
+    response.flags.writeable = False
+    return response
+
+
+def _margins(gains: np.ndarray, timestep: float, delay: bool,
+             derivative_filter: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """Per joint (n, 6): the peak of |S| over the sweep, and the closed loop's spectral radius."""
+    g = np.atleast_2d(gains)
+    response = _frequency_responses(timestep, delay, derivative_filter)
     char = (response[None, :, 0] + g[:, :6, None] * response[None, :, 1] + g[:, 6:12, None] * response[None, :, 2]
             + g[:, 12:, None] * response[None, :, 3])
     peak = np.max(np.abs(response[None, :, 0]) / np.abs(char), axis=-1)
@@ -115,6 +124,19 @@ def max_sensitivity(gains: np.ndarray, timestep: float = params.TIMESTEP, delay:
     """Ms (n, 6) of each joint's loop; inf where the closed loop is unstable."""
     peak, radius = _margins(gains, timestep, delay, derivative_filter)
     return np.where(radius < 1.0, peak, np.inf)
+
+
+def bound_margins(gains: np.ndarray, bound: float, timestep: float = params.TIMESTEP, delay: bool = False,
+                  derivative_filter: float | None = None) -> np.ndarray:
+    """Per joint (n, 6), the signed distance to the bound Ms <= bound: <= 0 where the joint satisfies it.
+
+    For a stable loop 1/bound - 1/|S|max (negative inside the bound: how much
+    farther than 1/bound the Nyquist curve passes by -1), for an unstable one
+    1/bound + (ρ - 1) > 0; a constraint function for methods that keep every
+    point they evaluate feasible (`tuners.least_squares`).
+    """
+    peak, radius = _margins(gains, timestep, delay, derivative_filter)
+    return np.where(radius < 1.0, 1.0 / bound - 1.0 / peak, 1.0 / bound + radius - 1.0)
 
 
 def bound_violation(gains: np.ndarray, bound: float, timestep: float = params.TIMESTEP, delay: bool = False,
@@ -130,6 +152,4 @@ def bound_violation(gains: np.ndarray, bound: float, timestep: float = params.TI
     lets a tuner move an infeasible point towards the feasible set
     (`puma_env.reproduction.tuning.ITSEObjective`).
     """
-    peak, radius = _margins(gains, timestep, delay, derivative_filter)
-    per_joint = np.where(radius < 1.0, np.maximum(0.0, 1.0 / bound - 1.0 / peak), 1.0 / bound + radius - 1.0)
-    return per_joint.sum(axis=-1)
+    return np.maximum(0.0, bound_margins(gains, bound, timestep, delay, derivative_filter)).sum(axis=-1)
