@@ -15,6 +15,7 @@ from tuners.external import CMAES, DifferentialEvolution, DualAnnealing
 from tuners.ga import GA
 from tuners.gps import GPS
 from tuners.hybrid import Hybrid
+from tuners.least_squares import LeastSquares
 from tuners.method import Method
 from tuners.minimize import METHODS, make_method, minimize
 from tuners.peers import NGOpt, Optuna
@@ -38,6 +39,7 @@ __all__ = [
     "Hybrid",
     "InvalidCheckpoint",
     "IterationRecord",
+    "LeastSquares",
     "Method",
     "NGOpt",
     "Optuna",

@@ -16,7 +16,8 @@ the order the method asked for them, in unit-cube coordinates::
      "evaluations": [{"points": [[u11, ..., u1d], ...], "values": [f1, ...],
                       "blocks": [[b11, ..., b1b], ...]}]}
 
-("blocks" only for block objectives). Floats are written by Python's `json`,
+("blocks" only for block objectives; residual objectives record their
+batches' Gram matrices (n, n) under "gram" instead). Floats are written by Python's `json`,
 which uses `repr`, the shortest string that reads back to the same double,
 so a replayed run sees its values bit for bit; inf is written `Infinity`
 (values never hold NaN, which the problem reads as inf).
@@ -45,7 +46,8 @@ VERSION = 1
 HEADER_FIELDS = ("format", "version", "method", "seed", "settings", "identity")
 
 Evaluation = tuple[np.ndarray, np.ndarray, "np.ndarray | None"]
-"""One batch as a checkpoint records it: unit-cube points (n, d), values (n,), blocks (n, b) or None."""
+"""One batch as a checkpoint records it: unit-cube points (n, d), values (n,), blocks (n, b), a residual
+objective's Gram matrix (n, n), or None."""
 
 
 class InvalidCheckpoint(ValueError):
@@ -119,10 +121,13 @@ def mismatches(recorded: dict, asked: dict) -> list[str]:
 class CheckpointWriter:
     """Appends a run's iterations to its checkpoint, one line and one write each."""
 
-    def __init__(self, path: Path, header: dict, resume_at: int | None = None):
-        """A writer for a new file (`resume_at` None: replaced at the first record) or one read to `resume_at` bytes."""
+    def __init__(self, path: Path, header: dict, resume_at: int | None = None, parts: str = "blocks"):
+        """A writer for a new file (`resume_at` None: replaced at the first record) or one read to `resume_at` bytes.
+
+        `parts`: the key of each batch's third array, "blocks" or "gram"."""
         self.path = path
         self.header = header
+        self.parts = parts
         self._file: IO[bytes] | None = None
         if resume_at is not None:
             self._file = open(path, "r+b")  # kept open for the whole run
@@ -131,7 +136,7 @@ class CheckpointWriter:
 
     def append(self, iteration: int, evaluations: list[Evaluation], wall_time: float) -> None:
         line = _line({"iteration": iteration, "wall_time": wall_time,
-                      "evaluations": [_evaluation_record(e) for e in evaluations]})
+                      "evaluations": [_evaluation_record(e, self.parts) for e in evaluations]})
         if self._file is None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             partial = self.path.with_name(self.path.name + ".partial")
@@ -152,11 +157,11 @@ def _line(record: dict) -> bytes:
     return (json.dumps(record, separators=(",", ":")) + "\n").encode()
 
 
-def _evaluation_record(evaluation: Evaluation) -> dict:
+def _evaluation_record(evaluation: Evaluation, parts: str) -> dict:
     points, values, blocks = evaluation
     record = {"points": points.tolist(), "values": values.tolist()}
     if blocks is not None:
-        record["blocks"] = blocks.tolist()
+        record[parts] = blocks.tolist()
     return record
 
 
@@ -196,11 +201,14 @@ def _iteration(path: Path, number: int, record: Any) -> IterationLog:
 
 
 def _batch(where: str, record: Any) -> Evaluation:
-    if not isinstance(record, dict) or not {"points", "values"} <= set(record) <= {"points", "values", "blocks"}:
-        raise InvalidCheckpoint(f"{where}: a batch must have points and values (and blocks, for block scores)")
+    keys = set(record) if isinstance(record, dict) else set()
+    if not {"points", "values"} <= keys <= {"points", "values", "blocks"} | {"points", "values", "gram"}:
+        raise InvalidCheckpoint(f"{where}: a batch must have points and values (and blocks, for block scores, "
+                                f"or gram, for residuals)")
     points = _floats(where, record, "points")
     values = _floats(where, record, "values")
-    blocks = _floats(where, record, "blocks") if "blocks" in record else None
+    parts = next((key for key in ("blocks", "gram") if key in record), None)
+    blocks = _floats(where, record, parts) if parts else None
     n = len(values)
     if values.ndim != 1 or points.ndim != 2 or len(points) != n or (blocks is not None and (
             blocks.ndim != 2 or len(blocks) != n)):

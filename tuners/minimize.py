@@ -13,6 +13,7 @@ from tuners.external import CMAES, DifferentialEvolution, DualAnnealing
 from tuners.ga import GA
 from tuners.gps import GPS
 from tuners.hybrid import Hybrid
+from tuners.least_squares import LeastSquares
 from tuners.method import Method
 from tuners.peers import NGOpt, Optuna
 from tuners.per_joint import PerJoint
@@ -30,6 +31,7 @@ METHODS: dict[str, Callable[[], Method]] = {
     "de": DifferentialEvolution,
     "dual-annealing": DualAnnealing,
     "per-joint": PerJoint,
+    "least-squares": LeastSquares,
     "optuna-tpe": lambda: Optuna("tpe"),
     "optuna-cma": lambda: Optuna("cma"),
     "ngopt": NGOpt,
@@ -59,6 +61,7 @@ def minimize(
     callback: Callable[[IterationRecord], bool | None] | None = None,
     quiet: bool = True,
     identity: dict | None = None,
+    constraint: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> Result:
     """Minimize a batch objective over a box.
 
@@ -78,6 +81,9 @@ def minimize(
         quiet: no progress lines on stderr.
         identity: what else defines the objective (stored in the checkpoint, so
             a run never resumes from another problem's checkpoint).
+        constraint: maps points (n, d) in the box's units to (n, c), feasible where every entry is <= 0;
+            cheap (no evaluation). Methods that handle constraints (`least-squares`) never evaluate a point
+            that breaks it; the others do not see it (the objective must then score such points itself).
     """
     if isinstance(method, str):
         method = make_method(method)
@@ -94,7 +100,8 @@ def minimize(
     settings = {"config": method_settings(method), "budget": dataclasses.asdict(budget),
                 "x0": None if x0 is None else x0.tolist()}
     problem = Problem(objective, box, budget, method=method.name, seed=seed, checkpoint=checkpoint,
-                      resume=resume, callback=callback, quiet=quiet, settings=settings, identity=identity)
+                      resume=resume, callback=callback, quiet=quiet, settings=settings, identity=identity,
+                      residuals=bool(getattr(method, "residuals", False)), constraint=constraint)
     extra: dict[str, Any] = {}
     try:
         method.run(problem, np.random.default_rng(seed), x0_unit)

@@ -68,6 +68,27 @@ marks a failure; NaN counts as inf.
 """
 
 
+def values_and_gram(returned: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """(values (n,), Gram matrix (n, n)) of the residuals (n, m) a residual objective returned for n points.
+
+    The value of a point is the sum of squares of its residuals, the Gram
+    matrix's diagonal: gram[i, k] = r_i·r_k (`np.einsum`, which sums without
+    BLAS, so the same residuals give the same bits on any number of threads).
+    A row with a non-finite residual has the value inf and an inf row and
+    column in the Gram matrix.
+    """
+    residuals = np.asarray(returned, dtype=float)
+    if residuals.ndim != 2 or residuals.shape[0] != n or residuals.shape[1] < 1:
+        raise ValueError(f"a residual objective must return residuals (n, m) for {n} points, "
+                         f"got shape {residuals.shape}")
+    finite = np.isfinite(residuals).all(axis=1)
+    clean = np.where(finite[:, None], residuals, 0.0)
+    gram = np.einsum("im,km->ik", clean, clean)
+    gram[~finite, :] = np.inf
+    gram[:, ~finite] = np.inf
+    return np.diagonal(gram).copy(), gram
+
+
 def values_and_blocks(returned: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray | None]:
     """(values (n,), blocks (n, b) or None) of what a batch objective returned for n points.
 
@@ -185,8 +206,15 @@ class Problem:
         quiet: bool = True,
         settings: dict | None = None,
         identity: object = None,
+        residuals: bool = False,
+        constraint: Callable[[np.ndarray], np.ndarray] | None = None,
     ):
+        """`residuals`: the objective returns residuals (n, m), its value their sum of squares (a method's
+        `residuals` flag); `constraint`: points (n, d) in the user's units to (n, c), feasible where every
+        entry is <= 0, computed without an evaluation (see `constraints`)."""
         self.objective = objective
+        self.residuals = residuals
+        self.constraint = constraint
         self.box = box
         self.budget = budget
         self.method = method
@@ -214,7 +242,9 @@ class Problem:
         """The iteration at which the current stage of a hybrid ends (`StageEnd`), or None."""
         self.switch_iteration: int | None = None
         """The iteration after which a hybrid moved to its second stage, or None."""
-        self._writer = None if self.checkpoint is None else CheckpointWriter(self.checkpoint, self.header)
+        self._parts = "gram" if residuals else "blocks"
+        self._writer = (None if self.checkpoint is None
+                        else CheckpointWriter(self.checkpoint, self.header, parts=self._parts))
         if resume:
             self._load()
 
@@ -237,6 +267,30 @@ class Problem:
                              "one row per point; this objective returns values (n,)")
         return values, blocks
 
+    def evaluate_residuals(self, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Values (n,) and the Gram matrix (n, n) of the residuals of unit-cube points U (n, d).
+
+        For residual objectives (`residuals=True`): gram[i, k] = r_i·r_k, the
+        value of point i is gram[i, i]. A batch that holds a point and its
+        perturbations gives a Gauss-Newton method all it needs (JᵀJ, Jᵀr and
+        rᵀr are linear combinations of these inner products), and the
+        checkpoint keeps n² numbers instead of n·m residuals, which replay
+        returns bit for bit. Counted, recorded and checkpointed as `evaluate`.
+        """
+        if not self.residuals:
+            raise ValueError("evaluate_residuals needs a residual objective (a method with residuals = True), "
+                             "whose points return residuals (n, m)")
+        return self._evaluate(U)
+
+    def constraints(self, U: np.ndarray) -> np.ndarray:
+        """The constraint's values (n, c) at unit-cube points U (n, d), feasible where all are <= 0; (n, 0)
+        without a constraint. Costs no evaluation and is not counted or recorded: it must be cheap."""
+        U = np.atleast_2d(np.asarray(U, dtype=float))
+        if self.constraint is None:
+            return np.zeros((len(U), 0))
+        values = np.asarray(self.constraint(self.box.from_unit(U)), dtype=float).reshape(len(U), -1)
+        return np.where(np.isnan(values), np.inf, values)
+
     def _evaluate(self, U: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         U = np.atleast_2d(np.asarray(U, dtype=float))
         if U.shape[1] != self.box.dim:
@@ -254,7 +308,8 @@ class Problem:
                     f"this run does not retrace its checkpoint {self.checkpoint} at evaluation {self.nfev + 1} "
                     f"(another version of the method or the objective?); start it afresh without resume")
         else:
-            f, blocks = values_and_blocks(self.objective(self.box.from_unit(U)), len(U))
+            parts = values_and_gram if self.residuals else values_and_blocks
+            f, blocks = parts(self.objective(self.box.from_unit(U)), len(U))
         self._pending.append((U.copy(), f.copy(), None if blocks is None else blocks.copy()))
         self._iteration_values.append(f)
         self.nfev += len(U)
@@ -346,7 +401,7 @@ class Problem:
             self._replay.extend(iteration.evaluations)
             self._replay_times.append(iteration.wall_time)
         self._time_offset = self._replay_times[-1] if self._replay_times else 0.0
-        self._writer = CheckpointWriter(self.checkpoint, self.header, resume_at=checkpoint.size)
+        self._writer = CheckpointWriter(self.checkpoint, self.header, resume_at=checkpoint.size, parts=self._parts)
 
 
 def finite_mean(values: np.ndarray) -> float:

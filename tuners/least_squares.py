@@ -1,0 +1,283 @@
+"""Gauss-Newton in a trust region, for objectives that are sums of squares, with restarts.
+
+An objective f(x) = ||r(x)||² (the PUMA's ITSE: one residual t_k·e_j(k) per
+joint and sample) is minimized by linearizing r: from a point x and the
+Jacobian J of r there, the step p minimizes the Gauss-Newton model
+||r + J·p||² within the box and a trust region ||p||∞ <= Δ. The method is
+written out here rather than run through `scipy.optimize.least_squares`,
+because that solver asks for one residual vector at a time and keeps every
+residual and the m x d Jacobian itself, while here
+
+* **the Jacobian is one batch**: x and its d forward-difference neighbours
+  x + s_i·e_i (central differences: x ± s_i·e_i) are a single
+  `Problem.evaluate_residuals` call, which the episode engine runs in
+  parallel; the batch counts all its d + 1 evaluations;
+* **only inner products are kept**: the batch's Gram matrix G = R·Rᵀ of its
+  residual vectors gives M = Tᵀ·G·T, the Gram matrix of [J, r] (T holds the
+  difference quotients' coefficients), which is all the model needs:
+  ||r + J·p||² = [p; 1]ᵀ·M·[p; 1]. So neither memory nor the checkpoint
+  grows with the number of residuals, and a resumed run replays the batches'
+  Gram matrices bit for bit. The model is handed to SciPy as the equivalent
+  (d + 1)-row least-squares problem A·p ≈ b with AᵀA = JᵀJ, Aᵀb = -Jᵀr
+  (from M's eigendecomposition);
+* **the step respects a constraint**: `Problem.constraints` (cheap, no
+  evaluation; the hardware preset's Ms bound) must hold at every point sent
+  to the objective, the trial steps and the difference neighbours alike. The
+  box-bounded model step is `scipy.optimize.lsq_linear` (BVLS, exact); if it
+  breaks the constraint, `constrained_step` says what happens:
+  "subproblem" minimizes the same model under the constraint, linearized
+  at x and relinearized at each infeasible answer (SLSQP within box and
+  trust region; the exact constraint inside SLSQP cost a second of
+  constraint evaluations per step), then shortens the answer until it is
+  feasible; "backtrack" shortens the box-bounded step until it is feasible. A difference
+  neighbour that breaks the constraint or leaves the box is taken on the
+  other side, then at a quarter and a sixteenth of the step; a coordinate
+  with no feasible neighbour is held fixed for that step.
+
+Trust region (the textbook rules, Nocedal & Wright ch. 4, in the ∞-norm so
+that box ∩ region is a box): a step is accepted if it lowers f (ρ > 1e-4, ρ
+the actual over the predicted decrease); then Δ doubles if ρ > 0.75 and the
+step reached the region's edge, and is halved if ρ < 0.25; a rejected step
+sets Δ to a quarter of its length. A descent ends when Δ falls below
+`min_radius` or the model predicts a decrease below `ftol`·f; then the method
+restarts from a point drawn about the best point so far (normal, σ =
+`restart_sigma` in unit-cube units, clipped to the box, redrawn until it
+satisfies the constraint), so a run uses all of its budget.
+
+Coordinates are the unit cube's (`tuners.space`): for the PID box, log-gains,
+so a difference step of s multiplies a gain by (upper/lower)^s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+from scipy import optimize
+
+from tuners.validation import check_choice, check_positive
+
+if TYPE_CHECKING:
+    from tuners.problem import Problem
+
+ACCEPT = 1e-4
+"""A step is accepted when its actual decrease is at least this share of the predicted one."""
+NEIGHBOUR_SHRINK = (1.0, 0.25, 0.0625)
+"""Difference steps tried, as shares of `diff_step`, when a neighbour leaves the box or the feasible set."""
+BACKTRACKS = 40
+"""Shortenings of a step (by `BACKTRACK_FACTOR` each) before a constrained step gives up (the region shrinks)."""
+BACKTRACK_FACTOR = 0.8
+LINEARIZATIONS = 3
+"""Linearizations of the constraint per constrained step (the subproblem's SQP iterations)."""
+CONSTRAINT_DELTA = 1e-6
+"""Forward-difference step (unit cube) of the constraint's Jacobian."""
+CONSTRAINT_MARGIN = 1e-6
+"""The linearized constraint is asked to hold with this margin, for the curvature the linearization misses."""
+RESTART_DRAWS = 200
+"""Draws of a feasible restart point; σ shrinks by 2% per infeasible draw."""
+
+
+@dataclass(frozen=True)
+class LeastSquares:
+    """Trust-region Gauss-Newton on residual objectives, with batched difference Jacobians and restarts."""
+
+    diff_step: float = 1e-3
+    """Difference step in unit-cube coordinates (see docs/tuners.md for how it was chosen)."""
+    differences: str = "forward"
+    """"forward" (d + 1 evaluations per Jacobian) or "central" (2d + 1)."""
+    initial_radius: float = 0.25
+    """Initial trust-region radius (∞-norm, unit cube), at the start and at each restart."""
+    min_radius: float = 1e-6
+    """A descent ends when the trust region is smaller than this."""
+    ftol: float = 1e-10
+    """A descent ends when the model predicts a decrease below ftol·f."""
+    restart_sigma: float = 0.2
+    """Spread of the restart points about the best point so far, unit cube."""
+    constrained_step: str = "subproblem"
+    """With a constraint: "subproblem" (SLSQP on the model under the constraint) or "backtrack"."""
+
+    name = "least-squares"
+    deterministic = False
+    block_scores = False
+    residuals = True
+    """The objective must return residuals (n, m) (`tuners.problem.Problem.evaluate_residuals`)."""
+
+    def __post_init__(self) -> None:
+        check_positive("diff_step", self.diff_step, "step in unit-cube coordinates")
+        check_choice("differences", self.differences, ("forward", "central"))
+        check_positive("initial_radius", self.initial_radius, "radius in unit-cube coordinates")
+        check_positive("min_radius", self.min_radius, "radius in unit-cube coordinates")
+        check_positive("ftol", self.ftol, "relative decrease")
+        check_positive("restart_sigma", self.restart_sigma, "spread in unit-cube coordinates")
+        check_choice("constrained_step", self.constrained_step, ("subproblem", "backtrack"))
+
+    def run(self, problem: Problem, rng: np.random.Generator, x0: np.ndarray | None = None) -> None:
+        x = np.full(problem.box.dim, 0.5) if x0 is None else np.asarray(x0, dtype=float)
+        if not _feasible(problem, x[None])[0]:
+            x = self._restart_point(problem, rng, x)
+        while True:
+            self._descend(problem, x)
+            centre = x if problem.best_u is None else problem.best_u
+            x = self._restart_point(problem, rng, centre)
+
+    def _descend(self, problem: Problem, x: np.ndarray) -> None:
+        """Trust-region Gauss-Newton from x until it converges (returns) or the budget ends (raises)."""
+        radius = self.initial_radius
+        f, M, free = self._linearize(problem, x)
+        while np.isfinite(f):
+            p = self._step(problem, x, M, free, radius)
+            if p is None:
+                return
+            predicted = f - _model(M, p)
+            if not predicted > self.ftol * f:
+                return
+            length = float(np.abs(p).max())
+            trial = np.clip(x + p, 0.0, 1.0)
+            f_trial = problem.evaluate(trial[None])[0]
+            problem.end_iteration()
+            rho = (f - f_trial) / predicted
+            if rho > ACCEPT:
+                if rho > 0.75 and length > 0.99 * radius:
+                    radius = min(2.0 * radius, 1.0)
+                elif rho < 0.25:
+                    radius = 0.5 * radius
+                x = trial
+                f, M, free = self._linearize(problem, x)
+            else:
+                radius = 0.25 * length
+                if radius < self.min_radius:
+                    return
+
+    def _linearize(self, problem: Problem, x: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+        """f(x), M (d + 1, d + 1) the Gram matrix of [J, r] at x, and which coordinates have a Jacobian column."""
+        d = len(x)
+        steps = self._difference_steps(problem, x)
+        central = np.zeros(d, dtype=bool)
+        if self.differences == "central":
+            backward = x - np.diag(steps)
+            central = (steps != 0) & _inside(backward) & _feasible(problem, backward)
+        forward_rows = np.flatnonzero(steps != 0)
+        backward_rows = np.flatnonzero(central)
+        U = np.vstack([x[None], x + np.diag(steps)[forward_rows], x - np.diag(steps)[backward_rows]])
+        values, gram = problem.evaluate_residuals(U)
+        if len(values) < len(U):
+            problem.exhausted()
+        problem.end_iteration()
+        good = np.isfinite(values)
+        T = np.zeros((len(U), d + 1))
+        T[0, d] = 1.0
+        free = np.zeros(d, dtype=bool)
+        for k, j in enumerate(forward_rows, start=1):
+            back = np.flatnonzero(backward_rows == j)
+            if back.size and good[k] and good[1 + len(forward_rows) + back[0]]:
+                T[k, j], T[1 + len(forward_rows) + back[0], j] = 0.5 / steps[j], -0.5 / steps[j]
+            elif good[k]:
+                T[k, j], T[0, j] = 1.0 / steps[j], -1.0 / steps[j]
+            else:
+                continue
+            free[j] = True
+        G = np.where(np.outer(good, good), gram, 0.0)
+        return float(values[0]), T.T @ G @ T, free
+
+    def _difference_steps(self, problem: Problem, x: np.ndarray) -> np.ndarray:
+        """Signed steps (d,) with x + s_i·e_i inside the box and feasible; 0 where none of the tried ones is."""
+        d = len(x)
+        steps = np.zeros(d)
+        for share in NEIGHBOUR_SHRINK:
+            for sign in (1.0, -1.0):
+                todo = steps == 0
+                if not todo.any():
+                    return steps
+                trial = np.where(todo, sign * share * self.diff_step, 0.0)
+                points = x + np.diag(trial)
+                ok = todo & _inside(points) & _feasible(problem, points)
+                steps[ok] = trial[ok]
+        return steps
+
+    def _step(self, problem: Problem, x: np.ndarray, M: np.ndarray, free: np.ndarray,
+              radius: float) -> np.ndarray | None:
+        """The model's minimizer within box, trust region and constraint (only `free` coordinates move)."""
+        if not free.any():
+            return None
+        A, b = _least_squares_form(M)
+        lower = np.maximum(-x, -radius)[free]
+        upper = np.minimum(1.0 - x, radius)[free]
+        solution = optimize.lsq_linear(A[:, free], b, bounds=(lower, upper), method="bvls")
+        p = np.zeros_like(x)
+        p[free] = np.clip(solution.x, lower, upper)
+        if _feasible(problem, (x + p)[None])[0]:
+            return p
+        if self.constrained_step == "subproblem":
+            p = _constrained_step(problem, x, M, free, lower, upper)
+        return _backtrack(problem, x, p)
+
+    def _restart_point(self, problem: Problem, rng: np.random.Generator, centre: np.ndarray) -> np.ndarray:
+        """A feasible point drawn about `centre` (which is returned if no draw is feasible)."""
+        sigma = self.restart_sigma
+        for _ in range(RESTART_DRAWS):
+            x = np.clip(centre + sigma * rng.standard_normal(len(centre)), 0.0, 1.0)
+            if _feasible(problem, x[None])[0]:
+                return x
+            sigma *= 0.98
+        return centre.copy()
+
+
+def _inside(points: np.ndarray) -> np.ndarray:
+    return ((points >= 0.0) & (points <= 1.0)).all(axis=-1)
+
+
+def _feasible(problem: Problem, points: np.ndarray) -> np.ndarray:
+    return (problem.constraints(points) <= 0.0).all(axis=1)
+
+
+def _model(M: np.ndarray, p: np.ndarray) -> float:
+    """||r + J·p||² = [p; 1]ᵀ·M·[p; 1]."""
+    z = np.append(p, 1.0)
+    return float(z @ M @ z)
+
+
+def _least_squares_form(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A (d + 1, d), b with ||A·p - b||² = [p; 1]ᵀ·M·[p; 1], from M = V·Λ·Vᵀ: [A, -b] = Λ^½·Vᵀ."""
+    w, V = np.linalg.eigh(M)
+    R = np.sqrt(np.clip(w, 0.0, None))[:, None] * V.T
+    return R[:, :-1], -R[:, -1]
+
+
+def _constrained_step(problem: Problem, x: np.ndarray, M: np.ndarray, free: np.ndarray, lower: np.ndarray,
+                      upper: np.ndarray) -> np.ndarray:
+    """The model's minimizer under the constraint, linearized (SQP-like): SLSQP on the model with
+    c(x + p0) + C·(p - p0) <= -`CONSTRAINT_MARGIN` (C by one batch of forward differences at x + p0), from
+    p0 = 0 and then from each infeasible answer, `LINEARIZATIONS` times at most; the last answer is returned
+    (the caller backtracks it into the feasible set)."""
+    scale = max(M[-1, -1], np.finfo(float).tiny)
+    H, g = M[:-1, :-1][np.ix_(free, free)] / scale, M[:-1, -1][free] / scale
+    identity = np.eye(len(x))[free]
+    anchor = np.zeros(free.sum())
+    for _ in range(LINEARIZATIONS):
+        at = x.copy()
+        at[free] += anchor
+        here = problem.constraints(at[None])[0]
+        C = ((problem.constraints(at + CONSTRAINT_DELTA * identity) - here) / CONSTRAINT_DELTA).T
+        offset = here - C @ anchor + CONSTRAINT_MARGIN
+        solution = optimize.minimize(lambda q: q @ H @ q + 2.0 * g @ q + 1.0, anchor,
+                                     jac=lambda q: 2.0 * (H @ q + g), method="SLSQP",
+                                     bounds=optimize.Bounds(lower, upper),
+                                     constraints={"type": "ineq", "fun": lambda q, o=offset, C=C: -(o + C @ q),
+                                                  "jac": lambda q, C=C: -C},
+                                     options={"maxiter": 100, "ftol": 1e-12})
+        anchor = np.clip(solution.x, lower, upper)
+        p = np.zeros_like(x)
+        p[free] = anchor
+        if _feasible(problem, (x + p)[None])[0]:
+            break
+    return p
+
+
+def _backtrack(problem: Problem, x: np.ndarray, p: np.ndarray) -> np.ndarray | None:
+    """p shortened until x + p satisfies the constraint; None if it does not within `BACKTRACKS` shortenings."""
+    for _ in range(BACKTRACKS):
+        if _feasible(problem, (x + p)[None])[0]:
+            return p
+        p = BACKTRACK_FACTOR * p
+    return None
