@@ -18,6 +18,7 @@ paper's full GA protocol (500 generations of 60) once, unless
 --skip-protocol.
 
 Run: python benchmarks/bench_tuners.py [--presets paper hardware] [--methods ...] [--seeds N] [--budget B]
+                                       [--duration S (0: the whole path)] [--method-budget METHOD=B ...]
                                        [--out DIR] [--saved-only]
      python benchmarks/bench_tuners.py --overhead [--skip-protocol]
 """
@@ -40,23 +41,25 @@ from puma_env.reproduction.tuning import PAPER_GENERATIONS, ITSEObjective, searc
 from tuners import METHODS, IterationRecord, make_method, minimize
 from tuners.runtime import best_value, ert_per_target, median_evaluations
 
-COMPARED = ("per-joint", "cma", "gps", "ga-gps", "ngopt", "optuna-cma", "optuna-tpe")
+COMPARED = ("least-squares", "per-joint", "cma", "gps", "ga-gps", "ngopt", "optuna-cma", "optuna-tpe")
 SEEDS = (1, 2, 3, 4, 5)
 BUDGET = 1500
 DURATION = 1.0
 OVERHEAD_BUDGET = 1200
 
 
-def _run(method: str, preset: str, seed: int, budget: int, out: Path, saved_only: bool) -> SimpleNamespace | None:
+def _run(method: str, preset: str, seed: int, budget: int, out: Path, saved_only: bool,
+         duration: float | None = DURATION) -> SimpleNamespace | None:
     """One tuning run's history, from its file in `out` or run now (and saved there); None if not saved."""
-    path = out / f"{preset}_{method}_{seed}_{budget}.json"
+    length = "" if duration == DURATION else f"_{'full' if duration is None else f'{duration:g}s'}"
+    path = out / f"{preset}_{method}_{seed}_{budget}{length}.json"
     if path.exists():
         saved = json.loads(path.read_text())
     elif saved_only:
         return None
     else:
         start = time.perf_counter()
-        result = tune(method, "circle", seed=seed, max_evals=budget, quiet=True, duration=DURATION,
+        result = tune(method, "circle", seed=seed, max_evals=budget, quiet=True, duration=duration,
                       preset=preset).result
         saved = {"fun": result.fun, "nfev": result.nfev, "wall": time.perf_counter() - start,
                  "history": [h.__dict__ for h in result.history]}
@@ -67,15 +70,18 @@ def _run(method: str, preset: str, seed: int, budget: int, out: Path, saved_only
 
 def runtime_to_target(presets: list[str], out: Path, saved_only: bool = False,
                       methods: tuple[str, ...] = COMPARED, seeds: tuple[int, ...] = SEEDS,
-                      budget: int = BUDGET) -> None:
+                      budget: int = BUDGET, duration: float | None = DURATION,
+                      method_budgets: dict[str, int] | None = None) -> None:
     out.mkdir(parents=True, exist_ok=True)
-    print(f"circle, {DURATION:g} s episodes, budget {budget} episodes per run, seeds {list(seeds)}; "
+    length = "whole-path" if duration is None else f"{duration:g} s"
+    print(f"circle, {length} episodes, budget {budget} episodes per run, seeds {list(seeds)}; "
           f"target 1.01 x the best ITSE any run found on the preset")
     for preset in presets:
         results = {}
         for method in methods:
             method_seeds = seeds[:1] if make_method(method).deterministic else seeds
-            runs = [r for r in (_run(method, preset, seed, budget, out, saved_only) for seed in method_seeds)
+            own = (method_budgets or {}).get(method, budget)
+            runs = [r for r in (_run(method, preset, seed, own, out, saved_only, duration) for seed in method_seeds)
                     if r is not None]
             if runs:
                 results[method] = runs if len(method_seeds) > 1 else runs * len(seeds)
@@ -162,6 +168,10 @@ def main() -> None:
                         help="the methods to compare (default: all of them), run in this order")
     parser.add_argument("--seeds", type=int, default=len(SEEDS), help="seeds 1..N per method (default 5)")
     parser.add_argument("--budget", type=int, default=BUDGET, help="episodes per run (default 1500)")
+    parser.add_argument("--duration", type=float, default=DURATION,
+                        help=f"episode length, s (default {DURATION:g}); 0: the whole path")
+    parser.add_argument("--method-budget", nargs="+", default=[], metavar="METHOD=B",
+                        help="another budget for some methods (ERT counts a run that misses as its own budget)")
     parser.add_argument("--saved-only", action="store_true",
                         help="report the runs saved in --out so far, running nothing")
     parser.add_argument("--overhead", action="store_true", help="time each method's own cost instead")
@@ -171,7 +181,8 @@ def main() -> None:
         overhead(args.skip_protocol)
     else:
         runtime_to_target(args.presets, args.out, args.saved_only, tuple(args.methods),
-                          tuple(range(1, args.seeds + 1)), args.budget)
+                          tuple(range(1, args.seeds + 1)), args.budget, args.duration or None,
+                          {m: int(b) for m, b in (item.split("=") for item in args.method_budget)})
 
 
 if __name__ == "__main__":

@@ -14,10 +14,10 @@ from puma_env.episodes.disturbance import load_step_and_chirp
 from puma_env.episodes.metrics import EpisodeResult
 from puma_env.reproduction import paper
 from puma_env.reproduction.tuning import PAPER_EVALS, PAPER_GENERATIONS
-from tuners import CMAES, GA, GPS, SA, Hybrid, PerJoint, Result
+from tuners import CMAES, GA, GPS, SA, Hybrid, LeastSquares, PerJoint, Result
 
-TUNED_METHODS = (*paper.METHODS[1:], "cma", "per-joint")
-"""Methods that tune: the paper's, CMA-ES and per-joint CMA-ES; "untuned" (k0) and "table1" (the paper's
+TUNED_METHODS = (*paper.METHODS[1:], "cma", "per-joint", "least-squares")
+"""Methods that tune: the paper's, CMA-ES, per-joint CMA-ES and least-squares; "untuned" (k0) and "table1" (the paper's
 GA-GPS gains) are scored beside them."""
 
 
@@ -43,6 +43,7 @@ class Protocol:
             "ga-gps": Hybrid(GA(), GPS(), first_iterations=self.hybrid_generations),
             "cma": CMAES(),
             "per-joint": PerJoint(),
+            "least-squares": LeastSquares(),
         }[name]
 
     def budget(self, name: str) -> dict:

@@ -17,6 +17,7 @@ import contextlib
 import dataclasses
 import json
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -27,6 +28,7 @@ from puma_env.episodes.engine import Episode
 from puma_env.episodes.gains import gain_bounds, untuned_gains
 from puma_env.episodes.metrics import EpisodeResult
 from puma_env.episodes.pid import GAIN_NAMES
+from puma_env.episodes.robustness import bound_margins
 from puma_env.reproduction.figures import convergence_plot
 from puma_env.reproduction.paper import GA_GENERATIONS, SCENARIOS
 from puma_env.reproduction.rundir import run_directory, write_csv, write_text
@@ -84,22 +86,42 @@ class ITSEObjective:
     sum is the ITSE, for methods that search the joints' gains as blocks
     (`tuners.per_joint`); joint j's block is gains (j, j + 6, j + 12). An
     infeasible gain set's score is shared equally among its six blocks.
+
+    With `residuals`, every sample's weighted errors t_k·e_j(k) (n, 6·nsteps),
+    whose sum of squares is the ITSE, for least-squares methods; they run
+    here even with a cluster (its workers return scores, not residuals), and
+    an infeasible or diverged gain set's residuals are inf (those methods keep
+    to the feasible set, `ms_constraint`).
     """
 
     def __init__(self, episode: Episode, nthread: int | None = None, cluster: Cluster | None = None,
-                 per_joint: bool = False):
+                 per_joint: bool = False, residuals: bool = False):
         self.episode = episode
         self.nthread = nthread
         self.cluster = cluster
         self.per_joint = per_joint
+        self.residuals = residuals
 
     def __call__(self, gains: np.ndarray) -> np.ndarray:
+        if self.residuals:
+            weighted = self.episode.run(gains, nthread=self.nthread, residuals=True).residuals
+            return weighted.reshape(len(weighted), -1)
         result = self.episode.run(gains, nthread=self.nthread, cluster=self.cluster)
         infeasible = VIOLATION_SCORE + result.violation
         if self.per_joint:
             joints = result.itse_per_joint.shape[1]
             return np.where(result.violated[:, None], infeasible[:, None] / joints, result.itse_per_joint)
         return np.where(result.violated, infeasible, result.itse)
+
+
+def ms_constraint(episode: Episode) -> Callable[[np.ndarray], np.ndarray] | None:
+    """The episode's Ms bound as a constraint on gain sets (n, 18) -> (n, 6), feasible where <= 0 (None
+    without a bound): `robustness.bound_margins` with the servo's timestep, delay and derivative filter."""
+    bound = episode.options.ms_bound
+    if episode.servo is None or bound is None:
+        return None
+    s = episode.servo.settings
+    return lambda gains: bound_margins(gains, bound, s.timestep, s.delay, s.derivative_filter)
 
 
 @dataclass
@@ -174,8 +196,9 @@ def tune(
     directory = contextlib.nullcontext() if out is None else run_directory(out, resume=resume, overwrite=overwrite)
     with directory as out_dir:
         result = minimize(
-            optimizer, ITSEObjective(episode, nthread, cluster, per_joint=optimizer.block_scores),
-            search_box(preset), seed=seed,
+            optimizer, ITSEObjective(episode, nthread, cluster, per_joint=optimizer.block_scores,
+                                     residuals=getattr(optimizer, "residuals", False)),
+            search_box(preset), seed=seed, constraint=ms_constraint(episode),
             x0=untuned_gains(preset), max_evals=max_evals, max_iter=generations,
             checkpoint=None if out_dir is None else out_dir / CHECKPOINT_NAME, resume=resume, quiet=quiet,
             identity={"trajectory": trajectory, "disturbance": disturbance,
