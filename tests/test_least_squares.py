@@ -198,12 +198,16 @@ def test_tuning_the_hardware_preset_never_simulates_a_gain_set_that_breaks_the_m
     from puma_env.reproduction.tuning import ITSEObjective, ms_constraint, search_box
 
     episode = Episode(trajectory="circle", preset="hardware", duration=0.1)
-    checkpoint = tmp_path / "checkpoint.jsonl"
-    result = minimize("least-squares", ITSEObjective(episode, residuals=True), search_box("hardware"), seed=1,
-                      x0=untuned_gains("hardware"), max_evals=50, checkpoint=checkpoint,
-                      constraint=ms_constraint(episode))
-    points = np.vstack([e[0] for it in read_checkpoint(checkpoint).iterations for e in it.evaluations])
-    assert len(points) == result.nfev == 50
-    gains = search_box("hardware").from_unit(points)
+    objective = ITSEObjective(episode, residuals=True)
+    simulated = []
+
+    def recorded(gains):
+        simulated.append(gains.copy())
+        return objective(gains)
+
+    result = minimize("least-squares", recorded, search_box("hardware"), seed=1, x0=untuned_gains("hardware"),
+                      max_evals=50, constraint=ms_constraint(episode))
+    gains = np.vstack(simulated)
+    assert len(gains) == result.nfev == 50
     assert np.all(bound_violation(gains, MS_BOUND, delay=True, derivative_filter=DERIVATIVE_FILTER_TIME) == 0.0)
     assert result.fun < result.history[0].best  # it improved on k0

@@ -42,7 +42,7 @@ def _rows(path):
 def test_table2_parses_and_carries_the_papers_itse(report_dir):
     rows = _rows(report_dir / "table2.csv")
     assert {r["method"] for r in rows} == {"untuned", "ga", "sa", "gps", "ga-sa", "ga-gps", "cma", "per-joint",
-                                          "table1"}
+                                          "least-squares", "table1"}
     paper_itse = {(r["method"], r["scenario"]): float(r["paper_itse"]) for r in rows}
     for key, published in PAPER_ITSE.items():
         assert paper_itse[key] == published, key
@@ -113,7 +113,8 @@ def test_the_hardware_report_names_its_preset_and_shows_ert_and_ecdf(hardware_di
     # The paper preset's verdicts beside, from the committed full reproduction (docs/results/REPORT.md).
     assert "| claim | hardware preset | paper preset |" in text
     rows = _rows(hardware_dir / "ert_hardware.csv")
-    assert {r["method"] for r in rows} == {"ga", "sa", "gps", "ga-sa", "ga-gps", "cma", "per-joint"}
+    assert {r["method"] for r in rows} == {"ga", "sa", "gps", "ga-sa", "ga-gps", "cma", "per-joint",
+                                          "least-squares"}
     # f_best is the best ITSE of any run, so at ε = 1 (twice f_best) the best run's method has a finite ERT.
     assert min(float(r["ERT ε=1"]) for r in rows) < np.inf
     # Tuned from the hardware preset's k0 and scored under it: untuned is k0 of that preset on its episode.

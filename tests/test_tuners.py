@@ -167,6 +167,7 @@ def test_every_method_follows_the_protocol_and_says_whether_it_draws_random_numb
     assert {name for name, m in methods.items() if m.deterministic} == {"gps"}
     assert Hybrid(GPS(), GPS(poll="N+1")).deterministic
     assert {name for name, m in methods.items() if m.block_scores} == {"per-joint"}
+    assert {name for name, m in methods.items() if getattr(m, "residuals", False)} == {"least-squares"}
     protocol_members = "name, deterministic, block_scores and run"
     with pytest.raises(TypeError, match=rf"method must be a name .* or an object with {protocol_members}"):
         minimize(object(), sphere, _box(1.0), max_evals=10)

@@ -82,8 +82,9 @@ RESTART_DRAWS = 200
 class LeastSquares:
     """Trust-region Gauss-Newton on residual objectives, with batched difference Jacobians and restarts."""
 
-    diff_step: float = 1e-3
-    """Difference step in unit-cube coordinates (see docs/tuners.md for how it was chosen)."""
+    diff_step: float = 1e-2
+    """Difference step in unit-cube coordinates: where quantized residuals' forward and backward differences
+    agree best (`benchmarks/bench_least_squares.py --steps`, docs/tuners.md)."""
     differences: str = "forward"
     """"forward" (d + 1 evaluations per Jacobian) or "central" (2d + 1)."""
     initial_radius: float = 0.25

@@ -32,7 +32,7 @@ from puma_env.reproduction.tuning import scenario_name
 SCENARIOS = tuple(paper.SCENARIOS)
 """Names of the scenarios, the tables' column order."""
 LABELS = (paper.METHODS[0], *TUNED_METHODS, "table1")
-"""Rows of the tables: untuned k0, the tuning methods (the paper's, CMA-ES, per-joint), and the paper's
+"""Rows of the tables: untuned k0, the tuning methods (the paper's, CMA-ES, per-joint, least-squares), and the paper's
 Table I gains run in this model."""
 PAPER_PRESET_REPORT = Path(__file__).resolve().parents[2] / "docs" / "results" / "REPORT.md"
 """The committed report of the full reproduction under the paper preset, whose claim verdicts a report of
@@ -430,7 +430,8 @@ def write_report(rep: Reproduction, out: Path, *, videos: bool = True) -> Path:
         f"* Commit: {_git_commit()}; {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC; "
         f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
         f"* Mode: **{p.name}**: {p.seeds} seeds; GA {p.ga_generations} generations of 60; hybrids "
-        f"{p.hybrid_generations} GA generations then SA/GPS; SA, GPS, hybrids, CMA-ES and per-joint {p.evals} "
+        f"{p.hybrid_generations} GA generations then SA/GPS; SA, GPS, hybrids, CMA-ES, per-joint and least-squares "
+        f"{p.evals} "
         "episodes each"
         + ("" if p.name == "full" else " (the paper's protocol is `--full`: 500 generations, 5 seeds)"),
         f"* Tuning scenario: **{scenario_name(*rep.tune_on)}** (the paper does not say; option `--tune-on`). "
