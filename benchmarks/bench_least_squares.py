@@ -11,15 +11,22 @@
   allocation (tracemalloc) of the batch, both presets.
 * --variants: least-squares variants (forward or central differences, the
   constrained step or backtracking) on the hardware circle, seeds 1-2.
+* --traces RUNS OUT: the convergence traces (best ITSE against episodes, one
+  line per seed) of the whole-circle runs `benchmarks/bench_tuners.py
+  --duration 0` saved in RUNS, for least-squares, per-joint and CMA-ES, as
+  OUT/traces_<preset>.png.
 
 Run: python benchmarks/bench_least_squares.py [--steps] [--memory] [--variants] [--duration S] [--budget B]
+     python benchmarks/bench_least_squares.py --traces RUNS OUT
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import time
 import tracemalloc
+from pathlib import Path
 
 import numpy as np
 
@@ -29,6 +36,7 @@ from puma_env.reproduction.tuning import ITSEObjective, ms_constraint, search_bo
 from tuners import LeastSquares, minimize
 
 STEPS = (1e-4, 3e-4, 1e-3, 3e-3, 1e-2, 3e-2)
+TRACED = ("least-squares", "per-joint", "cma")
 
 
 def jacobian_disagreement(preset: str, duration: float) -> None:
@@ -80,6 +88,27 @@ def variants(duration: float, budget: int) -> None:
                   f"{r.fun:.5g} ({near} episodes), {time.perf_counter() - start:.0f} s")
 
 
+def traces(runs: Path, out: Path) -> None:
+    from matplotlib.figure import Figure
+
+    out.mkdir(parents=True, exist_ok=True)
+    for preset in ("paper", "hardware"):
+        fig = Figure(figsize=(6, 4))
+        ax = fig.subplots()
+        for colour, method in zip(("C0", "C1", "C2"), TRACED, strict=True):
+            for i, path in enumerate(sorted(runs.glob(f"{preset}_{method}_*_full.json"))):
+                history = json.loads(path.read_text())["history"]
+                ax.step([h["nfev"] for h in history], [h["best"] for h in history], where="post", color=colour,
+                        alpha=0.7, label=method if i == 0 else None)
+        ax.set(xscale="log", yscale="log", xlabel="episodes", ylabel="best ITSE so far",
+               title=f"circle ({preset} preset), one line per seed")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(out / f"traces_{preset}.png", dpi=100)
+        print(out / f"traces_{preset}.png")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", action="store_true")
@@ -87,7 +116,11 @@ def main() -> None:
     parser.add_argument("--variants", action="store_true")
     parser.add_argument("--duration", type=float, default=1.0, help="episode length for --steps, --variants (s)")
     parser.add_argument("--budget", type=int, default=400, help="episodes per --variants run")
+    parser.add_argument("--traces", nargs=2, type=Path, metavar=("RUNS", "OUT"))
     args = parser.parse_args()
+    if args.traces:
+        traces(*args.traces)
+        return
     everything = not (args.steps or args.memory or args.variants)
     if args.steps or everything:
         for preset in ("hardware", "paper"):
