@@ -147,6 +147,18 @@ def test_an_objective_without_residuals_is_refused_with_what_is_needed():
         minimize("least-squares", lambda X: (X**2).sum(axis=1), FIT_BOX, seed=0, max_evals=10)
 
 
+def test_a_residual_problem_gives_no_block_scores_and_a_plain_one_no_residuals():
+    from tuners.problem import Budget, Problem
+
+    residual = Problem(exponential_fit, FIT_BOX, Budget(max_evals=10), method="least-squares", seed=0,
+                       residuals=True)
+    with pytest.raises(ValueError, match=r"this objective returns residuals \(n, m\)"):
+        residual.evaluate_blocks(np.full((1, 3), 0.5))
+    plain = Problem(lambda X: (X**2).sum(axis=1), FIT_BOX, Budget(max_evals=10), method="cma", seed=0)
+    with pytest.raises(ValueError, match="evaluate_residuals needs a residual objective"):
+        plain.evaluate_residuals(np.full((1, 3), 0.5))
+
+
 @pytest.mark.parametrize(("factory", "match"), [
     (lambda: LeastSquares(diff_step=0.0), "diff_step must be a positive step"),
     (lambda: LeastSquares(differences="backward"), "differences must be one of 'forward', 'central'"),

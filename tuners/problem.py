@@ -262,9 +262,10 @@ class Problem:
         finite. Counted, recorded and checkpointed exactly as `evaluate`.
         """
         values, blocks = self._evaluate(U)
-        if blocks is None:
+        if blocks is None or self.residuals:
             raise ValueError("evaluate_blocks needs an objective that returns block scores (n, b), "
-                             "one row per point; this objective returns values (n,)")
+                             f"one row per point; this objective returns "
+                             f"{'residuals (n, m)' if self.residuals else 'values (n,)'}")
         return values, blocks
 
     def evaluate_residuals(self, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
