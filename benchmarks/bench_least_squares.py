@@ -78,7 +78,7 @@ def variants(duration: float, budget: int) -> None:
     box, k0 = search_box("hardware"), untuned_gains("hardware")
     print(f"hardware preset, circle {duration:g} s, budget {budget}: best ITSE (and episodes to 1.1 x it)")
     for method in (LeastSquares(), LeastSquares(differences="central"), LeastSquares(constrained_step="backtrack"),
-                   LeastSquares(diff_step=1e-2)):
+                   LeastSquares(diff_step=1e-3)):
         for seed in (1, 2):
             start = time.perf_counter()
             r = minimize(method, ITSEObjective(episode, residuals=True), box, seed=seed, x0=k0, max_evals=budget,

@@ -177,6 +177,7 @@ def _run(out: Path, rep: Reproduction, resume: bool, quiet: bool, nthread: int |
 
 
 def _pick(result: EpisodeResult, i: int) -> EpisodeResult:
-    """Row i of a batched result as a one-episode result."""
+    """Row i of a batched result as a one-episode result (its per-episode arrays sliced, the rest kept)."""
     return dataclasses.replace(result, **{f.name: getattr(result, f.name)[i: i + 1]
-                                          for f in dataclasses.fields(result) if f.name != "nsteps"})
+                                          for f in dataclasses.fields(result)
+                                          if isinstance(getattr(result, f.name), np.ndarray)})
