@@ -71,7 +71,7 @@ def test_report_tables_show_the_papers_numbers(report_dir):
     assert any(float(r["isex_settled_median"]) < float(r["isex_median"]) for r in finite)
     assert "start at q = 0" in text
     assert len(_rows(report_dir / "table1.csv")) == 6
-    assert len(_rows(report_dir / "robustness.csv")) == 9 * 8  # untuned, 7 tuning methods, table1; 8 conditions
+    assert len(_rows(report_dir / "robustness.csv")) == 10 * 8  # untuned, 8 tuning methods, table1; 8 conditions
 
 
 def test_the_markdown_shows_the_csv_rows(report_dir):
