@@ -30,6 +30,7 @@ class FixedBatch:
     name = "fixed-batch"
     deterministic = True
     block_scores = False
+    residuals = False
 
     def __init__(self, rows):
         self.rows = rows

@@ -167,7 +167,8 @@ def test_every_method_follows_the_protocol_and_says_whether_it_draws_random_numb
     assert {name for name, m in methods.items() if m.deterministic} == {"gps"}
     assert Hybrid(GPS(), GPS(poll="N+1")).deterministic
     assert {name for name, m in methods.items() if m.block_scores} == {"per-joint"}
-    protocol_members = "name, deterministic, block_scores and run"
+    assert {name for name, m in methods.items() if m.residuals} == {"least-squares"}
+    protocol_members = "name, deterministic, block_scores, residuals and run"
     with pytest.raises(TypeError, match=rf"method must be a name .* or an object with {protocol_members}"):
         minimize(object(), sphere, _box(1.0), max_evals=10)
 
@@ -295,6 +296,7 @@ class BlockRandomSearch:
     name = "block-random-search"
     deterministic = False
     block_scores = True
+    residuals = False
 
     def run(self, problem, rng, x0=None):
         while True:

@@ -67,6 +67,7 @@ class CMAES:
     name = "cma"
     deterministic = False
     block_scores = False
+    residuals = False
 
     def __post_init__(self) -> None:
         check_positive("sigma0", self.sigma0, "step in unit-cube coordinates")
@@ -103,6 +104,7 @@ class DifferentialEvolution:
     name = "de"
     deterministic = False
     block_scores = False
+    residuals = False
 
     def __post_init__(self) -> None:
         check_integer("popsize", self.popsize)
@@ -139,6 +141,7 @@ class DualAnnealing:
     name = "dual-annealing"
     deterministic = False
     block_scores = False
+    residuals = False
 
     def __post_init__(self) -> None:
         check_positive("initial_temp", self.initial_temp, "temperature")

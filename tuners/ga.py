@@ -56,6 +56,7 @@ class GA:
     name = "ga"
     deterministic = False
     block_scores = False
+    residuals = False
 
     def __post_init__(self) -> None:
         check_integer("population", self.population, minimum=2)

@@ -54,6 +54,7 @@ class GPS:
     name = "gps"
     deterministic = True
     block_scores = False
+    residuals = False
     """GPS draws no random numbers: every seed gives the same run."""
 
     def __post_init__(self) -> None:

@@ -43,6 +43,8 @@ class Hybrid:
 
     block_scores = False
 
+    residuals = False
+
     def run(self, problem: Problem, rng: np.random.Generator, x0: np.ndarray | None = None) -> None:
         problem.stage_end = problem.nit + self.first_iterations
         try:

@@ -35,6 +35,10 @@ class Method(Protocol):
     def block_scores(self) -> bool:
         """True if the method asks for block scores (`Problem.evaluate_blocks`): its objective must return them."""
 
+    @property
+    def residuals(self) -> bool:
+        """True if the method asks for residuals (`Problem.evaluate_residuals`): its objective must return them."""
+
     def run(self, problem: Problem, rng: np.random.Generator, x0: np.ndarray | None = None) -> None:
         """Optimize until `problem` stops the run by raising `tuners.problem.Stop`.
 

@@ -104,6 +104,7 @@ class Optuna:
 
     deterministic = False
     block_scores = False
+    residuals = False
 
     def __post_init__(self) -> None:
         check_choice("sampler", self.sampler, ("tpe", "cma"))
@@ -144,6 +145,7 @@ class NGOpt:
     name = "ngopt"
     deterministic = False
     block_scores = False
+    residuals = False
 
     def __post_init__(self) -> None:
         check_integer("batch", self.batch)

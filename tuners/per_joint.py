@@ -94,6 +94,7 @@ class PerJoint:
     name = "per-joint"
     deterministic = False
     block_scores = True
+    residuals = False
     """The objective must return block scores (n, b) (`tuners.problem.BatchObjective`)."""
 
     def __post_init__(self) -> None:

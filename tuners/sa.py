@@ -55,6 +55,7 @@ class SA:
     name = "sa"
     deterministic = False
     block_scores = False
+    residuals = False
 
     def __post_init__(self) -> None:
         check_integer("chains", self.chains)
