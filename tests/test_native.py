@@ -117,6 +117,11 @@ def _loop_arguments(episode, k=3):
     (lambda a: {**a, "kept": np.empty((3, 1, a["states"].shape[1]))}, r"kept must have shape \(3, 2, "),
     (lambda a: {**a, "references": (a["references"][0][:1], *a["references"][1:])},
      "qd_ref must have shape"),
+    (lambda a: {**a, "model": [a["model"]] * 2}, "one model or 3 models"),
+    (lambda a: {**a, "model": [a["model"], a["model"], mujoco.MjModel.from_xml_string(native._BINDINGS_CHECK_MODEL)]},
+     "of the sizes of its MjData"),
+    (lambda a: {**a, "references": (np.stack([a["references"][0]] * 2, axis=1), *a["references"][1:])},
+     r"q_ref must have shape \(20, 3, 6\)"),
 ])
 def test_the_loop_refuses_bad_arrays_before_compiled_code(change, says):
     with Episode(preset="hardware", duration=0.02) as episode:

@@ -9,9 +9,13 @@ its physics, whatever its size.
 
 Each step of each arm does what `mujoco.rollout` does for one step (and what
 this loop replaced): load the arm's full physics state into the group's
-`MjData`, zero the solver's warm start, load the controls, `mj_step`, save
-the state. So an arm's trajectory does not depend on which arms share its
-group, and matches rollout's bit for bit.
+`MjData`, zero the solver's warm start, load the controls, `mj_step` on the
+arm's model, save the state. So an arm's trajectory does not depend on which
+arms share its group, and matches rollout's bit for bit. The whole-episode
+runner steps arms of one model along one reference; the step-wise batch
+(`puma_env.episodes.tracking`) steps one control step of arms that may each
+have their own model (domain randomization), sample and disturbance, so the
+references may also come as one row per arm and step.
 
 The library is the one the `mujoco` package loaded (its own file in the
 package directory); pointers pass as integers of pointer width, taken from
@@ -36,6 +40,7 @@ one step per episode.
 from __future__ import annotations
 
 import ctypes
+from collections.abc import Sequence
 from pathlib import Path
 
 import mujoco
@@ -79,59 +84,73 @@ _CONTROLS = int(CONTROL_SPEC)
 
 
 @njit(nogil=True)  # not cached: the ctypes functions are addresses of this process
-def _steps(model, data, states, controls, kept, keep, first, last, qpos, qvel, q_ref, qd_ref, joint_torque,
+def _steps(models, data, states, controls, kept, keep, first, last, qpos, qvel, q_ref, qd_ref, joint_torque,
            disturbance_voltage, at_armature, warmstart, kp, ki, kd, integral, velocity, last_measurement, pending,
            extra, effects, constants, per_joint):
-    """Steps first..last-1 of every arm in `states` (k, nstate), advanced in place; with `keep`, the state
-    after each step into kept (k, last - first, nstate). `extra` (steps, 6), V, is added to the law's output
-    at each step, for every arm (the feedforward)."""
+    """Steps first..last-1 of every arm in `states` (k, nstate), arm i on the model at address models[i],
+    advanced in place; with `keep`, the state after each step into kept (k, last - first, nstate). Each
+    per-step input is (steps, 1, 6), one row for every arm, or (steps, k, 6), one per arm; `extra`, V, is
+    added to the law's output (the feedforward, and a residual action)."""
     joints = kp.shape[1]
+    per_arm = joint_torque.shape[1] > 1
     for step in range(first, last):
-        sample_law(states[:, qpos: qpos + joints], states[:, qvel: qvel + joints], q_ref[step: step + 1],
-                   qd_ref[step: step + 1], extra[step: step + 1], kp, ki, kd, integral, velocity, last_measurement,
-                   pending, controls[:, :joints], effects, constants, per_joint)
+        sample_law(states[:, qpos: qpos + joints], states[:, qvel: qvel + joints], q_ref[step], qd_ref[step],
+                   extra[step], kp, ki, kd, integral, velocity, last_measurement, pending, controls[:, :joints],
+                   effects, constants, per_joint)
         for i in range(states.shape[0]):
+            r = i if per_arm else 0
             for j in range(joints):
                 if at_armature:
-                    controls[i, j] += disturbance_voltage[step, j]
-                controls[i, joints + j] = joint_torque[step, j]
+                    controls[i, j] += disturbance_voltage[step, r, j]
+                controls[i, joints + j] = joint_torque[step, r, j]
             row = states[i]
-            _mj_set_state(model, data, row.ctypes.data, _FULLPHYSICS)
-            _mj_set_state(model, data, warmstart.ctypes.data, _WARMSTART)
-            _mj_set_state(model, data, controls[i].ctypes.data, _CONTROLS)
-            _mj_step(model, data)
-            _mj_get_state(model, data, row.ctypes.data, _FULLPHYSICS)
+            _mj_set_state(models[i], data, row.ctypes.data, _FULLPHYSICS)
+            _mj_set_state(models[i], data, warmstart.ctypes.data, _WARMSTART)
+            _mj_set_state(models[i], data, controls[i].ctypes.data, _CONTROLS)
+            _mj_step(models[i], data)
+            _mj_get_state(models[i], data, row.ctypes.data, _FULLPHYSICS)
             if keep:
                 kept[i, step - first] = row
 
 
-def servo_steps(model: mujoco.MjModel, data: mujoco.MjData, law: ServoLaw, states: np.ndarray,
-                controls: np.ndarray, start: int, stop: int, kept: np.ndarray | None, references: tuple) -> None:
+def servo_steps(model: mujoco.MjModel | Sequence[mujoco.MjModel], data: mujoco.MjData, law: ServoLaw,
+                states: np.ndarray, controls: np.ndarray, start: int, stop: int, kept: np.ndarray | None,
+                references: tuple) -> None:
     """Advance the arms of `states` (k, nstate, C-contiguous) through steps start..stop-1 under `law`.
 
+    `model` is the arms' model, or k models of `data`'s sizes (`MjModel.signature`), one per arm.
     `controls` (k, nu + nv) is the scratch buffer of one step's controls; `references` is (q_ref, qd_ref,
-    joint_torque, disturbance_voltage, at_armature, feedforward), per step; the feedforward voltages (V) are
-    added to the law's output, for every arm. `kept` (k, stop - start, nstate), if given, receives the state
-    after each step. The model must have passed `check_step_memory`.
+    joint_torque, disturbance_voltage, at_armature, extra), per step: each (steps, 6), for every arm, or
+    (steps, k, 6), one row per arm (all five alike); `extra` (V) is added to the law's output (the
+    feedforward, plus a residual action). `kept` (k, stop - start, nstate), if given, receives the state
+    after each step. Every model must have passed `check_step_memory`.
 
     Raises:
-        ValueError: an array of the wrong shape, dtype or layout, or steps outside the references.
+        ValueError: an array of the wrong shape, dtype or layout, steps outside the references, or models
+            of other sizes than `data`'s.
     """
-    q_ref, qd_ref, joint_torque, disturbance_voltage, at_armature, feedforward = references
+    q_ref, qd_ref, joint_torque, disturbance_voltage, at_armature, extra = references
     k, joints = len(law.kp), params.NJOINTS
-    nstate = mujoco.mj_stateSize(model, STATE_SPEC)
+    models = [model] * k if isinstance(model, mujoco.MjModel) else list(model)
+    if len(models) != k or any(m.signature != data.model.signature for m in models):
+        raise ValueError(f"the servo loop needs one model or {k} models (one per arm) of the sizes of its MjData, "
+                         f"got {len(models)} models of signatures {sorted({m.signature for m in models})}, "
+                         f"MjData of {data.model.signature}")
+    nstate = mujoco.mj_stateSize(models[0], STATE_SPEC)
     written_array("states", states, (k, nstate))
-    written_array("controls", controls, (k, mujoco.mj_stateSize(model, CONTROL_SPEC)))
-    if model.nu != joints or model.nv != joints:
-        raise ValueError(f"the servo loop drives {joints} motors on {joints} joints, got a model with nu={model.nu}, "
-                         f"nv={model.nv}")
-    per_step = [read_array(name, a, (len(q_ref), joints)) for name, a in
+    written_array("controls", controls, (k, mujoco.mj_stateSize(models[0], CONTROL_SPEC)))
+    if models[0].nu != joints or models[0].nv != joints:
+        raise ValueError(f"the servo loop drives {joints} motors on {joints} joints, got a model with "
+                         f"nu={models[0].nu}, nv={models[0].nv}")
+    steps = len(q_ref)
+    rows = (steps, k, joints) if np.ndim(q_ref) == 3 else (steps, joints)
+    per_step = [read_array(name, a, rows).reshape(steps, -1, joints) for name, a in
                 (("q_ref", q_ref), ("qd_ref", qd_ref), ("joint_torque", joint_torque),
-                 ("disturbance_voltage", disturbance_voltage), ("feedforward", feedforward))]
+                 ("disturbance_voltage", disturbance_voltage), ("extra", extra))]
     if not (isinstance(start, int | np.integer) and isinstance(stop, int | np.integer)
-            and 0 <= start <= stop <= len(q_ref)):
-        raise ValueError(f"steps start={start!r}..stop={stop!r} must lie within the {len(q_ref)} reference steps")
-    # The feedforward rows take the place of the law's zero `extra`.
+            and 0 <= start <= stop <= steps):
+        raise ValueError(f"steps start={start!r}..stop={stop!r} must lie within the {steps} reference steps")
+    # The extra rows take the place of the law's zero `extra`.
     kp, ki, kd, *law_state, _, effects, constants, per_joint = law.compiled_arguments()
     for name, array in zip(ServoLaw._STATE, law_state, strict=True):
         written_array(f"the law's {name}", array, (k, joints))
@@ -141,11 +160,12 @@ def servo_steps(model: mujoco.MjModel, data: mujoco.MjData, law: ServoLaw, state
         "the law's per-joint constants", per_joint, (3, joints))
     keep = kept is not None
     kept = written_array("kept", kept, (k, stop - start, nstate)) if keep else np.empty((0, 0, nstate))
-    qpos, qvel = state_slices(model)
-    *per_step, feedforward = per_step
-    _steps(model._address, data._address, states, controls, kept, keep, int(start), int(stop), qpos.start,
-           qvel.start, *per_step, bool(at_armature), np.zeros(model.nv), kp, ki, kd, *law_state, feedforward, effects,
-           constants, per_joint)
+    qpos, qvel = state_slices(models[0])
+    *per_step, extra = per_step
+    addresses = np.array([m._address for m in models], dtype=np.uintp)
+    _steps(addresses, data._address, states, controls, kept, keep, int(start), int(stop), qpos.start, qvel.start,
+           *per_step, bool(at_armature), np.zeros(models[0].nv), kp, ki, kd, *law_state, extra, effects, constants,
+           per_joint)
 
 
 def check_step_memory(model: mujoco.MjModel) -> None:

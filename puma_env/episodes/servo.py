@@ -33,9 +33,8 @@ One sample of the law is one compiled loop over the arms, `sample_law`
 the numpy expressions of `encoder_counts`, `decoded_angles` and the
 formulas above). The law runs once per 1 ms physics step, where numpy's
 thirty-odd array operations would cost more than the physics of a few arms:
-the episodes call it from their compiled stepping loop
-(`puma_env.episodes.native`), the step-wise batch and the tests through
-`ServoLaw.command`.
+the episodes and the step-wise batch call it from their compiled stepping
+loop (`puma_env.episodes.native`), the tests through `ServoLaw.command`.
 """
 
 from __future__ import annotations

@@ -19,9 +19,13 @@ Action modes (each action component in [-1, 1], clipped):
   at fixed `gains` (default k0).
 
 Under the hardware preset (or any servo option, `puma_env.episodes.hardware`)
-the PID is the digital servo of `puma_env.episodes.servo`, stepped one
-physics step at a time; a voltage action then goes through the same
-one-sample delay and amplifier limits as the PID's output. With the episode
+the PID is the digital servo of `puma_env.episodes.servo`, run between the
+1 ms physics steps: the law and the physics of a whole control step are one
+compiled call for all arms, each on its own model
+(`puma_env.episodes.native.servo_steps`, on the calling thread: splitting
+the arms over two threads measured slower on 2 cores); a voltage action
+then goes through the same one-sample delay and amplifier limits as the
+PID's output. With the episode
 option `feedforward`, its voltages are added in every mode, to the PID's
 output or to the voltage action (`puma_env.episodes.feedforward`). The Ms bound is
 a property of a static gain set, for tuning: the step-wise batch does not
@@ -240,6 +244,10 @@ class TrackingBatch:
         for i in rows:
             overrides = {name: self.variation[name][i] for name in MODEL_PARAMETERS if name in self.variation}
             self.models[i] = load_model(o, inputs=inputs, controller=controller, **overrides)
+            if self.servo is not None:
+                from puma_env.episodes.native import check_step_memory  # numba: servo episodes only
+
+                check_step_memory(self.models[i])
         if self.action_mode == "gains":
             self._apply_gains(rows[np.isfinite(self._last_action[rows]).all(axis=1)])
 
@@ -338,32 +346,32 @@ class TrackingBatch:
         return reward, now_diverged, finished
 
     def _servo_steps(self, idx: np.ndarray, a: np.ndarray, start: np.ndarray, n: int) -> np.ndarray:
-        """States (k, n, nstate) of n physics steps of the digital servo; past an episode's end its last row repeats."""
+        """States (k, n, nstate) of n physics steps of the digital servo; past an episode's end its last row repeats.
+
+        One compiled call (`puma_env.episodes.native.servo_steps`) steps the arms, each on its own model, with
+        their per-step rows (n, k, 6): the reference, the disturbance, and the feedforward plus the residual
+        action, which holds over the control step.
+        """
+        from puma_env.episodes.native import servo_steps  # numba: servo episodes only
+
         servo = self.servo
         law = self.servo_law.select(idx)
+        steps = np.minimum(start[None] + np.arange(n)[:, None], self.nsteps - 1)
         residual = 0.0 if self.action_mode == "gains" else a[idx] * self.voltage_scale
+        extra = servo.feedforward[steps] + residual
+        if self.randomization is not None and self.randomization.changes_disturbance:
+            d = self._disturbance(idx, steps.T).transpose(1, 0, 2)
+            zero = np.zeros_like(d)
+            entry = self.options.disturbance_entry
+            voltage = d if entry == "armature_voltage" else zero
+            torque = {"joint": d, "motor_shaft": params.GEAR * d}.get(entry, zero)
+        else:
+            voltage, torque = servo.disturbance_voltage[steps], servo.joint_torque[steps]
         states = np.empty((idx.size, n, self.nstate))
-        state = self.state[idx]
-        buffer = np.empty((idx.size, 1, self.nstate))
-        ctrl = np.empty((idx.size, 1, 2 * params.NJOINTS))
-        models = [self.models[i] for i in idx]
-        varied = self.randomization is not None and self.randomization.changes_disturbance
-        entry = self.options.disturbance_entry
-        for j in range(n):
-            steps = np.minimum(start + j, self.nsteps - 1)
-            ctrl[:, 0, :6] = law.command(state[:, self._qpos], state[:, self._qvel], servo.q_ref[steps],
-                                         servo.qd_ref[steps], servo.feedforward[steps] + residual)
-            if varied:
-                d = self._disturbance(idx, steps)
-                ctrl[:, 0, :6] += d if entry == "armature_voltage" else 0.0
-                ctrl[:, 0, 6:] = {"joint": d, "motor_shaft": params.GEAR * d}.get(entry, 0.0)
-            else:
-                ctrl[:, 0, :6] += servo.disturbance_voltage[steps]
-                ctrl[:, 0, 6:] = servo.joint_torque[steps]
-            self._pool.rollout(models, self._datas, state, ctrl, control_spec=CONTROL_SPEC, nstep=1, state=buffer,
-                               skip_checks=True)
-            state = buffer[:, 0].copy()
-            states[:, j] = state
+        # The disturbance voltage is added to the law's output in every entry (zero where it enters elsewhere).
+        servo_steps([self.models[i] for i in idx], self._datas[0], law, self.state[idx],
+                    np.empty((idx.size, 2 * params.NJOINTS)), 0, n, states,
+                    (servo.q_ref[steps], servo.qd_ref[steps], torque, voltage, True, extra))
         self.servo_law.store(idx, law)
         return states
 
