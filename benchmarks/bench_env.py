@@ -12,6 +12,8 @@ over the wall time of `model.learn`, updates included) of PPO and SAC with
 puma_env/envs/hyperparams.json, one torch thread). Run:
 python benchmarks/bench_env.py            (about 3 minutes)
 python benchmarks/bench_env.py --no-train (the env figures only)
+python benchmarks/bench_env.py --preset hardware --action-mode residual --adapter-only
+                                          (the hardware preset's figures, training on the adapter only)
 """
 
 from __future__ import annotations
@@ -30,8 +32,8 @@ STEPS = 300
 REPEATS = 3
 
 
-def _single_steps_per_second() -> float:
-    env = gym.make("Puma560Track-v0")
+def _single_steps_per_second(preset: str) -> float:
+    env = gym.make("Puma560Track-v0", preset=preset)
     action = np.zeros(env.action_space.shape, np.float32)
     best = 0.0
     for _ in range(REPEATS):
@@ -48,10 +50,11 @@ def _single_steps_per_second() -> float:
     return best
 
 
-def _vector_steps_per_second(mode: str) -> float:
-    env = gym.make_vec("Puma560Track-v0", num_envs=NUM_ENVS, vectorization_mode=mode)
+def _vector_steps_per_second(mode: str, preset: str, action_mode: str) -> float:
+    env = gym.make_vec("Puma560Track-v0", num_envs=NUM_ENVS, vectorization_mode=mode, preset=preset,
+                       action_mode=action_mode)
     rng = np.random.default_rng(0)
-    actions = rng.uniform(-0.5, 0.5, size=(STEPS, NUM_ENVS, 18)).astype(np.float32)
+    actions = rng.uniform(-0.5, 0.5, size=(STEPS, *env.action_space.shape)).astype(np.float32)
     best = 0.0
     for _ in range(REPEATS):
         env.reset(seed=0)
@@ -70,19 +73,19 @@ SAC_STEPS = 1024
 """Env steps of SAC timed after its learning_starts (gradient steps as hyperparams.json)."""
 
 
-def _venv(kind: str, n: int):
+def _venv(kind: str, n: int, preset: str):
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     from puma_env.envs.sb3 import Puma560SB3VecEnv
 
-    options = {"action_mode": "residual"}
+    options = {"action_mode": "residual", "preset": preset}
     if kind == "Puma560SB3VecEnv":
         return Puma560SB3VecEnv(n, **options)
     fns = [lambda: gym.make("Puma560Track-v0", **options) for _ in range(n)]
     return DummyVecEnv(fns) if kind == "DummyVecEnv" else SubprocVecEnv(fns)
 
 
-def _training_steps_per_second(algo: str, kind: str, n: int, sb3_defaults: bool = False) -> float:
+def _training_steps_per_second(algo: str, kind: str, n: int, preset: str, sb3_defaults: bool = False) -> float:
     """End-to-end env steps per second of `algo` on n envs of `kind`; `sb3_defaults`: PPO with SB3's own
     settings (64x64 networks) instead of hyperparams.json's 256x256, so that env stepping weighs more."""
     from puma_env.envs.train import build_model, hyperparameters
@@ -96,7 +99,7 @@ def _training_steps_per_second(algo: str, kind: str, n: int, sb3_defaults: bool 
     else:
         warmup = hp["hyperparameters"]["learning_starts"] = 256
         timed = SAC_STEPS
-    venv = _venv(kind, n)
+    venv = _venv(kind, n, preset)
     venv.seed(0)
     model = build_model(algo, venv, 0, hp, residual=True)
     if warmup:
@@ -108,35 +111,49 @@ def _training_steps_per_second(algo: str, kind: str, n: int, sb3_defaults: bool 
     return (model.num_timesteps - warmup) / elapsed
 
 
-def _training_table() -> None:
+def _training_table(preset: str, adapter_only: bool) -> None:
     import torch
 
+    from puma_env.envs.train import hyperparameters
+
     torch.set_num_threads(1)
-    kinds = ("Puma560SB3VecEnv", "DummyVecEnv", "SubprocVecEnv")
-    print(f"SB3 training, env steps per second end to end (circle, residual; PPO: 2 rollouts of {PPO_ROLLOUT} steps "
-          f"and their updates; SAC: {SAC_STEPS} steps after 256 random ones):")
-    print(f"| algo | envs | {' | '.join(kinds)} | adapter / DummyVecEnv |")
-    print(f"|---|---|{'---|' * len(kinds)}---|")
-    rows = [(algo, n, False) for algo in ("ppo", "sac") for n in TRAIN_ENVS] + [("ppo", TRAIN_ENVS[-1], True)]
+    kinds = ("Puma560SB3VecEnv",) if adapter_only else ("Puma560SB3VecEnv", "DummyVecEnv", "SubprocVecEnv")
+    print(f"SB3 training, env steps per second end to end ({preset} preset, circle, residual; PPO: 2 rollouts of "
+          f"{PPO_ROLLOUT} steps and their updates; SAC, TD3: {SAC_STEPS} steps after 256 random ones):")
+    ratio = "" if adapter_only else " adapter / DummyVecEnv |"
+    print(f"| algo | envs | {' | '.join(kinds)} |{ratio}")
+    print(f"|---|---|{'---|' * len(kinds)}{'---|' if ratio else ''}")
+    if adapter_only:
+        rows = [(algo, hyperparameters(algo)["env"]["num_envs"], False) for algo in ("ppo", "sac", "td3")]
+    else:
+        rows = [(algo, n, False) for algo in ("ppo", "sac") for n in TRAIN_ENVS] + [("ppo", TRAIN_ENVS[-1], True)]
     for algo, n, sb3_defaults in rows:
-        rates = {kind: _training_steps_per_second(algo, kind, n, sb3_defaults) for kind in kinds}
+        rates = {kind: _training_steps_per_second(algo, kind, n, preset, sb3_defaults) for kind in kinds}
         cells = " | ".join(f"{rates[k]:,.0f}" for k in kinds)
         label = f"{algo} (SB3's defaults, 64x64)" if sb3_defaults else algo
-        print(f"| {label} | {n} | {cells} | {rates['Puma560SB3VecEnv'] / rates['DummyVecEnv']:.2f}x |", flush=True)
+        ratio = "" if adapter_only else f" {rates['Puma560SB3VecEnv'] / rates['DummyVecEnv']:.2f}x |"
+        print(f"| {label} | {n} | {cells} |{ratio}", flush=True)
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--no-train", action="store_true", help="skip the SB3 training figures")
+    parser.add_argument("--preset", choices=("paper", "hardware"), default="paper", help="the episodes' preset")
+    parser.add_argument("--action-mode", choices=("gains", "voltage", "residual"), default="gains",
+                        help="the action mode of the env figures (training is always residual)")
+    parser.add_argument("--adapter-only", action="store_true",
+                        help="train on Puma560SB3VecEnv only, PPO, SAC and TD3 at hyperparams.json's num_envs")
     args = parser.parse_args()
-    print(f"{os.cpu_count()} cores; one env step = 10 ms of simulated time (10 physics steps); best of {REPEATS}")
-    print(f"single environment: {_single_steps_per_second():,.0f} steps/s")
-    rates = {mode: _vector_steps_per_second(mode) for mode in ("vector_entry_point", "sync", "async")}
-    print(f"{NUM_ENVS} environments, {STEPS} vector steps (environment steps per second):")
+    print(f"{os.cpu_count()} cores; {args.preset} preset; one env step = 10 ms of simulated time (10 physics steps); "
+          f"best of {REPEATS}")
+    print(f"single environment: {_single_steps_per_second(args.preset):,.0f} steps/s")
+    modes = ("vector_entry_point", "sync", "async")
+    rates = {mode: _vector_steps_per_second(mode, args.preset, args.action_mode) for mode in modes}
+    print(f"{NUM_ENVS} environments, {args.action_mode} actions, {STEPS} vector steps (environment steps per second):")
     for mode, rate in rates.items():
         print(f"  {mode:20s} {rate:10,.0f}   {rate / rates['sync']:5.2f}x SyncVectorEnv")
     if not args.no_train:
-        _training_table()
+        _training_table(args.preset, args.adapter_only)
 
 
 if __name__ == "__main__":
