@@ -53,9 +53,12 @@ log = logging.getLogger("rl_study")
 SCENARIO = {"trajectory": "butterfly", "disturbance": True}
 """The main scenario: every run trains and is evaluated on it."""
 TIMESTEPS = 300_000
-"""Env steps per run: 477 butterfly episodes. Measured on this 2-core machine (shared, one run at a time): PPO
-trains at about 270 env steps/s under the hardware preset and 700 under the paper's, SAC and TD3 at about 27-35
-(their gradient steps bound them), so the whole study (3 seeds x 5 runs x 2 presets) takes about 36 h."""
+"""Env steps per run: 477 butterfly episodes. Measured with `puma560 train` on butterfly+D (hyperparams.json
+version 3, this 2-core machine shared with other work, one run at a time, evaluations included): PPO trains at
+about 2,300-2,500 env steps/s on either preset (2 min a run), SAC and TD3 at about 200-215 after their 5000
+random steps (their gradient steps bound them: 24 min a run). So the residual runs (3 seeds x ppo, sac, td3 x 2
+presets) take about 5 h, the best algorithm's gains and voltage runs (12 more) 25 min if it is PPO and 4.7 h if
+it is SAC or TD3, the per-joint tuner's 3000 episodes 2 min a preset: the whole study about 5.5 h to 10 h."""
 SEEDS = 3
 TUNER_EPISODES = 3000
 """The per-joint tuner's budget on the main scenario (it reaches 1.01x its best within it on the circle)."""
