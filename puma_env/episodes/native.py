@@ -143,8 +143,10 @@ def servo_steps(model: mujoco.MjModel | Sequence[mujoco.MjModel], data: mujoco.M
         raise ValueError(f"the servo loop drives {joints} motors on {joints} joints, got a model with "
                          f"nu={models[0].nu}, nv={models[0].nv}")
     steps = len(q_ref)
-    rows = (steps, k, joints) if np.ndim(q_ref) == 3 else (steps, joints)
-    per_step = [read_array(name, a, rows).reshape(steps, -1, joints) for name, a in
+    per_arm = np.ndim(q_ref) == 3
+    width = k if per_arm else 1
+    rows = (steps, k, joints) if per_arm else (steps, joints)
+    per_step = [read_array(name, a, rows).reshape(steps, width, joints) for name, a in
                 (("q_ref", q_ref), ("qd_ref", qd_ref), ("joint_torque", joint_torque),
                  ("disturbance_voltage", disturbance_voltage), ("extra", extra))]
     if not (isinstance(start, int | np.integer) and isinstance(stop, int | np.integer)
