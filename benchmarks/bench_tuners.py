@@ -1,6 +1,6 @@
 """Tuners compared by runtime to target, and each tuner's own cost beside its episodes'.
 
-Default: for the circle on both presets, every method of `COMPARED` over
+Default: for the circle (`--trajectory butterfly` for the other path) on both presets, every method of `COMPARED` over
 `SEEDS` with a budget of `BUDGET` episodes, episodes shortened to
 `DURATION` s (a third of the full circle: the machine is shared, and the
 comparison is about evaluations, not seconds). Printed: each method's median
@@ -49,17 +49,17 @@ OVERHEAD_BUDGET = 1200
 
 
 def _run(method: str, preset: str, seed: int, budget: int, out: Path, saved_only: bool,
-         duration: float | None = DURATION) -> SimpleNamespace | None:
+         duration: float | None = DURATION, trajectory: str = "circle") -> SimpleNamespace | None:
     """One tuning run's history, from its file in `out` or run now (and saved there); None if not saved."""
     length = "" if duration == DURATION else f"_{'full' if duration is None else f'{duration:g}s'}"
-    path = out / f"{preset}_{method}_{seed}_{budget}{length}.json"
+    path = out / f"{preset}_{method}_{seed}_{budget}{length}{'' if trajectory == 'circle' else '_' + trajectory}.json"
     if path.exists():
         saved = json.loads(path.read_text())
     elif saved_only:
         return None
     else:
         start = time.perf_counter()
-        result = tune(method, "circle", seed=seed, max_evals=budget, quiet=True, duration=duration,
+        result = tune(method, trajectory, seed=seed, max_evals=budget, quiet=True, duration=duration,
                       preset=preset).result
         saved = {"fun": result.fun, "nfev": result.nfev, "wall": time.perf_counter() - start,
                  "history": [h.__dict__ for h in result.history]}
@@ -71,18 +71,18 @@ def _run(method: str, preset: str, seed: int, budget: int, out: Path, saved_only
 def runtime_to_target(presets: list[str], out: Path, saved_only: bool = False,
                       methods: tuple[str, ...] = COMPARED, seeds: tuple[int, ...] = SEEDS,
                       budget: int = BUDGET, duration: float | None = DURATION,
-                      method_budgets: dict[str, int] | None = None) -> None:
+                      method_budgets: dict[str, int] | None = None, trajectory: str = "circle") -> None:
     out.mkdir(parents=True, exist_ok=True)
     length = "whole-path" if duration is None else f"{duration:g} s"
-    print(f"circle, {length} episodes, budget {budget} episodes per run, seeds {list(seeds)}; "
+    print(f"{trajectory}, {length} episodes, budget {budget} episodes per run, seeds {list(seeds)}; "
           f"target 1.01 x the best ITSE any run found on the preset")
     for preset in presets:
         results = {}
         for method in methods:
             method_seeds = seeds[:1] if make_method(method).deterministic else seeds
             own = (method_budgets or {}).get(method, budget)
-            runs = [r for r in (_run(method, preset, seed, own, out, saved_only, duration) for seed in method_seeds)
-                    if r is not None]
+            runs = [r for r in (_run(method, preset, seed, own, out, saved_only, duration, trajectory)
+                                for seed in method_seeds) if r is not None]
             if runs:
                 results[method] = runs if len(method_seeds) > 1 else runs * len(seeds)
         if not results:
@@ -112,8 +112,8 @@ def runtime_to_target(presets: list[str], out: Path, saved_only: bool = False,
                 verdict = "met" if ratio <= 0.5 else "not met" + (" (inf: not reached)" if np.isnan(ratio) else "")
                 print(f"{name}: per-joint / best other ({best_peer}): {ratio:.3g} (target <= 0.5: {verdict})")
         print()
-        print("\n".join(markdown_table(ert_header(), ert_rows({"circle": results}))))
-        print(f"ECDF: {write_ecdf({'circle': results}, preset, out)}")
+        print("\n".join(markdown_table(ert_header(), ert_rows({trajectory: results}))))
+        print(f"ECDF: {write_ecdf({trajectory: results}, preset, out)}")
 
 
 class TimedObjective:
@@ -161,6 +161,8 @@ def overhead(skip_protocol: bool) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--trajectory", default="circle", choices=["circle", "butterfly"],
+                        help="the path tuned on (default circle; give butterfly its own --out: the ECDF is per preset)")
     parser.add_argument("--presets", nargs="+", default=["paper", "hardware"], choices=["paper", "hardware"])
     parser.add_argument("--out", type=Path, default=Path("bench_tuners_runs"),
                         help="directory for the runs' histories and the ECDF figures")
@@ -182,7 +184,7 @@ def main() -> None:
     else:
         runtime_to_target(args.presets, args.out, args.saved_only, tuple(args.methods),
                           tuple(range(1, args.seeds + 1)), args.budget, args.duration or None,
-                          {m: int(b) for m, b in (item.split("=") for item in args.method_budget)})
+                          {m: int(b) for m, b in (item.split("=") for item in args.method_budget)}, args.trajectory)
 
 
 if __name__ == "__main__":
