@@ -3,9 +3,9 @@ closed-loop error against the analytic second-order error dynamics, the hardware
 
 import json
 
-import mujoco
 import numpy as np
 import pytest
+from amplifier_limits import assert_limits_bind_and_hold
 from reference import dh_dynamics, servo_loop
 
 import puma_env
@@ -141,25 +141,7 @@ def test_hardware_limits_hold():
                       voltage_limit=voltage_limit, current_limit=current_limit)
     servo = episode.servo
     group = servo.group(G0[None] * np.array([[2.0] * 6 + [1.0] * 6]), servo.initial_state[None].copy())
-    model, data = servo.model, mujoco.MjData(servo.model)
-    out = np.empty((1, 1, len(servo.initial_state)))
-    peak_current, peak_voltage = np.zeros(6), np.zeros(6)
-    back_emf = np.array([m.Ke * m.N for m in params.MOTORS])
-    band = np.array([m.R for m in params.MOTORS]) * current_limit
-    for k in range(episode.nsteps):
-        velocity = group.state[0, 1 + model.nq: 1 + model.nq + model.nv].copy()
-        group.advance(k, k + 1, out)
-        voltage = group.controls[0, :6]
-        emf = back_emf * velocity
-        assert np.all(voltage >= emf - band - 1e-9) and np.all(voltage <= emf + band + 1e-9)
-        inside = (voltage > emf - band + 1e-9) & (voltage < emf + band - 1e-9)
-        assert np.all(np.abs(voltage[inside]) <= voltage_limit + 1e-12)
-        mujoco.mj_setState(model, data, out[0, 0], mujoco.mjtState.mjSTATE_FULLPHYSICS)
-        peak_current = np.maximum(peak_current, np.abs(puma_env.armature_current(model, data)))
-        peak_voltage = np.maximum(peak_voltage, np.abs(voltage))
-    assert np.all(peak_current <= 1.05 * current_limit)
-    assert np.any(peak_current >= 0.95 * current_limit), "the current limit must bind in this test"
-    assert np.any(peak_voltage >= voltage_limit - 1e-9), "the voltage limit must bind in this test"
+    assert_limits_bind_and_hold(servo, group, voltage_limit, current_limit)
     episode.close()
 
 
