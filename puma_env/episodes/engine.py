@@ -36,8 +36,7 @@ from puma_env.episodes.controllers import check_gains
 from puma_env.episodes.disturbance import Disturbance
 from puma_env.episodes.metrics import EpisodeResult, MetricsAccumulator
 from puma_env.episodes.pid import controller_settings, set_model_gains
-from puma_env.episodes.presets import uses_servo
-from puma_env.episodes.setup import CONTROL_SPEC, EpisodeOptions, EpisodeSetup, state_slices
+from puma_env.episodes.setup import CONTROL_SPEC, EpisodeOptions, EpisodeSetup, state_slices, uses_servo
 from puma_env.episodes.trajectories import JointReference
 from puma_env.model.kinematics import tool_position
 

@@ -22,12 +22,7 @@ episode with the one-sample delay only.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
-
 import numpy as np
-
-if TYPE_CHECKING:
-    from puma_env.episodes.setup import EpisodeOptions
 
 AMPLIFIER_VOLTAGE_LIMIT = 40.0
 """±V of the hardware preset's amplifiers."""
@@ -84,17 +79,3 @@ def check_preset(preset: str) -> str:
         raise ValueError(f"preset must be one of {', '.join(PRESETS)}, got {preset!r}")
     return preset
 
-
-def uses_servo(options: EpisodeOptions) -> bool:
-    """Whether the episode needs the controller outside the model (any servo option off the paper's).
-
-    Only such an episode imports the digital servo (`puma_env.episodes.hardware`, with numba and
-    scipy.signal): the paper's episodes never load them.
-    """
-    for name, paper in PRESET_OPTIONS["paper"].items():
-        if name == "voltage_limit":
-            continue
-        value = getattr(options, name)
-        if (value is not None) if paper is None else (value != paper):
-            return True
-    return False

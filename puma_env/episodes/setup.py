@@ -158,6 +158,21 @@ def _read_only(values: object) -> np.ndarray:
     return array
 
 
+def uses_servo(options: EpisodeOptions) -> bool:
+    """Whether the episode needs the controller outside the model (any servo option off the paper's).
+
+    Only such an episode imports the digital servo (`puma_env.episodes.hardware`, with numba and
+    scipy.signal): the paper's episodes never load them.
+    """
+    for name, paper in PRESET_OPTIONS["paper"].items():
+        if name == "voltage_limit":
+            continue
+        value = getattr(options, name)
+        if (value is not None) if paper is None else (value != paper):
+            return True
+    return False
+
+
 def split_options(kwargs: Mapping[str, Any], *kinds: type) -> tuple[Any, ...]:
     """One instance per dataclass in `kinds`, each of the keyword arguments that name its fields.
 

@@ -47,9 +47,16 @@ from mujoco import rollout
 from puma_env.episodes.disturbance import joint_torques
 from puma_env.episodes.metrics import MetricsAccumulator
 from puma_env.episodes.pid import SETPOINTS_PER_MOTOR, controller_settings, set_model_gains
-from puma_env.episodes.presets import BOX_FACTORS, uses_servo
+from puma_env.episodes.presets import BOX_FACTORS
 from puma_env.episodes.randomization import MODEL_PARAMETERS, Randomization
-from puma_env.episodes.setup import CONTROL_SPEC, EpisodeOptions, EpisodeSetup, split_options, state_slices
+from puma_env.episodes.setup import (
+    CONTROL_SPEC,
+    EpisodeOptions,
+    EpisodeSetup,
+    split_options,
+    state_slices,
+    uses_servo,
+)
 from puma_env.model import params
 from puma_env.model.kinematics import tool_position
 from puma_env.model.load import load_model
