@@ -8,15 +8,8 @@ Needs the `cluster` extra (Dask distributed). Operating a cluster, TLS and the
 dashboard: docs/cluster.md.
 """
 
-from puma_env.distributed.cluster import (
-    Cluster,
-    ClusterError,
-    SchedulerLost,
-    WorkerRefused,
-    cluster_for,
-    connect,
-    scheduler_address,
-)
+from puma_env.distributed.cluster import Cluster, cluster_for, connect, scheduler_address
+from puma_env.distributed.errors import ClusterError, SchedulerLost, WorkerRefused
 
 __all__ = ["Cluster", "ClusterError", "SchedulerLost", "WorkerRefused", "cluster_for", "connect",
            "scheduler_address"]

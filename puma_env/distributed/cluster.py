@@ -41,6 +41,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from puma_env.distributed.errors import ClusterError, SchedulerLost, WorkerRefused
 from puma_env.episodes.metrics import EpisodeResult
 
 if TYPE_CHECKING:
@@ -59,19 +60,6 @@ BATCH_TIMEOUT = 3600.0
 """Seconds a batch may take on the cluster before the run ends (it resumes from its checkpoint)."""
 
 logger = logging.getLogger("puma_env.distributed")
-
-
-class ClusterError(RuntimeError):
-    """The cluster cannot run the batch; the message says why, in one line."""
-
-
-class SchedulerLost(ClusterError):
-    """The scheduler went away during a run (its checkpoint stays resumable)."""
-
-
-class WorkerRefused(ClusterError):
-    """No worker runs the client's software: another version of the project, MuJoCo, NumPy, numba or SciPy,
-    or no project at all."""
 
 
 def scheduler_address(argument: str | None) -> str | None:

@@ -27,7 +27,7 @@ from collections import OrderedDict
 import numpy as np
 
 from puma_env.distributed import versions
-from puma_env.distributed.cluster import WorkerRefused
+from puma_env.distributed.errors import WorkerRefused
 from puma_env.episodes.engine import Episode, EpisodeOptions
 from puma_env.episodes.metrics import EpisodeResult
 
