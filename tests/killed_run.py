@@ -6,6 +6,8 @@ import subprocess
 import time
 from pathlib import Path
 
+import numpy as np
+
 from tuners import InvalidCheckpoint, read_checkpoint
 
 
@@ -29,3 +31,15 @@ def kill_after(command: list[str], checkpoint: Path, iterations: int, timeout: f
     done = iterations_in(checkpoint)
     assert done >= iterations
     return done
+
+
+def assert_resumed_as_uninterrupted(resumed, uninterrupted, evaluated: list[int], done_before_kill: int) -> None:
+    """A resumed run's result equals the uninterrupted run's (point, value, counts, history), and it evaluated
+    only what the checkpoint had not recorded (`evaluated`: the batch sizes the resumed objective was called
+    with)."""
+    np.testing.assert_array_equal(resumed.x, uninterrupted.x)
+    assert (resumed.fun, resumed.nfev, resumed.nit) == (uninterrupted.fun, uninterrupted.nfev, uninterrupted.nit)
+    assert [(h.nfev, h.best, h.mean) for h in resumed.history] == \
+        [(h.nfev, h.best, h.mean) for h in uninterrupted.history]
+    replayed = uninterrupted.history[done_before_kill - 1].nfev
+    assert sum(evaluated) == uninterrupted.nfev - replayed, "recorded evaluations must not be run again"

@@ -11,7 +11,7 @@ import sys
 
 import numpy as np
 import pytest
-from killed_run import kill_after
+from killed_run import assert_resumed_as_uninterrupted, kill_after
 
 from tuners import Box, LeastSquares, minimize, read_checkpoint
 
@@ -134,12 +134,7 @@ def test_a_killed_run_resumes_to_the_identical_result(tmp_path):
     resumed = minimize(method, counted, FIT_BOX, seed=7, x0=FIT_START, max_evals=400, checkpoint=checkpoint,
                        resume=True)
     uninterrupted = minimize(method, exponential_fit, FIT_BOX, seed=7, x0=FIT_START, max_evals=400)
-    np.testing.assert_array_equal(resumed.x, uninterrupted.x)
-    assert (resumed.fun, resumed.nfev, resumed.nit) == (uninterrupted.fun, uninterrupted.nfev, uninterrupted.nit)
-    assert [(h.nfev, h.best, h.mean) for h in resumed.history] == \
-        [(h.nfev, h.best, h.mean) for h in uninterrupted.history]
-    replayed = uninterrupted.history[done_before_kill - 1].nfev
-    assert sum(calls) == uninterrupted.nfev - replayed, "recorded evaluations must not be run again"
+    assert_resumed_as_uninterrupted(resumed, uninterrupted, calls, done_before_kill)
 
 
 def test_an_objective_without_residuals_is_refused_with_what_is_needed():

@@ -7,7 +7,7 @@ import sys
 
 import numpy as np
 import pytest
-from killed_run import kill_after
+from killed_run import assert_resumed_as_uninterrupted, kill_after
 
 from tuners import CMAES, METHODS, Box, PerJoint, minimize
 
@@ -168,13 +168,8 @@ def test_a_killed_run_resumes_to_the_identical_result(tmp_path):
     resumed = minimize("per-joint", counted, BOX, seed=11, x0=START, max_evals=2000, checkpoint=checkpoint,
                        resume=True)
     uninterrupted = minimize("per-joint", separable, BOX, seed=11, x0=START, max_evals=2000)
-    np.testing.assert_array_equal(resumed.x, uninterrupted.x)
-    assert (resumed.fun, resumed.nfev, resumed.nit) == (uninterrupted.fun, uninterrupted.nfev, uninterrupted.nit)
+    assert_resumed_as_uninterrupted(resumed, uninterrupted, calls, done_before_kill)
     assert resumed.extra == uninterrupted.extra
-    assert [(h.nfev, h.best, h.mean) for h in resumed.history] == \
-        [(h.nfev, h.best, h.mean) for h in uninterrupted.history]
-    replayed = uninterrupted.history[done_before_kill - 1].nfev
-    assert sum(calls) == uninterrupted.nfev - replayed, "recorded evaluations must not be run again"
 
 
 def test_the_puma_objective_hands_per_joint_its_joints_itse():

@@ -8,7 +8,7 @@ import sys
 
 import numpy as np
 import pytest
-from killed_run import kill_after
+from killed_run import assert_resumed_as_uninterrupted, kill_after
 
 from puma_env.episodes.engine import Episode
 from puma_env.episodes.gains import untuned_gains
@@ -63,13 +63,7 @@ def test_a_killed_run_resumes_to_the_identical_result(method, tmp_path):
     resumed = minimize(method, counted, search_box(), seed=11, x0=untuned_gains(), max_evals=2000,
                        checkpoint=checkpoint, resume=True)
     uninterrupted = minimize(method, objective, search_box(), seed=11, x0=untuned_gains(), max_evals=2000)
-    np.testing.assert_array_equal(resumed.x, uninterrupted.x)
-    assert resumed.fun == uninterrupted.fun
-    assert (resumed.nfev, resumed.nit) == (uninterrupted.nfev, uninterrupted.nit)
-    assert [(h.nfev, h.best, h.mean) for h in resumed.history] == \
-        [(h.nfev, h.best, h.mean) for h in uninterrupted.history]
-    replayed = uninterrupted.history[done_before_kill - 1].nfev
-    assert sum(calls) == uninterrupted.nfev - replayed, "recorded episodes must not be simulated again"
+    assert_resumed_as_uninterrupted(resumed, uninterrupted, calls, done_before_kill)
 
 
 def test_resume_refuses_another_problems_checkpoint(tmp_path):
