@@ -1,25 +1,35 @@
 """Where the optimum lies under the hardware preset, and which effect puts it there.
 
-Acceptance (default): on the circle, CMA-ES and GPS each get `--budget`
-episodes (3000) from seed 1 under the hardware preset. Prints, per method, the
-best ITSE, how many of the 18 best gains lie strictly inside the preset's log
-box (u in [0.02, 0.98]), and the ITSE of the two corners (all gains at the
-upper bound; kp and ki at the upper bound with kd at the lower) against the
-best, both as the preset scores them (a gain set breaking the Ms bound is
-inf, flagged) and as simulated without the bound.
+Acceptance (default): on the circle, per-joint, CMA-ES, least-squares and GPS
+(`--methods`) each get `--budget` episodes (3000) from seed 1 under the
+hardware preset. Prints, per method, the best ITSE, how many of the 18 best
+gains lie strictly inside the preset's log box (u in [0.02, 0.98]), the
+nearest face, each joint loop's Ms, and the ITSE of the two corners (all
+gains at the upper bound; kp and ki at the upper bound with kd at the lower)
+against the best, both as the preset scores them (a gain set breaking the Ms
+bound is inf, flagged) and as simulated without the bound. The bar: per-joint
+ends with 18/18 inside and Ms within 2% of the bound on at least one joint.
 
 `--ablation`: the effects added one at a time (CMA-ES only, `--ablation-budget`
 episodes each, seed 1), in the hardware preset's box, each row one effect on
 top of the rows before it: where the optimum lies, the corners against the
 best, the cost per episode (wall time over episodes, on this machine).
 
-`--wide-ki F ...`: per-joint CMA-ES (seed 1, `--wide-ki-budget` episodes) in the
-preset's box with the integral gains' upper bound moved from 30·k0 to F·k0:
-where ki goes when the box does not stop it (the best ITSE, how many gains
-lie inside that box, ki over 30·k0, each joint's Ms).
+`--ms-reach`: how far up each gain type can go with the joint loop keeping the
+Ms bound, per joint, measured from k0: alone (the other two gains at k0), and
+at all (the largest value for which some pair of the other two, on a log grid
+over [k0/100, 300·k0], keeps the bound; the grid over the gain itself is 3%
+fine, over 2-6·k0 for kp, 20-200·k0 for ki and 3-15·k0 for kd). The hardware preset's upper faces (`presets.BOX_FACTORS`) are set
+from the second.
 
-Run: python benchmarks/hardware_optimum.py [--budget 3000] [--ablation --ablation-budget 600]
-     [--wide-ki 120 300 --wide-ki-budget 4000]
+`--wide-ki F ...`: per-joint CMA-ES (seed 1, `--wide-ki-budget` episodes) in the
+preset's box with the integral gains' upper face moved to F·k0: where ki goes
+when a face stops it, or does not (the best ITSE, how many gains lie inside
+that box, ki over k0, each joint's Ms). F = 30 is the face of the box the
+preset had before its faces were set by the Ms bound.
+
+Run: python benchmarks/hardware_optimum.py [--budget 3000] [--methods per-joint cma least-squares gps]
+     [--ablation --ablation-budget 600] [--ms-reach] [--wide-ki 30 --wide-ki-budget 4000]
 """
 
 from __future__ import annotations
@@ -58,12 +68,34 @@ def interior(u: np.ndarray) -> int:
     return int(np.sum((u >= INTERIOR[0]) & (u <= INTERIOR[1])))
 
 
+def joint_ms_batch(gains: np.ndarray) -> np.ndarray:
+    """Ms (n, 6) of each joint loop of the hardware preset at each gain set (n, 18)."""
+    from puma_env.episodes.robustness import max_sensitivity
+
+    return max_sensitivity(gains, delay=PRESET_OPTIONS[PRESET]["control_delay"],
+                           derivative_filter=PRESET_OPTIONS[PRESET]["derivative_filter"])
+
+
+def joint_ms(gains: np.ndarray) -> np.ndarray:
+    """Ms (6,) of each joint loop of the hardware preset at `gains` (18,)."""
+    return joint_ms_batch(gains)[0]
+
+
+def nearest_face(u: np.ndarray) -> str:
+    """The gain nearest a face of the box, by its unit coordinate, and which face."""
+    names = [f"{t}{j}" for t in ("kp", "ki", "kd") for j in range(1, 7)]
+    i = int(np.argmin(np.minimum(u, 1.0 - u)))
+    return f"{names[i]} at u = {u[i]:.3f} ({'upper' if u[i] > 0.5 else 'lower'})"
+
+
 def describe(label: str, best: np.ndarray, best_itse: float, options: dict, seconds: float, episodes: int) -> str:
     u = search_box(PRESET).to_unit(best)
     inside = interior(u)
     episode = Episode(trajectory="circle", **options)
     free = Episode(trajectory="circle", **{**options, "ms_bound": None})
-    parts = [f"{label}: best ITSE {best_itse:.5g}, {inside}/18 gains interior"]
+    ms = joint_ms(best)
+    parts = [f"{label}: best ITSE {best_itse:.5g}, {inside}/18 gains interior, nearest face {nearest_face(u)}",
+             f"Ms per joint {np.array2string(ms, precision=3)} (bound {PRESET_OPTIONS[PRESET]['ms_bound']})"]
     for name, g in corners(PRESET).items():
         scored = episode.run(g)
         raw = free.run(g)
@@ -74,9 +106,9 @@ def describe(label: str, best: np.ndarray, best_itse: float, options: dict, seco
     return "\n    ".join(parts) + f"\n    u = {np.array2string(u, precision=3, max_line_width=200)}"
 
 
-def acceptance(budget: int) -> None:
+def acceptance(budget: int, methods: list[str]) -> None:
     print(f"hardware preset, circle, seed 1, {budget} episodes per method")
-    for method in ("cma", "gps"):
+    for method in methods:
         start = time.perf_counter()
         run = tune(method, "circle", preset=PRESET, seed=1, max_evals=budget, quiet=True)
         seconds = time.perf_counter() - start
@@ -85,6 +117,13 @@ def acceptance(budget: int) -> None:
         print(describe(method, r.x, r.fun, {"preset": PRESET}, seconds, r.nfev))
         print(f"    settled Cartesian errors (t >= 0.5 s): ISEX {s.isex_settled[0]:.4g}, ISEY {s.isey_settled[0]:.4g}, "
               f"max {s.max_cartesian_error[0] * 1e3:.3g} mm; gains {np.array2string(r.x, precision=4)}")
+        if method == "per-joint":
+            inside = interior(search_box(PRESET).to_unit(r.x))
+            bound = PRESET_OPTIONS[PRESET]["ms_bound"]
+            held = int(np.sum(joint_ms(r.x) >= 0.98 * bound))
+            verdict = "met" if inside == 18 and held >= 1 else "MISSED"
+            print(f"    bar: 18/18 inside and Ms within 2% of {bound} on >= 1 joint: {verdict} "
+                  f"({inside}/18 inside, {held} joints within 2%)")
 
 
 def ablation(budget: int) -> None:
@@ -108,17 +147,50 @@ def tune_in_hardware_box(options: dict, budget: int):
                     max_evals=budget, quiet=True)
 
 
-def wide_ki(factors: list[float], budget: int) -> None:
-    """Per-joint CMA-ES with ki's upper bound at each F·k0 of `factors`, the rest of the preset's box kept."""
+def _feasible(factors: np.ndarray) -> np.ndarray:
+    """Per gain set (n, 3) of factors on k0's (kp, ki, kd), whether each joint's loop keeps the Ms bound (n, 6)."""
     from puma_env.episodes.gains import untuned_gains
-    from puma_env.episodes.robustness import max_sensitivity
+
+    gains = np.repeat(factors, 6, axis=1) * untuned_gains(PRESET)
+    ms = np.concatenate([joint_ms_batch(chunk) for chunk in np.array_split(gains, max(1, len(gains) // 4000))])
+    return ms <= PRESET_OPTIONS[PRESET]["ms_bound"]
+
+
+def ms_reach() -> None:
+    """The largest factor on k0 of each gain type that keeps the Ms bound, alone and with the other two free."""
+    names = ("kp", "ki", "kd")
+    print("\nthe Ms bound's reach, per joint 1-6, as a factor on k0")
+    alone_grid = np.geomspace(1.0, 100.0, 400)
+    free_grid = np.geomspace(1e-2, 300.0, 45)
+    ranges = {"kp": (2.0, 6.0), "ki": (20.0, 200.0), "kd": (3.0, 15.0)}
+    for t, name in enumerate(names):
+        factors = np.ones((len(alone_grid), 3))
+        factors[:, t] = alone_grid
+        ok = _feasible(factors)
+        alone = [alone_grid[ok[:, j]].max() for j in range(6)]
+        values = np.geomspace(*ranges[name], int(np.log(ranges[name][1] / ranges[name][0]) / np.log(1.03)) + 1)
+        a, b = (x.ravel() for x in np.meshgrid(free_grid, free_grid, indexing="ij"))
+        reach = np.zeros(6)
+        for value in values:
+            factors = np.empty((a.size, 3))
+            factors[:, t] = value
+            factors[:, [i for i in range(3) if i != t]] = np.stack([a, b], axis=1)
+            reach = np.where(_feasible(factors).any(axis=0), value, reach)
+        print(f"{name}: alone up to {np.array2string(np.array(alone), precision=3)}; "
+              f"with the other two free up to {np.array2string(reach, precision=3)}; "
+              f"the preset's face {BOX_FACTORS[PRESET][name][1]:g}")
+
+
+def wide_ki(factors: list[float], budget: int) -> None:
+    """Per-joint CMA-ES with ki's upper face at each F·k0 of `factors`, the rest of the preset's box kept."""
+    from puma_env.episodes.gains import untuned_gains
     from puma_env.reproduction.tuning import ITSEObjective
     from tuners import Box, minimize
 
     box = search_box(PRESET)
     k0 = untuned_gains(PRESET)
     episode = Episode(trajectory="circle", preset=PRESET)
-    f = BOX_FACTORS[PRESET]
+    below = BOX_FACTORS[PRESET]["ki"][0]
     for factor in factors:
         upper = box.upper.copy()
         upper[6:12] = factor * k0[6:12]
@@ -126,26 +198,29 @@ def wide_ki(factors: list[float], budget: int) -> None:
         run = minimize("per-joint", ITSEObjective(episode, per_joint=True), wide, seed=1, x0=k0, max_evals=budget,
                        quiet=True)
         inside = interior(wide.to_unit(run.x))
-        ms = max_sensitivity(run.x, delay=PRESET_OPTIONS[PRESET]["control_delay"],
-                              derivative_filter=PRESET_OPTIONS[PRESET]["derivative_filter"])[0]
-        ki = np.array2string(run.x[6:12] / box.upper[6:12], precision=3)
-        print(f"ki in [k0/{f:g}, {factor:g}·k0], per-joint, {run.nfev} episodes: best ITSE {run.fun:.5g}, "
-              f"{inside}/18 gains interior\n    ki / ({f:g}·k0) = {ki}, Ms = {np.array2string(ms, precision=3)}")
+        ki = np.array2string(run.x[6:12] / k0[6:12], precision=3)
+        print(f"ki in [k0/{below:g}, {factor:g}·k0], per-joint, {run.nfev} episodes: best ITSE {run.fun:.5g}, "
+              f"{inside}/18 gains interior, nearest face {nearest_face(wide.to_unit(run.x))}\n"
+              f"    ki / k0 = {ki}, Ms = {np.array2string(joint_ms(run.x), precision=3)}")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--budget", type=int, default=3000)
+    parser.add_argument("--methods", nargs="+", default=["per-joint", "cma", "least-squares", "gps"])
     parser.add_argument("--ablation", action="store_true")
     parser.add_argument("--ablation-budget", type=int, default=600)
     parser.add_argument("--skip-acceptance", action="store_true")
+    parser.add_argument("--ms-reach", action="store_true")
     parser.add_argument("--wide-ki", type=float, nargs="+", default=[])
     parser.add_argument("--wide-ki-budget", type=int, default=4000)
     args = parser.parse_args()
     if not args.skip_acceptance:
-        acceptance(args.budget)
+        acceptance(args.budget, args.methods)
     if args.ablation:
         ablation(args.ablation_budget)
+    if args.ms_reach:
+        ms_reach()
     if args.wide_ki:
         wide_ki(args.wide_ki, args.wide_ki_budget)
 

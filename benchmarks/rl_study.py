@@ -1,15 +1,18 @@
 """The RL study: learned controllers measured against the tuned PID, written to docs/results/rl/.
 
-Runs, each in its own resumable directory under `<out>/runs/` (a policy directory of `puma560 train`):
+Runs, each in its own resumable directory under `--runs` (default `<out>/runs/`, not committed: a policy
+directory of `puma560 train` with its checkpoint), `--jobs` at a time, each on one core:
 
 * per preset, `ppo`, `sac` and `td3` in residual mode over the preset's tuned gains (`--base-gains tuned`),
-  on the main scenario, butterfly+D, for `--seeds` seeds and `--timesteps` env steps each;
+  on the main scenario, butterfly+D, for `--seeds` seeds and `TIMESTEPS` env steps each (`--timesteps`
+  sets one budget for all);
 * per preset, the best of them (lowest median final ITSE) again in "gains" and "voltage" modes;
 * per preset, the per-joint tuner on the same scenario (for the cost comparison).
 
 Then `<out>/REPORT.md` with the learning curves (`figures/learning_curves_<preset>.png`: median eval
 ITSE against env steps, the min-max band over seeds, and the untuned and tuned PID as horizontal
-lines), the final table (`final.csv`), the generalization of each preset's best residual policy
+lines, and the tuned PID with the inverse-dynamics feedforward; every evaluation point in `curves.csv`),
+the final table (`final.csv`), the generalization of each preset's best residual policy
 (`generalization.csv`: circle+D, payload 2.5 kg, link masses x0.8 and x1.2, the step-and-chirp
 disturbance, each beside the tuned PID), and the cost (`cost.csv`: episodes of experience against
 the per-joint tuner's episodes to reach the same ITSE). Each preset's best residual policy is copied
@@ -18,7 +21,7 @@ to `<out>/policies/<preset>-<algo>-residual/`.
 Stopped at any point, the same command continues: finished runs are read back, a run in progress
 resumes from its last evaluation's checkpoint.
 
-    python benchmarks/rl_study.py --out docs/results/rl                 # the study: 3 seeds x 300k steps
+    python benchmarks/rl_study.py --out docs/results/rl --jobs 2        # the study
     python benchmarks/rl_study.py --out /tmp/pilot --presets hardware --algos ppo --seeds 1 \\
         --timesteps 40960 --no-modes                                     # a pilot
 """
@@ -52,13 +55,12 @@ log = logging.getLogger("rl_study")
 
 SCENARIO = {"trajectory": "butterfly", "disturbance": True}
 """The main scenario: every run trains and is evaluated on it."""
-TIMESTEPS = 300_000
-"""Env steps per run: 477 butterfly episodes. Measured with `puma560 train` on butterfly+D (hyperparams.json
-version 3, this 2-core machine shared with other work, one run at a time, evaluations included): PPO trains at
-about 2,300-2,500 env steps/s on either preset (2 min a run), SAC and TD3 at about 200-215 after their 5000
-random steps (their gradient steps bound them: 24 min a run). So the residual runs (3 seeds x ppo, sac, td3 x 2
-presets) take about 5 h, the best algorithm's gains and voltage runs (12 more) 25 min if it is PPO and 4.7 h if
-it is SAC or TD3, the per-joint tuner's 3000 episodes 2 min a preset: the whole study about 5.5 h to 10 h."""
+TIMESTEPS = {"ppo": 300_000, "sac": 100_000, "td3": 100_000}
+"""Env steps per run: 477 butterfly episodes for PPO, 159 for SAC and TD3. Measured on butterfly+D (hyperparams.json
+version 3, two runs at a time on this 2-core machine, one core each, evaluations included): PPO trains at about
+1,000-1,200 env steps/s, SAC and TD3 at about 200 (their 4 gradient steps per step of 16 arms bound them), so a
+PPO run takes about 5 min and an off-policy run about 8 min. At 300k steps each the off-policy runs alone would
+take the study past 5 h; the curves are plotted against env steps, so every algorithm can be compared at 100k."""
 SEEDS = 3
 TUNER_EPISODES = 3000
 """The per-joint tuner's budget on the main scenario (it reaches 1.01x its best within it on the circle)."""
@@ -73,16 +75,36 @@ GENERALIZATION = {
 """Scenarios the best residual policy of each preset is scored on, trained on butterfly+D only."""
 
 
-def _run_dir(out: Path, preset: str, algo: str, mode: str, seed: int) -> Path:
-    return out / "runs" / f"{preset}-{algo}-{mode}-s{seed}"
+def _run_dir(runs: Path, preset: str, algo: str, mode: str, seed: int) -> Path:
+    return runs / f"{preset}-{algo}-{mode}-s{seed}"
 
 
-def _train(out: Path, preset: str, algo: str, mode: str, seed: int, args: argparse.Namespace) -> Path:
-    where = _run_dir(out, preset, algo, mode, seed)
-    log.info("run %s", where.name)
-    train(algo, mode, args.timesteps, preset=preset, seed=seed, out=where, resume=True, quiet=args.quiet,
-          nthread=args.nthread, **SCENARIO)
+def _train_one(where: Path, preset: str, algo: str, mode: str, seed: int, timesteps: int) -> str:
+    """One run, in a worker process of its own: one simulation thread, one torch thread, no progress bar."""
+    import torch
+
+    torch.set_num_threads(1)
+    summary = train(algo, mode, timesteps, preset=preset, seed=seed, out=where, resume=True, quiet=True, nthread=1,
+                    **SCENARIO)
+    return f"{where.name}: eval ITSE {next(iter(summary['scores'].values()))['itse']:.4g} after {timesteps:,} steps"
+
+
+def _train_all(specs: list[tuple[str, str, str, int]], args: argparse.Namespace) -> dict[tuple, Path]:
+    """Train (or read back) every run of `specs` (preset, algo, mode, seed), `args.jobs` at a time."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor, as_completed
+
+    where = {spec: _run_dir(args.runs, *spec) for spec in specs}
+    context = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=args.jobs, mp_context=context) as pool:
+        futures = [pool.submit(_train_one, where[spec], *spec, _budget(spec[1], args)) for spec in specs]
+        for future in as_completed(futures):
+            log.info("%s", future.result())
     return where
+
+
+def _budget(algo: str, args: argparse.Namespace) -> int:
+    return TIMESTEPS[algo] if args.timesteps is None else args.timesteps
 
 
 def _final(run: Path) -> dict[str, float]:
@@ -97,9 +119,17 @@ def _median_range(values: list[float]) -> str:
     return f"{np.median(values):.4g} [{min(values):.4g}, {max(values):.4g}]"
 
 
+BASELINES = {"untuned PID": ("untuned", None), "tuned PID": ("tuned", None),
+             "tuned PID + feedforward": ("tuned", "inverse_dynamics")}
+"""The horizontal lines of the learning curves: (gains, feedforward) on the main scenario."""
+
+
 def _baselines(preset: str) -> dict[str, float]:
-    with Episode(preset=preset, **SCENARIO) as episode:
-        return {spec: float(episode.run(load_gains(spec, preset)).itse[0]) for spec in ("untuned", "tuned")}
+    scores = {}
+    for label, (spec, feedforward) in BASELINES.items():
+        with Episode(preset=preset, feedforward=feedforward, **SCENARIO) as episode:
+            scores[label] = float(episode.run(load_gains(spec, preset)).itse[0])
+    return scores
 
 
 def _learning_curves(out: Path, preset: str, groups: dict[str, list[Path]], baselines: dict[str, float]) -> Path:
@@ -110,14 +140,16 @@ def _learning_curves(out: Path, preset: str, groups: dict[str, list[Path]], base
         steps = sorted(set.intersection(*[{row["env_steps"] for row in c} for c in curves]))
         values = np.array([[next(row["eval_itse"] for row in c if row["env_steps"] == s) for s in steps]
                            for c in curves])
-        for ax, scale in ((whole, 1.0), (near, baselines["tuned"])):
+        for ax, scale in ((whole, 1.0), (near, baselines["tuned PID"])):
             line, = ax.plot(steps, np.median(values, axis=0) / scale, label=f"{label} (median of {len(runs)})")
             ax.fill_between(steps, values.min(axis=0) / scale, values.max(axis=0) / scale, color=line.get_color(),
                             alpha=0.2)
-    for spec, style in (("untuned", ":"), ("tuned", "--")):
-        whole.axhline(baselines[spec], color="k", linestyle=style, label=f"{spec} PID ({baselines[spec]:.4g})")
-    near.axhline(1.0, color="k", linestyle="--", label="tuned PID")
-    near.axhline(0.7, color="k", linestyle="-.", label="target: 30% below the tuned PID")
+    for (label, itse), style in zip(baselines.items(), (":", "--", "-."), strict=True):
+        whole.axhline(itse, color="k", linestyle=style, label=f"{label} ({itse:.4g})")
+        if label != "untuned PID":
+            near.axhline(itse / baselines["tuned PID"], color="k", linestyle=style, label=label)
+    near.axhline(0.7, color="tab:red", linestyle=(0, (1, 3)), label="target: 30% below the tuned PID")
+    near.set_ylim(0.0, 1.5)
     whole.set_yscale("log")
     whole.set_ylabel("eval ITSE (butterfly+D)")
     near.set_ylabel("eval ITSE / tuned PID's ITSE")
@@ -133,9 +165,9 @@ def _learning_curves(out: Path, preset: str, groups: dict[str, list[Path]], base
 
 def _tuner_cost(out: Path, preset: str, targets: dict[str, float], args: argparse.Namespace) -> dict[str, float]:
     """Episodes the per-joint tuner, on the main scenario, needs to first reach each target ITSE (inf: never)."""
-    where = out / "runs" / f"{preset}-per-joint-tuner"
+    where = args.runs / f"{preset}-per-joint-tuner"
     tune("per-joint", SCENARIO["trajectory"], SCENARIO["disturbance"], seed=0, max_evals=TUNER_EPISODES, out=where,
-         resume=(where / "history.csv").exists(), quiet=True, nthread=args.nthread, preset=preset)
+         resume=(where / "history.csv").exists(), quiet=True, preset=preset)
     with (where / "history.csv").open() as fh:
         history = [(int(r["nfev"]), float(r["best_itse"])) for r in csv.DictReader(fh)]
     return {name: next((n for n, best in history if best <= target), float("inf")) for name, target in targets.items()}
@@ -151,70 +183,82 @@ def _episodes_to(run: Path, target: float, steps_per_episode: float) -> float:
 def study(args: argparse.Namespace) -> Path:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    budgets = ", ".join(f"{algo} {_budget(algo, args):,}" for algo in args.algos)
     lines = [
         "# Learned controllers against the tuned PID",
         "",
         f"* Produced by: `python benchmarks/rl_study.py {' '.join(args.argv)}`",
         f"* Commit: {_commit()}; {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC; {platform.machine()}, "
-        f"Python {platform.python_version()}",
-        f"* Scenario: butterfly+D (train and evaluate); {args.timesteps:,} env steps per run; seeds "
-        f"0..{args.seeds - 1}; settings: puma_env/envs/hyperparams.json; one deterministic evaluation episode "
-        "per evaluation point",
+        f"Python {platform.python_version()}; {args.jobs} runs at a time, one core each",
+        f"* Scenario: butterfly+D (train and evaluate); env steps per run: {budgets} (a mode run has its "
+        f"algorithm's budget); seeds 0..{args.seeds - 1}; settings: puma_env/envs/hyperparams.json; one "
+        "deterministic evaluation episode per evaluation point",
         "",
     ]
-    final_rows, gen_rows, cost_rows = [], [], []
+    residual = [(preset, algo, "residual", seed) for preset in args.presets for algo in args.algos
+                for seed in range(args.seeds)]
+    where = _train_all(residual, args)
+    finals = {spec: _final(run) for spec, run in where.items()}
+    best = {preset: min(args.algos, key=lambda a, p=preset: np.median(
+        [finals[(p, a, "residual", s)]["itse"] for s in range(args.seeds)])) for preset in args.presets}
+    if args.modes:
+        modes = [(preset, best[preset], mode, seed) for preset in args.presets for mode in ("gains", "voltage")
+                 for seed in range(args.seeds)]
+        where.update(_train_all(modes, args))
+    final_rows, gen_rows, cost_rows, curve_rows = [], [], [], []
     for preset in args.presets:
         baselines = _baselines(preset)
-        groups = {f"{algo} residual": [_train(out, preset, algo, "residual", s, args) for s in range(args.seeds)]
-                  for algo in args.algos}
-        finals = {label: [_final(r) for r in runs] for label, runs in groups.items()}
-        best = min(args.algos, key=lambda a: np.median([f["itse"] for f in finals[f"{a} residual"]]))
-        if args.modes:
-            for mode in ("gains", "voltage"):
-                runs = [_train(out, preset, best, mode, s, args) for s in range(args.seeds)]
-                groups[f"{best} {mode}"] = runs
-                finals[f"{best} {mode}"] = [_final(r) for r in runs]
+        groups: dict[str, list[Path]] = {}
+        for (p, algo, mode, _seed), run in where.items():
+            if p == preset:
+                groups.setdefault(f"{algo} {mode}", []).append(run)
+        finals_of = {label: [_final(r) for r in runs] for label, runs in groups.items()}
         figure = _learning_curves(out, preset, groups, baselines)
         lines += [f"## {preset} preset", "",
-                  f"Untuned PID ITSE {baselines['untuned']:.4g}; tuned PID (`--base-gains tuned`) "
-                  f"{baselines['tuned']:.4g}.", "", f"![learning curves]({figure.relative_to(out)})", "",
+                  "Baselines on butterfly+D: " + "; ".join(f"{k} {v:.4g}" for k, v in baselines.items())
+                  + " (the tuned PID is `--base-gains tuned`, the residual's base).", "",
+                  f"![learning curves]({figure.relative_to(out)})", "",
                   "| run | ITSE | ISEX | ISEY | wall time (s) | env steps/s | vs tuned PID |",
                   "|---|---|---|---|---|---|---|"]
-        for label, fs in finals.items():
+        for label, fs in finals_of.items():
             cells = [_median_range([f[k] for f in fs]) for k in ("itse", "isex", "isey")]
             itse = float(np.median([f["itse"] for f in fs]))
             wall = float(np.median([f["wall_time"] for f in fs]))
             rate = float(np.median([f["steps_per_second"] for f in fs]))
-            lines.append(f"| {label} | {' | '.join(cells)} | {wall:.0f} | {rate:,.0f} | "
-                         f"{baselines['tuned'] / itse:.3g}x |")
+            change = 100.0 * (itse / baselines["tuned PID"] - 1.0)
+            lines.append(f"| {label} | {' | '.join(cells)} | {wall:.0f} | {rate:,.0f} | {change:+.1f}% |")
             final_rows += [[preset, label, i, f["itse"], f["isex"], f["isey"], f["wall_time"], f["env_steps"]]
                            for i, f in enumerate(fs)]
+            for i, run in enumerate(groups[label]):
+                curve_rows += [[preset, label, i, row["env_steps"], row["wall_time"], row["eval_itse"],
+                                row["eval_isex"], row["eval_isey"]] for row in read_progress(run / "progress.csv")]
         lines.append("")
-        best_runs = groups[f"{best} residual"]
+        best_runs = groups[f"{best[preset]} residual"]
         best_run = min(best_runs, key=lambda r: _final(r)["itse"])
-        target = Path(out) / "policies" / f"{preset}-{best}-residual"
+        target = out / "policies" / f"{preset}-{best[preset]}-residual"
         target.mkdir(parents=True, exist_ok=True)
         for name in POLICY_FILES:
             shutil.copy2(best_run / name, target / name)
-        lines += [f"Generalization of the {best} residual policies (trained on butterfly+D), median over seeds "
-                  "beside the tuned PID:", "", "| scenario | policy ITSE | tuned PID ITSE | ratio |",
-                  "|---|---|---|---|"]
+        lines += [f"Generalization of the {best[preset]} residual policies (trained on butterfly+D), median "
+                  "[min, max] over seeds beside their base, the tuned PID (ratio > 1: the policy is better):", "",
+                  "| scenario | policy ITSE | tuned PID ITSE | ratio |", "|---|---|---|---|"]
         for name, overrides in GENERALIZATION.items():
             scores = [load_policy(r).compare(**overrides) for r in best_runs]
             policy = [next(iter(s.values()))["itse"] for s in scores]
             pid = list(scores[0].values())[1]["itse"]
             lines.append(f"| {name} | {_median_range(policy)} | {pid:.4g} | {pid / np.median(policy):.3g}x |")
-            gen_rows += [[preset, best, name, i, p, pid] for i, p in enumerate(policy)]
-        lines.append("")
+            gen_rows += [[preset, best[preset], name, i, p, pid] for i, p in enumerate(policy)]
+        lines += ["", f"The best seed's policy is committed in `policies/{target.name}/`; "
+                  f"`puma560 evaluate --policy {out.as_posix()}/policies/{target.name}` scores it.", ""]
         steps_per_episode = control_steps({"preset": preset, "action_mode": "residual", **SCENARIO})
-        medians = {label: float(np.median([f["itse"] for f in fs])) for label, fs in finals.items()}
+        medians = {label: float(np.median([f["itse"] for f in fs])) for label, fs in finals_of.items()}
         tuner = _tuner_cost(out, preset, medians, args)
         lines += ["Cost: episodes of experience until the median run's final ITSE is first reached (RL: the "
                   "first evaluation at or below it; per-joint tuner on butterfly+D: the first episode whose best "
                   "is at or below it; the base PID's own tuning is not counted for RL).", "",
                   "| run | final ITSE | RL episodes | per-joint tuner episodes |", "|---|---|---|---|"]
         for label, itse in medians.items():
-            if itse >= baselines["tuned"]:
+            if itse >= baselines["tuned PID"] and label.endswith("residual"):
                 lines.append(f"| {label} | {itse:.4g} | no gain over the tuned PID | {tuner[label]:.0f} |")
                 cost_rows.append([preset, label, itse, float("nan"), tuner[label]])
                 continue
@@ -225,6 +269,8 @@ def study(args: argparse.Namespace) -> Path:
         lines += ["", f"The tuned PID's gains (the residual's base) come from: {source}.", ""]
     write_csv(out / "final.csv", ["preset", "run", "seed", "itse", "isex", "isey", "wall_time", "env_steps"],
               final_rows)
+    write_csv(out / "curves.csv", ["preset", "run", "seed", "env_steps", "wall_time", "eval_itse", "eval_isex",
+                                   "eval_isey"], curve_rows)
     write_csv(out / "generalization.csv", ["preset", "algo", "scenario", "seed", "policy_itse", "tuned_pid_itse"],
               gen_rows)
     write_csv(out / "cost.csv", ["preset", "run", "final_itse", "rl_episodes", "tuner_episodes"], cost_rows)
@@ -246,18 +292,18 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--presets", nargs="+", default=list(PRESETS), choices=PRESETS)
     parser.add_argument("--algos", nargs="+", default=list(ALGOS), choices=ALGOS)
     parser.add_argument("--seeds", type=int, default=SEEDS)
-    parser.add_argument("--timesteps", type=int, default=TIMESTEPS)
+    parser.add_argument("--timesteps", type=int, help="one budget of env steps for every run (default: TIMESTEPS)")
+    parser.add_argument("--runs", type=Path, help="the runs' directories (default: <out>/runs)")
+    parser.add_argument("--jobs", type=int, default=1, help="runs at a time, each on one core")
     parser.add_argument("--modes", action=argparse.BooleanOptionalAction, default=True,
                         help="also run the best algorithm in gains and voltage modes")
-    parser.add_argument("--nthread", type=int, help="simulation threads per run (default: all cores)")
-    parser.add_argument("--quiet", action="store_true", help="no progress bars")
+    parser.add_argument("--quiet", action="store_true", help="only warnings and the report's path")
     argv = sys.argv[1:] if argv is None else argv
     args = parser.parse_args(argv)
     args.argv = argv
+    if args.runs is None:
+        args.runs = Path(args.out) / "runs"
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format="%(message)s")
-    import torch
-
-    torch.set_num_threads(1)
     print(f"wrote {study(args)}")
 
 

@@ -15,7 +15,7 @@ from gymnasium.utils.env_checker import check_env
 
 import puma_env
 from puma_env.envs.view import SCENE_SHARE
-from puma_env.episodes.gains import BOX_FACTOR, untuned_gains
+from puma_env.episodes.gains import gain_bounds, untuned_gains
 from puma_env.episodes.tracking import DIVERGENCE_PENALTY
 
 
@@ -41,7 +41,7 @@ def test_constant_gains_action_scores_the_engines_itse(trajectory, disturbance):
     action = np.linspace(-0.6, 0.8, 18).astype(np.float32)
     env = gym.make("Puma560Track-v0", trajectory=trajectory, disturbance=disturbance)
     total, steps, info, terminated = _run(env, action)
-    gains = untuned_gains() * BOX_FACTOR ** action.astype(float)
+    gains = untuned_gains() * 3.0 ** action.astype(float)   # the paper's box, [k0/3, 3·k0]
     engine = puma_env.evaluate(gains, trajectory, disturbance)
     assert not terminated
     assert steps == int(np.ceil(engine.nsteps / 10))
@@ -49,6 +49,21 @@ def test_constant_gains_action_scores_the_engines_itse(trajectory, disturbance):
     assert info["itse"] == pytest.approx(engine.itse[0], rel=1e-9)
     assert info["isex"] == pytest.approx(engine.isex[0], rel=1e-9)
     assert info["isey"] == pytest.approx(engine.isey[0], rel=1e-9)
+
+
+def test_gains_actions_span_the_hardware_box_from_k0_to_either_face():
+    from puma_env.episodes.tracking import TrackingBatch
+
+    batch = TrackingBatch(3, preset="hardware", duration=0.05)
+    try:
+        gains = batch.gains_of(np.repeat([[-1.0], [0.0], [1.0]], 18, axis=1))
+    finally:
+        batch.close()
+    lower, upper = gain_bounds("hardware")
+    np.testing.assert_allclose(gains, [lower, untuned_gains(), upper], rtol=1e-12)
+    # kp up to 5·k0, ki up to 200·k0, kd up to 20·k0; all down to k0/30
+    np.testing.assert_allclose(upper / untuned_gains(), np.repeat([5.0, 200.0, 20.0], 6), rtol=1e-12)
+    np.testing.assert_allclose(untuned_gains() / lower, 30.0, rtol=1e-12)
 
 
 def test_zero_residual_equals_the_pid_at_fixed_gains():

@@ -179,23 +179,28 @@ def test_hardware_k0_and_box():
     k0 = untuned_gains("hardware")
     np.testing.assert_array_equal(k0, untuned_gains())
     lo, hi = gain_bounds("hardware")
-    # kp1 of k0 is 403.15 V/rad (docs/episodes.md); the hardware box is a factor 30 either side.
-    assert lo[0] == pytest.approx(13.438, abs=1e-3) and hi[0] == pytest.approx(12094.5, abs=0.5)
-    np.testing.assert_allclose(hi / lo, 900.0)
+    # kp1 of k0 is 403.15 V/rad (docs/episodes.md): the hardware box holds kp1 in [k0/30, 5·k0].
+    assert lo[0] == pytest.approx(13.438, abs=1e-3) and hi[0] == pytest.approx(2015.75, abs=0.05)
     hardware = {"delay": True, "derivative_filter": HARDWARE["derivative_filter"]}
-    ms = max_sensitivity(k0, **hardware)[0]
-    assert np.all(ms < HARDWARE["ms_bound"]), "k0 must satisfy the preset's own bound"
-    for corner in (hi, np.concatenate([hi[:12], lo[12:]])):
-        poles = closed_loop_poles(corner, **hardware)[0]
-        assert np.all(np.abs(poles).max(axis=1) > 1.0), "the box must reach past every loop's stability limit"
-    for gain in range(18):
-        # Each gain alone raised from k0 to the box's upper bound destabilises its joint's loop,
-        # and the loop is still stable a third of the way there (in log terms).
-        for scale, unstable in ((hi[gain] / k0[gain], True), ((hi[gain] / k0[gain]) ** (1 / 3), False)):
-            g = k0.copy()
-            g[gain] *= scale
-            radius = np.abs(closed_loop_poles(g, **hardware)[0, gain % 6]).max()
-            assert (radius > 1.0) == unstable, (gain, scale)
+    assert np.all(max_sensitivity(k0, **hardware)[0] < HARDWARE["ms_bound"]), "k0 must satisfy the preset's own bound"
+
+
+def test_hardware_box_contains_every_joint_loop_that_keeps_the_ms_bound():
+    """At each upper face of kp, ki and kd, no joint loop keeps Ms <= 2, whatever its other two gains in the box
+    (a 25 x 25 log grid): going up, the bound stops a tuner before a face does."""
+    lo, hi = gain_bounds("hardware")
+    hardware = {"delay": True, "derivative_filter": HARDWARE["derivative_filter"]}
+    grid = np.linspace(0.0, 1.0, 25)
+    for kind in range(3):
+        others = [t for t in range(3) if t != kind]
+        u1, u2 = (a.ravel() for a in np.meshgrid(grid, grid))
+        gains = np.empty((u1.size, 18))
+        gains[:, 6 * kind:6 * kind + 6] = hi[6 * kind:6 * kind + 6]
+        for t, u in zip(others, (u1, u2), strict=True):
+            sl = slice(6 * t, 6 * t + 6)
+            gains[:, sl] = lo[sl] * (hi[sl] / lo[sl]) ** u[:, None]
+        ms = max_sensitivity(gains, **hardware)
+        assert np.all(ms > HARDWARE["ms_bound"]), f"{'kp ki kd'.split()[kind]} face: a feasible loop on it"
 
 
 def test_max_sensitivity_against_python_control():

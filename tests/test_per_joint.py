@@ -184,7 +184,7 @@ def test_the_puma_objective_hands_per_joint_its_joints_itse():
     assert blocks.shape == (2, 6)
     np.testing.assert_allclose(blocks.sum(axis=1), itse, rtol=1e-12)
     hardware = Episode(trajectory="circle", duration=0.3, preset="hardware")
-    upper = gain_bounds("hardware")[1][None]  # every gain at 10 k0: breaks the Ms bound, not simulated
+    upper = gain_bounds("hardware")[1][None]  # every gain on its upper face: breaks the Ms bound, not simulated
     value, blocks = ITSEObjective(hardware)(upper), ITSEObjective(hardware, per_joint=True)(upper)
     assert value[0] >= VIOLATION_SCORE
     np.testing.assert_allclose(blocks[0], value[0] / 6, rtol=1e-15)

@@ -34,9 +34,13 @@ class Puma560TrackEnv(gym.Env):
 
     | action_mode | n | meaning |
     |---|---|---|
-    | "gains" (default) | 18 | PID gains k0·3^a, [kp1..kp6, ki1..ki6, kd1..kd6]: a = 0 is k0, ±1 the box's edges |
+    | "gains" (default) | 18 | PID gains [kp1..kp6, ki1..ki6, kd1..kd6] in the preset's box: k0·3^a (paper) |
     | "voltage" | 6 | armature voltages a·`voltage_scale` (V); no PID |
     | "residual" | 6 | voltages a·`voltage_scale` added to the output of the PID at fixed `gains` (default k0) |
+
+    A "gains" action a = 0 is k0 and ±1 the box's faces (`gain_bounds`); in
+    between, k0·above^a for a >= 0 and k0·below^a for a < 0, the box being
+    [k0/below, above·k0] per gain type (`puma_env.episodes.presets.BOX_FACTORS`).
 
     ## Observation space
 

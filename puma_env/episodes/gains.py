@@ -30,7 +30,7 @@ import mujoco
 import numpy as np
 
 from puma_env.episodes.pid import check_gains
-from puma_env.episodes.presets import BOX_FACTORS, check_preset
+from puma_env.episodes.presets import BOX_FACTORS, GAIN_TYPES, check_preset
 from puma_env.model import params
 from puma_env.model.mjcf import build_mjcf
 
@@ -40,8 +40,6 @@ UNTUNED_BANDWIDTH = np.array([30.0, 50.0, 55.0, 60.0, 60.0, 60.0])
 INTEGRAL_POLE_RATIO = 8.0
 """The integral's closed-loop pole sits at -ω/8."""
 
-BOX_FACTOR = BOX_FACTORS["paper"]
-"""The paper's search box: each gain in [k0/3, 3·k0]."""
 
 TABLE1_GAINS = np.array([
     644.31, 738.38, 659.89, 1320.55, 1312.88, 1344.77,
@@ -78,11 +76,19 @@ def untuned_gains(preset: str = "paper") -> np.ndarray:
     return np.concatenate([J * (w**2 + 2 * w * wi) / b, J * w**2 * wi / b, (J * (2 * w + wi) - a) / b])
 
 
+def box_factors(preset: str = "paper") -> tuple[np.ndarray, np.ndarray]:
+    """Per gain (18,), the factors (below, above) of the preset's box [k0/below, above·k0] (`presets.BOX_FACTORS`)."""
+    factors = BOX_FACTORS[check_preset(preset)]
+    below, above = (np.repeat([factors[t][side] for t in GAIN_TYPES], params.NJOINTS) for side in (0, 1))
+    return below, above
+
+
 def gain_bounds(preset: str = "paper") -> tuple[np.ndarray, np.ndarray]:
-    """The preset's search box (k0/f, f·k0), each (18,): f = 3 for the paper, 30 for the hardware preset."""
+    """The preset's search box, each (18,): [k0/below, above·k0] per gain type (`presets.BOX_FACTORS`), for the
+    paper [k0/3, 3·k0], for the hardware preset as far up as the Ms bound reaches."""
     k0 = untuned_gains(preset)
-    factor = BOX_FACTORS[preset]
-    return k0 / factor, k0 * factor
+    below, above = box_factors(preset)
+    return k0 / below, k0 * above
 
 TUNED_GAINS_DIR = Path(__file__).with_name("tuned_gains")
 """Package data: per preset, `<preset>.json` holds its best committed tuned gains (key "gains") and their provenance."""

@@ -16,8 +16,10 @@ episode with the one-sample delay only.
   starts on the path (at the reference's first pose and velocity); the
   disturbance enters as a joint torque; each joint's loop must keep the
   maximum sensitivity Ms <= 2.0 (`puma_env.episodes.robustness`),
-  and the search box, [k0/30, 30·k0], reaches past every loop's stability
-  limit along every single gain from k0 (at most 21·k0, kd3). docs/hardware.md gives the sources and the measurements.
+  and the search box (kp in [k0/30, 5·k0], ki in [k0/30, 200·k0], kd in
+  [k0/30, 20·k0]) contains every gain set of a joint loop that keeps that
+  bound, so the bound sets the optimum (`BOX_FACTORS`). docs/hardware.md
+  gives the sources and the measurements.
 """
 
 from __future__ import annotations
@@ -68,10 +70,21 @@ PRESET_OPTIONS: dict[str, dict[str, object]] = {
 }
 PRESETS = tuple(PRESET_OPTIONS)
 
-BOX_FACTORS = {"paper": 3.0, "hardware": 30.0}
-"""Each preset's search box: every gain in [k0/f, f·k0]. The hardware preset's f is the smallest
-round factor beyond every joint loop's stability limit along each single gain from k0
-(kp 6.5-11·k0, ki 16-20·k0, kd 12-21·k0 with the preset's delay and derivative filter)."""
+GAIN_TYPES = ("kp", "ki", "kd")
+"""The PID's gain types, in the order of the 18-gain vector [kp1..kp6, ki1..ki6, kd1..kd6]."""
+
+BOX_FACTORS: dict[str, dict[str, tuple[float, float]]] = {
+    "paper": {"kp": (3.0, 3.0), "ki": (3.0, 3.0), "kd": (3.0, 3.0)},
+    "hardware": {"kp": (30.0, 5.0), "ki": (30.0, 200.0), "kd": (30.0, 20.0)},
+}
+"""Each preset's search box per gain type: (below, above) puts every gain of the type in [k0/below, above·k0].
+
+The paper's box is [k0/3, 3·k0]. The hardware preset's upper faces come from the Ms bound: over the gain
+sets whose joint loop keeps Ms <= 2, the largest kp, ki and kd of any joint are 4.4, 87.5 and 9.1·k0
+(joints 1, 1 and 3), and each face is the smallest factor of the 1-2-5 series that leaves that extent at
+least 0.02 inside it in the log box (u <= 0.98), so the bound, not a face, stops a tuner going up. The lower
+faces stay at k0/30: the feasible set reaches down to zero in ki and kd (a log box cannot contain it), and
+no converged run comes near k0/30. docs/hardware.md derives them."""
 
 
 def check_preset(preset: str) -> str:

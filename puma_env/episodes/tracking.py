@@ -9,9 +9,10 @@ engine's ITSE.
 
 Action modes (each action component in [-1, 1], clipped):
 
-* "gains": 18 numbers a mapped log-uniformly onto the preset's box,
-  gains = k0·f^a (f = 3 for the paper, 30 for the hardware preset; a = 0 is
-  k0, ±1 the box's corners); the PID runs
+* "gains": 18 numbers a mapped log-linearly onto the preset's box from k0,
+  gains = k0·above^a for a >= 0 and k0·below^a for a < 0 (the box
+  [k0/below, above·k0], `gains.box_factors`: 3 and 3 for the paper, so
+  k0·3^a; a = 0 is k0, ±1 the box's faces); the PID runs
   with them until the next action, so a constant action is a static tuning
   and a changing one gain scheduling;
 * "voltage": six armature voltages a·`voltage_scale`, no PID;
@@ -45,9 +46,9 @@ import numpy as np
 from mujoco import rollout
 
 from puma_env.episodes.disturbance import joint_torques
+from puma_env.episodes.gains import box_factors
 from puma_env.episodes.metrics import MetricsAccumulator
 from puma_env.episodes.pid import SETPOINTS_PER_MOTOR, controller_settings, set_model_gains
-from puma_env.episodes.presets import BOX_FACTORS
 from puma_env.episodes.randomization import MODEL_PARAMETERS, Randomization
 from puma_env.episodes.setup import (
     CONTROL_SPEC,
@@ -153,7 +154,7 @@ class TrackingBatch:
                              "or a callable)")
         self.setup = EpisodeSetup(o, inputs=_INPUTS[t.action_mode], gains=t.gains)
         self.k0 = self.setup.untuned_gains
-        self.box_factor = BOX_FACTORS[o.preset]
+        self.box_below, self.box_above = box_factors(o.preset)
         self.setpoints = self.setup.setpoints.reshape(-1, params.NJOINTS, SETPOINTS_PER_MOTOR)
         self.model = self.setup.model
         self.servo: ServoEpisode | None = None
@@ -288,8 +289,9 @@ class TrackingBatch:
         return np.clip(a, -1.0, 1.0)
 
     def gains_of(self, actions: np.ndarray) -> np.ndarray:
-        """The PID gains a "gains" action stands for: k0·f^a (f the preset's box factor)."""
-        return self.k0 * self.box_factor ** np.clip(actions, -1.0, 1.0)
+        """The PID gains a "gains" action stands for: k0·above^a where a >= 0, k0·below^a where a < 0."""
+        a = np.clip(actions, -1.0, 1.0)
+        return self.k0 * np.where(a >= 0.0, self.box_above ** a, self.box_below ** a)
 
     def _apply_gains(self, rows: np.ndarray) -> None:
         """Set the PIDs of the arms `rows` to the gains their last "gains" action stands for."""
