@@ -136,10 +136,7 @@ def _learning_curves(out: Path, preset: str, groups: dict[str, list[Path]], base
     fig = Figure(figsize=(12, 4.5))
     whole, near = fig.subplots(1, 2)
     for label, runs in groups.items():
-        curves = [read_progress(r / "progress.csv") for r in runs]
-        steps = sorted(set.intersection(*[{row["env_steps"] for row in c} for c in curves]))
-        values = np.array([[next(row["eval_itse"] for row in c if row["env_steps"] == s) for s in steps]
-                           for c in curves])
+        steps, values = _curves(runs)
         for ax, scale in ((whole, 1.0), (near, baselines["tuned PID"])):
             line, = ax.plot(steps, np.median(values, axis=0) / scale, label=f"{label} (median of {len(runs)})")
             ax.fill_between(steps, values.min(axis=0) / scale, values.max(axis=0) / scale, color=line.get_color(),
@@ -173,11 +170,20 @@ def _tuner_cost(out: Path, preset: str, targets: dict[str, float], args: argpars
     return {name: next((n for n, best in history if best <= target), float("inf")) for name, target in targets.items()}
 
 
-def _episodes_to(run: Path, target: float, steps_per_episode: float) -> float:
-    for row in read_progress(run / "progress.csv"):
-        if row["eval_itse"] <= target:
-            return row["env_steps"] / steps_per_episode
-    return float("inf")
+def _curves(runs: list[Path]) -> tuple[np.ndarray, np.ndarray]:
+    """Env steps (n,) of the evaluation points all `runs` have, and each run's eval ITSE there (runs, n)."""
+    curves = [read_progress(r / "progress.csv") for r in runs]
+    steps = sorted(set.intersection(*[{row["env_steps"] for row in c} for c in curves]))
+    values = np.array([[next(row["eval_itse"] for row in c if row["env_steps"] == s) for s in steps] for c in curves])
+    return np.array(steps), values
+
+
+def _episodes_to(runs: list[Path], target: float, steps_per_episode: float) -> float:
+    """Episodes of experience until the median learning curve of `runs` first reaches `target` (inf: never)."""
+    steps, values = _curves(runs)
+    median = np.median(values, axis=0)
+    reached = np.flatnonzero(median <= target)
+    return float(steps[reached[0]] / steps_per_episode) if reached.size else float("inf")
 
 
 def study(args: argparse.Namespace) -> Path:
@@ -253,16 +259,18 @@ def study(args: argparse.Namespace) -> Path:
         steps_per_episode = control_steps({"preset": preset, "action_mode": "residual", **SCENARIO})
         medians = {label: float(np.median([f["itse"] for f in fs])) for label, fs in finals_of.items()}
         tuner = _tuner_cost(out, preset, medians, args)
-        lines += ["Cost: episodes of experience until the median run's final ITSE is first reached (RL: the "
-                  "first evaluation at or below it; per-joint tuner on butterfly+D: the first episode whose best "
-                  "is at or below it; the base PID's own tuning is not counted for RL).", "",
+        lines += ["Cost: episodes of experience until the median learning curve first reaches its final value "
+                  "(RL: the first evaluation point at or below it, the base PID's own tuning not counted), beside "
+                  "the episodes the per-joint tuner, tuning on butterfly+D from k0, takes until its best is at or "
+                  "below the same ITSE (inf: not within its "
+                  f"{TUNER_EPISODES} episodes).", "",
                   "| run | final ITSE | RL episodes | per-joint tuner episodes |", "|---|---|---|---|"]
         for label, itse in medians.items():
-            if itse >= baselines["tuned PID"] and label.endswith("residual"):
+            if itse >= baselines["tuned PID"]:
                 lines.append(f"| {label} | {itse:.4g} | no gain over the tuned PID | {tuner[label]:.0f} |")
                 cost_rows.append([preset, label, itse, float("nan"), tuner[label]])
                 continue
-            episodes = float(np.median([_episodes_to(r, itse, steps_per_episode) for r in groups[label]]))
+            episodes = _episodes_to(groups[label], itse, steps_per_episode)
             lines.append(f"| {label} | {itse:.4g} | {episodes:.0f} | {tuner[label]:.0f} |")
             cost_rows.append([preset, label, itse, episodes, tuner[label]])
         source = json.loads((TUNED_GAINS_DIR / f"{preset}.json").read_text())["source"]
