@@ -124,3 +124,10 @@ def test_a_lock_file_without_a_pid_is_taken_over(tmp_path):
     (tmp_path / LOCK_NAME).write_text("garbage")
     with run_directory(tmp_path):
         assert (tmp_path / LOCK_NAME).read_text() == f"{os.getpid()}\n"
+
+
+def test_run_directory_error_crosses_a_process_boundary_intact():
+    import pickle
+
+    error = pickle.loads(pickle.dumps(RunDirectoryError("holds a run", "/tmp/somewhere")))
+    assert (error.what, error.where, str(error)) == ("holds a run", "/tmp/somewhere", "holds a run (/tmp/somewhere)")

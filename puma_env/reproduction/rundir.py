@@ -44,6 +44,10 @@ class RunDirectoryError(RuntimeError):
         self.what, self.where = what, str(where)
         super().__init__(f"{what} ({self.where})")
 
+    def __reduce__(self) -> tuple[type, tuple[str, str]]:
+        """Pickled by its two arguments, so that it crosses from a worker process to the parent intact."""
+        return type(self), (self.what, self.where)
+
 
 def holds_run(path: str | os.PathLike) -> bool:
     """True if `path` is a directory with one of the `RUN_FILES` in it."""
