@@ -55,13 +55,15 @@ log = logging.getLogger("rl_study")
 
 SCENARIO = {"trajectory": "butterfly", "disturbance": True}
 """The main scenario: every run trains and is evaluated on it."""
-TIMESTEPS = {"ppo": 300_000, "sac": 100_000, "td3": 100_000}
-"""Env steps per run: 477 butterfly episodes for PPO, 159 for SAC and TD3. Measured on butterfly+D (hyperparams.json
-version 3, two runs at a time on this 2-core machine, one core each, evaluations included): PPO trains at about
-1,000-1,200 env steps/s, SAC and TD3 at about 200 (their 4 gradient steps per step of 16 arms bound them), so a
-PPO run takes about 5 min and an off-policy run about 8 min. At 300k steps each the off-policy runs alone would
-take the study past 5 h; the curves are plotted against env steps, so every algorithm can be compared at 100k."""
+TIMESTEPS = {"ppo": 300_000, "sac": 60_000, "td3": 60_000}
+"""Env steps per run: 477 butterfly episodes for PPO, 95 for SAC and TD3. Measured on butterfly+D (hyperparams.json
+version 3, four runs at a time on this 2-core machine, evaluations included): PPO trains at about 700 env steps/s
+per core and SAC and TD3 at about 200 (their 4 gradient steps per step of 16 arms bound them), so a PPO run costs
+about 7 core-minutes and an off-policy run 5. At 300k steps each, the off-policy runs alone would take the study
+past 6 h; the curves are plotted against env steps, so every algorithm can be compared at 60k."""
 SEEDS = 3
+TARGET_GAIN = 0.3
+"""The study's target: the best residual policy's median ITSE at least 30% below the tuned PID's."""
 TUNER_EPISODES = 3000
 """The per-joint tuner's budget on the main scenario (it reaches 1.01x its best within it on the circle)."""
 GENERALIZATION = {
@@ -147,7 +149,8 @@ def _learning_curves(out: Path, preset: str, groups: dict[str, list[Path]], base
         whole.axhline(itse, color="k", linestyle=style, label=f"{label} ({itse:.4g})")
         if label != "untuned PID":
             near.axhline(itse / baselines["tuned PID"], color="k", linestyle=style, label=label)
-    near.axhline(0.7, color="tab:red", linestyle=(0, (1, 3)), label="target: 30% below the tuned PID")
+    near.axhline(1.0 - TARGET_GAIN, color="tab:red", linestyle=(0, (1, 3)),
+                 label=f"target: {100 * TARGET_GAIN:.0f}% below the tuned PID")
     near.set_ylim(0.0, 1.5)
     whole.set_yscale("log")
     whole.set_ylabel("eval ITSE (butterfly+D)")
@@ -241,7 +244,11 @@ def study(args: argparse.Namespace) -> Path:
             for i, run in enumerate(groups[label]):
                 curve_rows += [[preset, label, i, row["env_steps"], row["wall_time"], row["eval_itse"],
                                 row["eval_isex"], row["eval_isey"]] for row in read_progress(run / "progress.csv")]
-        lines.append("")
+        best_change = 100.0 * (np.median([f["itse"] for f in finals_of[f"{best[preset]} residual"]])
+                               / baselines["tuned PID"] - 1.0)
+        verdict = "met" if best_change <= -100.0 * TARGET_GAIN else "missed"
+        lines += ["", f"Best residual algorithm: {best[preset]}, median {best_change:+.1f}% ITSE against the tuned PID "
+                  f"it starts from. Target, {100 * TARGET_GAIN:.0f}% below the tuned PID: **{verdict}**.", ""]
         best_runs = groups[f"{best[preset]} residual"]
         best_run = min(best_runs, key=lambda r: _final(r)["itse"])
         target = out / "policies" / f"{preset}-{best[preset]}-residual"
