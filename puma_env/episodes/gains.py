@@ -40,7 +40,6 @@ UNTUNED_BANDWIDTH = np.array([30.0, 50.0, 55.0, 60.0, 60.0, 60.0])
 INTEGRAL_POLE_RATIO = 8.0
 """The integral's closed-loop pole sits at -ω/8."""
 
-
 TABLE1_GAINS = np.array([
     644.31, 738.38, 659.89, 1320.55, 1312.88, 1344.77,
     1978.01, 1803.18, 2457.19, 7179.15, 7289.25, 7971.69,

@@ -84,7 +84,7 @@ sets whose joint loop keeps Ms <= 2, the largest kp, ki and kd of any joint are 
 (joints 1, 1 and 3), and each face is the smallest factor of the 1-2-5 series that leaves that extent at
 least 0.02 inside it in the log box (u <= 0.98), so the bound, not a face, stops a tuner going up. The lower
 faces stay at k0/30: the feasible set reaches down to zero in ki and kd (a log box cannot contain it), and
-no converged run comes near k0/30. docs/hardware.md derives them."""
+the per-joint and least-squares optima keep every gain at u >= 0.67. docs/hardware.md derives them."""
 
 
 def check_preset(preset: str) -> str:
