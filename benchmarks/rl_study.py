@@ -92,16 +92,17 @@ def _train_one(where: Path, preset: str, algo: str, mode: str, seed: int, timest
 
 
 def _train_all(specs: list[tuple[str, str, str, int]], args: argparse.Namespace,
-               timesteps: int | None = None) -> dict[tuple, Path]:
+               share: float = 1.0) -> dict[tuple, Path]:
     """Train (or read back) every run of `specs` (preset, algo, mode, seed), `args.jobs` at a time, each for
-    `timesteps` env steps (default: its algorithm's budget, `_budget`)."""
+    `share` of its algorithm's budget (`_budget`)."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
     where = {spec: _run_dir(args.runs, *spec) for spec in specs}
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=args.jobs, mp_context=context) as pool:
-        futures = [pool.submit(_train_one, where[spec], *spec, timesteps or _budget(spec[1], args)) for spec in specs]
+        futures = [pool.submit(_train_one, where[spec], *spec, round(share * _budget(spec[1], args)))
+                   for spec in specs]
         for future in as_completed(futures):
             log.info("%s", future.result())
     return where
@@ -195,15 +196,15 @@ def study(args: argparse.Namespace) -> Path:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     budgets = ", ".join(f"{algo} {_budget(algo, args):,}" for algo in args.algos)
-    mode_budget = "its algorithm's budget" if args.mode_timesteps is None else f"{args.mode_timesteps:,}"
+    mode_budget = ", ".join(f"{algo} {round(args.mode_share * _budget(algo, args)):,}" for algo in args.algos)
     lines = [
         "# Learned controllers against the tuned PID",
         "",
         f"* Produced by: `python benchmarks/rl_study.py {' '.join(args.argv)}`",
         f"* Commit: {_commit()}; {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC; {platform.machine()}, "
         f"Python {platform.python_version()}; {args.jobs} runs at a time, one core each",
-        f"* Scenario: butterfly+D (train and evaluate); env steps per run: {budgets} (a gains or voltage run: "
-        f"{mode_budget}); seeds 0..{args.seeds - 1}; settings: puma_env/envs/hyperparams.json; one "
+        f"* Scenario: butterfly+D (train and evaluate); env steps per run: {budgets} (a gains or voltage run of "
+        f"the best algorithm: {mode_budget}); seeds 0..{args.seeds - 1}; settings: puma_env/envs/hyperparams.json; one "
         "deterministic evaluation episode per evaluation point",
         "",
     ]
@@ -216,7 +217,7 @@ def study(args: argparse.Namespace) -> Path:
     if args.modes:
         modes = [(preset, best[preset], mode, seed) for preset in args.presets for mode in ("gains", "voltage")
                  for seed in range(args.seeds)]
-        where.update(_train_all(modes, args, args.mode_timesteps))
+        where.update(_train_all(modes, args, args.mode_share))
     final_rows, gen_rows, cost_rows, curve_rows = [], [], [], []
     for preset in args.presets:
         baselines = _baselines(preset)
@@ -311,8 +312,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--algos", nargs="+", default=list(ALGOS), choices=ALGOS)
     parser.add_argument("--seeds", type=int, default=SEEDS)
     parser.add_argument("--timesteps", type=int, help="one budget of env steps for every run (default: TIMESTEPS)")
-    parser.add_argument("--mode-timesteps", type=int,
-                        help="env steps of each gains and voltage run (default: its algorithm's budget)")
+    parser.add_argument("--mode-share", type=float, default=1.0,
+                        help="env steps of each gains and voltage run, as a share of its algorithm's budget")
     parser.add_argument("--runs", type=Path, help="the runs' directories (default: <out>/runs)")
     parser.add_argument("--jobs", type=int, default=1, help="runs at a time, each on one core")
     parser.add_argument("--modes", action=argparse.BooleanOptionalAction, default=True,
