@@ -19,8 +19,8 @@ best, the cost per episode (wall time over episodes, on this machine).
 Ms bound, per joint, measured from k0: alone (the other two gains at k0), and
 at all (the largest value for which some pair of the other two, on a log grid
 over [k0/100, 300·k0], keeps the bound; the grid over the gain itself is 3%
-fine, over 2-6·k0 for kp, 20-200·k0 for ki and 3-15·k0 for kd). The hardware preset's upper faces (`presets.BOX_FACTORS`) are set
-from the second.
+fine, over 2-6·k0 for kp, 20-200·k0 for ki and 3-15·k0 for kd). The hardware
+preset's upper faces (`presets.BOX_FACTORS`) are set from the second.
 
 `--wide-ki F ...`: per-joint CMA-ES (seed 1, `--wide-ki-budget` episodes) in the
 preset's box with the integral gains' upper face moved to F·k0: where ki goes
