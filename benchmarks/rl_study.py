@@ -56,11 +56,12 @@ log = logging.getLogger("rl_study")
 SCENARIO = {"trajectory": "butterfly", "disturbance": True}
 """The main scenario: every run trains and is evaluated on it."""
 TIMESTEPS = {"ppo": 300_000, "sac": 60_000, "td3": 60_000}
-"""Env steps per run: 477 butterfly episodes for PPO, 95 for SAC and TD3. Measured on butterfly+D (hyperparams.json
-version 3, four runs at a time on this 2-core machine, evaluations included): PPO trains at about 700 env steps/s
-per core and SAC and TD3 at about 200 (their 4 gradient steps per step of 16 arms bound them), so a PPO run costs
-about 7 core-minutes and an off-policy run 5. At 300k steps each, the off-policy runs alone would take the study
-past 6 h; the curves are plotted against env steps, so every algorithm can be compared at 60k."""
+"""Env steps per run: 477 butterfly episodes for PPO, 95 for SAC and TD3. Measured in the committed study
+(hyperparams.json version 3, four runs sharing this machine's 2 cores, evaluations included): PPO ran at
+260-300 env steps/s a run and SAC and TD3 at 53-62 (their 4 gradient steps per step of 16 arms bound them), so
+a run of either took 16-19 min, and the study about 2 h of both cores. At 300k steps each, the off-policy
+runs alone would take it past 6 h; the curves are plotted against env steps, so every algorithm can be
+compared at 60k."""
 SEEDS = 3
 TARGET_GAIN = 0.3
 """The study's target: the best residual policy's median ITSE at least 30% below the tuned PID's."""
