@@ -2,9 +2,12 @@
 the report's claim verdicts on a synthetic reproduction with known answers."""
 
 import csv
+import json
+import re
 import shutil
 import subprocess
 import sys
+import time
 from types import SimpleNamespace
 
 import imageio
@@ -13,9 +16,13 @@ import pytest
 
 from puma_env.envs.view import SCENE_SHARE
 from puma_env.episodes.engine import Episode
-from puma_env.episodes.gains import untuned_gains
+from puma_env.episodes.gains import TABLE1_GAINS, gain_bounds, untuned_gains
+from puma_env.episodes.presets import MS_BOUND
+from puma_env.reproduction.invocations import INVOCATIONS_NAME
+from puma_env.reproduction.paper import SCENARIOS
+from puma_env.reproduction.projection import jobs_to_do, projected_seconds
 from puma_env.reproduction.report import claims
-from puma_env.reproduction.reproduce import QUICK, Protocol, Reproduction, reproduce
+from puma_env.reproduction.reproduce import QUICK, TUNED_METHODS, Protocol, Reproduction, reproduce
 from tuners import IterationRecord, Result
 
 TINY = Protocol("tiny", seeds=1, ga_generations=2, hybrid_generations=1, evals=40, video_size=(160, 120),
@@ -26,13 +33,25 @@ PAPER_ITSE = {("untuned", "circle"): 1.7552, ("ga", "circle+D"): 1.0123, ("sa", 
               ("gps", "butterfly+D"): 967.0231, ("ga-sa", "circle"): 0.3809, ("ga-gps", "circle"): 0.1535,
               ("untuned", "butterfly+D"): 1626.4, ("ga-gps", "butterfly+D"): 340.6403}
 PAPER_GA_GPS_CIRCLE_ISEX_ISEY = (0.2272, 0.0906)
+PAPER_PRESET_COLUMNS = {
+    "table2": "method,scenario,itse_median,itse_min,itse_max,paper_itse,improvement,paper_improvement",
+    "table3": "method,scenario,isex_median,paper_isex,isey_median,paper_isey,isex_settled_median,isey_settled_median",
+    "robustness": "method,condition,itse_median,degradation",
+}
+"""The paper preset's CSV headers, as they were before gain sets breaking a bound were flagged."""
 
 
 @pytest.fixture(scope="module")
-def report_dir(tmp_path_factory):
+def tiny(tmp_path_factory):
+    """The reproduction on TINY, not quiet, so that it projects its tuning time (the projection's accuracy is
+    printed by benchmarks/bench_projection.py, not asserted): (its directory, its result)."""
     out = tmp_path_factory.mktemp("reproduce")
-    reproduce(out, protocol=TINY, quiet=True)
-    return out
+    return out, reproduce(out, protocol=TINY)
+
+
+@pytest.fixture(scope="module")
+def report_dir(tiny):
+    return tiny[0]
 
 
 def _rows(path):
@@ -70,9 +89,22 @@ def test_report_tables_show_the_papers_numbers(report_dir):
         assert 0 <= float(r["isex_settled_median"]) <= float(r["isex_median"])
         assert 0 <= float(r["isey_settled_median"]) <= float(r["isey_median"])
     assert any(float(r["isex_settled_median"]) < float(r["isex_median"]) for r in finite)
-    assert "start at q = 0" in text
     assert len(_rows(report_dir / "table1.csv")) == 6
     assert len(_rows(report_dir / "robustness.csv")) == 10 * 8  # untuned, 8 tuning methods, table1; 8 conditions
+
+
+def test_the_paper_preset_flags_no_bound(report_dir):
+    """The paper preset has no Ms bound: no row is marked, and the CSVs keep their columns."""
+    assert "breaks Ms" not in (report_dir / "REPORT.md").read_text()
+    for table, columns in PAPER_PRESET_COLUMNS.items():
+        assert (report_dir / f"{table}.csv").read_text().splitlines()[0] == columns, table
+
+
+def test_the_paper_header_names_its_start_and_box(report_dir):
+    header = (report_dir / "REPORT.md").read_text().split("## Table II")[0]
+    assert "start at rest at q = 0, so the episode opens with a step" in header
+    assert "every gain in [k0/3, 3·k0]" in header and "D as a joint torque on all six joints" in header
+    assert "Ms <=" not in header
 
 
 def test_the_markdown_shows_the_csv_rows(report_dir):
@@ -103,14 +135,13 @@ def test_figures_and_a_video_that_shows_the_arm_move(report_dir):
 @pytest.fixture(scope="module")
 def hardware_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("reproduce-hardware")
-    reproduce(out, protocol=TINY, quiet=True, videos=False, robustness=False, preset="hardware")
+    reproduce(out, protocol=TINY, quiet=True, videos=False, preset="hardware")
     return out
 
 
 def test_the_hardware_report_names_its_preset_and_shows_ert_and_ecdf(hardware_dir):
     text = (hardware_dir / "REPORT.md").read_text()
     assert "* Preset: **hardware**" in text
-    assert "start on the path" in text and "start at q = 0" not in text
     assert "| scenario | method | runs | f_best | ERT ε=1 | ERT ε=0.1 | ERT ε=0.01 | ERT ε=0.001 |" in text
     assert (hardware_dir / "figures" / "ecdf_hardware.png").stat().st_size > 0
     # The paper preset's verdicts beside, from the committed full reproduction (docs/results/REPORT.md).
@@ -127,15 +158,102 @@ def test_the_hardware_report_names_its_preset_and_shows_ert_and_ecdf(hardware_di
     assert float(untuned["itse_median"]) == pytest.approx(float(k0.itse[0]), rel=1e-9)
 
 
-def test_a_resumed_run_equals_the_uninterrupted_one(report_dir, tmp_path):
-    out = tmp_path / "resumed"
+def test_the_hardware_header_says_its_own_start_box_and_bound(hardware_dir):
+    header = (hardware_dir / "REPORT.md").read_text().split("## Table II")[0]
+    assert "start on the path, at the reference's first pose and velocity" in header
+    assert "q = 0" not in header and "opens with a step" not in header
+    assert "D as a joint torque on all six joints" in header
+    # The box the tuners search, per gain type, from the bounds themselves.
+    k0 = untuned_gains("hardware")
+    lower, upper = gain_bounds("hardware")
+    for i, kind in enumerate(("kp", "ki", "kd")):
+        rows = slice(6 * i, 6 * i + 6)
+        below, above = np.unique(np.round(k0[rows] / lower[rows], 9)), np.unique(np.round(upper[rows] / k0[rows], 9))
+        assert len(below) == len(above) == 1, kind
+        assert f"{kind} in [k0/{below[0]:g}, {above[0]:g}·k0]" in header
+    assert f"each joint loop held to Ms <= {MS_BOUND:g}" in header
+
+
+def test_gains_that_break_the_bound_are_scored_without_it_and_marked(hardware_dir):
+    # Under the hardware preset the paper's Table I gains break the Ms bound: the preset does not simulate them.
+    assert Episode(trajectory="circle", preset="hardware").run(TABLE1_GAINS).violated[0]
+    table2 = {(r["method"], r["scenario"]): r for r in _rows(hardware_dir / "table2.csv")}
+    table3 = {(r["method"], r["scenario"]): r for r in _rows(hardware_dir / "table3.csv")}
+    for scenario, (trajectory, disturbance) in SCENARIOS.items():
+        free = Episode(trajectory=trajectory, disturbance=disturbance, preset="hardware", ms_bound=None).run(
+            TABLE1_GAINS)
+        assert np.isfinite(free.itse[0]), scenario
+        assert float(table2["table1", scenario]["itse_median"]) == pytest.approx(float(free.itse[0]), rel=1e-9)
+        assert float(table3["table1", scenario]["isex_median"]) == pytest.approx(float(free.isex[0]), rel=1e-9)
+        assert float(table3["table1", scenario]["isey_median"]) == pytest.approx(float(free.isey[0]), rel=1e-9)
+    # Flagged in every table that shows them; every tuned method's best gains keep the bound.
+    for table in ("table2", "table3", "robustness"):
+        flagged = {r["method"] for r in _rows(hardware_dir / f"{table}.csv") if r["breaks_ms_bound"] == "True"}
+        assert flagged == {"table1"}, table
+    text = (hardware_dir / "REPORT.md").read_text()
+    mark = f"table1 (breaks Ms <= {MS_BOUND:g})"
+    for section in ("## Table II", "## Table III", "## Robustness beyond the paper"):
+        shown = text.split(section, 1)[1].split("\n## ")[0]
+        assert f"| {mark} | " in shown and "without the bound (`ms_bound=None`)" in shown, section
+        assert "| table1 | " not in shown, section
+    assert f"(row `{mark}` of Tables II and III): circle ITSE {float(table2['table1', 'circle']['itse_median']):.4g}" \
+        in text
+
+
+EARLIER_INVOCATION = 600.0
+"""Seconds an earlier, interrupted invocation of the resumed reproduction ran (`resumed`)."""
+
+
+@pytest.fixture(scope="module")
+def resumed(report_dir, tmp_path_factory):
+    """The TINY reproduction resumed after an interruption: (its directory, the resume's wall time, s)."""
+    out = tmp_path_factory.mktemp("resumed")
     shutil.copytree(report_dir / "runs", out / "runs")
-    # One run interrupted: its summary is gone, its checkpoint remains; another never started.
+    # One run interrupted: its summary is gone, its checkpoint remains; another never started. The
+    # interrupted invocation ran for EARLIER_INVOCATION seconds.
     (out / "runs" / "ga-gps-seed0" / "gains.json").unlink()
     shutil.rmtree(out / "runs" / "sa-seed0")
+    (out / INVOCATIONS_NAME).write_text(json.dumps([{"started": "2026-01-01T00:00:00+00:00",
+                                                     "seconds": EARLIER_INVOCATION}]))
+    start = time.perf_counter()
     reproduce(out, protocol=TINY, quiet=True, resume=True, videos=False)
+    return out, time.perf_counter() - start
+
+
+def test_a_resumed_run_equals_the_uninterrupted_one(report_dir, resumed):
+    out, _ = resumed
     for table in ("table2.csv", "table3.csv", "table1.csv", "robustness.csv"):
         assert (out / table).read_text() == (report_dir / table).read_text(), table
+
+
+def test_the_report_gives_the_whole_reproductions_wall_time_across_invocations(resumed):
+    out, wall = resumed
+    entries = json.loads((out / INVOCATIONS_NAME).read_text())
+    assert len(entries) == 2 and entries[0]["seconds"] == EARLIER_INVOCATION
+    assert 0 < entries[1]["seconds"] <= wall
+    text = (out / "REPORT.md").read_text()
+    found = re.search(r"The tuning runs took ([\d.]+) min in all \(the sum of their wall times; the runs this "
+                      r"invocation tuned ran one after another\); this invocation, scoring included and figures and "
+                      r"videos not, ([\d.]+) min; the whole reproduction, 2 invocations \(the pauses between them not "
+                      r"counted\) from its first start to this report, ([\d.]+) min of wall time\.", text)
+    assert found, "the budgets section must state both times"
+    runs = sum(json.loads(g.read_text())["wall_time"] for g in (out / "runs").glob("*/gains.json")
+               if g.parent.name in {f"{m}-seed0" for m in TUNED_METHODS})
+    assert float(found[1]) == pytest.approx(runs / 60, abs=0.051)
+    # The earlier invocation and this one up to its report: at least the former, at most both in full.
+    assert EARLIER_INVOCATION / 60 <= float(found[3]) <= (EARLIER_INVOCATION + wall) / 60 + 0.05
+
+
+def test_a_resumed_reproduction_projects_only_the_runs_left(report_dir, tmp_path):
+    assert projected_seconds(TINY, ("circle", False), out=report_dir) == 0.0, "every run is finished"
+    out = tmp_path / "partial"
+    shutil.copytree(report_dir / "runs", out / "runs")
+    (out / "runs" / "ga-gps-seed0" / "gains.json").unlink()
+    shutil.rmtree(out / "runs" / "sa-seed0")
+    lines = (out / "runs" / "ga-gps-seed0" / "checkpoint.jsonl").read_text().splitlines()[1:]
+    recorded = sum(len(batch["points"]) for line in lines for batch in json.loads(line)["evaluations"])
+    assert recorded == TINY.evals
+    assert jobs_to_do(TINY, TUNED_METHODS, out) == [("sa", TINY.evals, 0), ("ga-gps", 0, recorded)]
 
 
 def test_a_second_reproduce_into_the_same_directory_is_refused(report_dir):

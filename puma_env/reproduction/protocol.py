@@ -7,6 +7,7 @@ Kept apart from `reproduce` (which runs) and `report` (which renders) so that bo
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -50,6 +51,18 @@ class Protocol:
         return {"generations": self.ga_generations} if name == "ga" else {"max_evals": self.evals}
 
 
+def tuning_jobs(protocol: Protocol, methods: tuple[str, ...]) -> list[tuple[str, int]]:
+    """(method, seed) of every tuning run of a reproduction: a method that draws no random numbers (GPS) gives one
+    run for every seed, so it runs once."""
+    return [(name, seed) for name in methods
+            for seed in range(1 if protocol.method(name).deterministic else protocol.seeds)]
+
+
+def run_path(out: Path, name: str, seed: int) -> Path:
+    """The directory of a reproduction's tuning run of `name` with `seed`."""
+    return out / "runs" / f"{name}-seed{seed}"
+
+
 FULL = Protocol("full", seeds=5, ga_generations=PAPER_GENERATIONS, hybrid_generations=paper.HYBRID_GA_GENERATIONS,
                 evals=PAPER_EVALS, video_size=(640, 480), video_fps=30)
 """The paper's settings: GA 500 generations of 60, hybrids 50 GA generations then SA/GPS, every other
@@ -84,11 +97,27 @@ class Reproduction:
     runs: dict[str, list[Result]] = field(default_factory=dict)
     gains: dict[str, list[np.ndarray]] = field(default_factory=dict)
     scores: dict[str, dict[str, list[EpisodeResult]]] = field(default_factory=dict)
+    """Per label and scenario, one result per gain set; a gain set that breaks the preset's Ms bound is scored
+    by the same episode without the bound (`reproduce.score_beyond_bound`) and marked in `breaks_bound`."""
+    breaks_bound: dict[str, list[bool]] = field(default_factory=dict)
+    """Per label, for each of its gain sets, whether it breaks the preset's Ms bound (never, without a bound)."""
     robustness: dict[str, dict[str, list[float]]] = field(default_factory=dict)
     wall_time: dict[str, list[float]] = field(default_factory=dict)
     model_based: dict = field(default_factory=dict)
     """The PID beside model-based control (`puma_env.reproduction.model_based`): "scores" per controller and
     condition (ITSE, ISEX, ISEY), the re-tuning run's "retuned_nfev" and "retuned_fun", and the computed-torque
     tuning run's "computed_torque_nfev", "computed_torque_fun" and "computed_torque_gains"."""
+    projected_tuning_time: float | None = None
+    """The tuning time projected before the runs (`projection.projected_seconds`), s; None when not projected."""
+    tuning_time: float = 0.0
+    """This invocation's wall time of its tuning runs, finished runs loaded included, s."""
     total_time: float = 0.0
+    """This invocation's wall time, s, from the first tuning run to the end of the scoring."""
+    concurrent: bool = False
+    """Whether this invocation ran its tuning runs concurrently (on a cluster, one thread each)."""
+    reproduction_time: float = 0.0
+    """The whole reproduction's wall time, s, over all its invocations up to the report
+    (`puma_env.reproduction.invocations`)."""
+    invocations: int = 1
+    """How many invocations the reproduction has had, the one that writes the report included."""
     command: str = "puma_env.reproduction.reproduce.reproduce(...)"

@@ -20,9 +20,10 @@ import numpy as np
 
 from puma_env.envs.video import render_episode
 from puma_env.episodes.engine import Episode, trace
-from puma_env.episodes.gains import TABLE1_GAINS
-from puma_env.episodes.presets import PRESET_OPTIONS
-from puma_env.episodes.setup import DEFAULT_SETTLE_TIME
+from puma_env.episodes.gains import TABLE1_GAINS, box_factors
+from puma_env.episodes.presets import GAIN_TYPES
+from puma_env.episodes.setup import DEFAULT_SETTLE_TIME, EpisodeOptions, uses_servo
+from puma_env.model import params
 from puma_env.reproduction import paper, runtime_report
 from puma_env.reproduction.figures import cartesian_tracking, convergence_over_seeds, itse_bars, joint_tracking
 from puma_env.reproduction.model_based import COMPUTED_TORQUE_RUN, CONTROLLERS, FEEDFORWARD, RETUNING_METHOD
@@ -43,6 +44,9 @@ GA_REGION_TOLERANCE = 1.10
 of its final best (the paper's own ratio, `paper.GA_BEST_WITHIN_50 / paper.GA_BEST_FINAL`, is 1.062)."""
 GA_REGION_GENERATION = 50
 """The generation of that claim."""
+DISTURBANCE_AS = {"joint": "a joint torque", "motor_shaft": "a motor-shaft torque",
+                  "armature_voltage": "an armature voltage"}
+"""How the header names each place D(t) enters (`presets.DISTURBANCE_ENTRIES`)."""
 TIE_TOLERANCE = 1e-6
 """Two medians tie when they agree to this relative tolerance: runs that converge on the same optimum differ
 by about 1e-8 (the tuners' own stopping tolerances), methods that do not by percent."""
@@ -96,6 +100,37 @@ def _labels(rep: Reproduction) -> list[str]:
     return [label for label in LABELS if label in rep.scores]
 
 
+def _ms_bound(rep: Reproduction) -> float | None:
+    """The preset's bound on each joint loop's maximum sensitivity (`EpisodeOptions.ms_bound`), None without one."""
+    return EpisodeOptions(preset=rep.preset).ms_bound
+
+
+def _breaks(rep: Reproduction, label: str) -> bool:
+    """Whether a gain set of `label` breaks the preset's Ms bound (and was scored without it)."""
+    return any(rep.breaks_bound.get(label, ()))
+
+
+def _marked(rep: Reproduction, label: str) -> str:
+    """A label as the tables show it: with "(breaks Ms <= 2)" where a gain set of it breaks the preset's bound."""
+    return f"{label} (breaks Ms <= {_ms_bound(rep):g})" if _breaks(rep, label) else label
+
+
+def _bound_columns(rep: Reproduction) -> tuple[str, ...]:
+    """The CSV column that flags a row breaking the Ms bound, for a preset that has one (none for the paper's)."""
+    return () if _ms_bound(rep) is None else ("breaks_ms_bound",)
+
+
+def _bound_note(rep: Reproduction, labels: list[str]) -> list[str]:
+    """The note under a table that shows a row breaking the Ms bound (nothing where none does)."""
+    broken = [label for label in labels if _breaks(rep, label)]
+    if not broken:
+        return []
+    return [f"Marked (breaks Ms <= {_ms_bound(rep):g}): {', '.join(broken)}, whose gain set breaks the {rep.preset} "
+            "preset's bound on some joint loop's maximum sensitivity (`docs/hardware.md`). The preset does not "
+            "simulate such a set (every score inf); its scores here are the same episodes' without the bound "
+            "(`ms_bound=None`).", ""]
+
+
 def _best_seed(rep: Reproduction, label: str) -> int:
     if label in ("untuned", "table1"):
         return 0
@@ -138,9 +173,10 @@ def _table2(rep: Reproduction) -> Table:
             ref = _paper(paper.TABLE2_ITSE, label, s)
             paper_ratio = paper.TABLE2_ITSE["untuned"][s] / ref if np.isfinite(ref) else np.nan
             rows.append({"method": label, "scenario": scenario, "itse_median": med, "itse_min": lo, "itse_max": hi,
-                         "paper_itse": ref, "improvement": untuned / med, "paper_improvement": paper_ratio})
+                         "paper_itse": ref, "improvement": untuned / med, "paper_improvement": paper_ratio,
+                         "breaks_ms_bound": _breaks(rep, label)})
     return Table("table2", ("method", "scenario", "itse_median", "itse_min", "itse_max", "paper_itse",
-                            "improvement", "paper_improvement"), rows)
+                            "improvement", "paper_improvement", *_bound_columns(rep)), rows)
 
 
 def _table3(rep: Reproduction) -> Table:
@@ -148,10 +184,11 @@ def _table3(rep: Reproduction) -> Table:
              "paper_isex": _paper(paper.TABLE3_ISEX, label, s), "isey_median": _stat(rep, label, scenario, "isey")[0],
              "paper_isey": _paper(paper.TABLE3_ISEY, label, s),
              "isex_settled_median": _stat(rep, label, scenario, "isex_settled")[0],
-             "isey_settled_median": _stat(rep, label, scenario, "isey_settled")[0]}
+             "isey_settled_median": _stat(rep, label, scenario, "isey_settled")[0],
+             "breaks_ms_bound": _breaks(rep, label)}
             for label in _labels(rep) for s, scenario in enumerate(SCENARIOS)]
     return Table("table3", ("method", "scenario", "isex_median", "paper_isex", "isey_median", "paper_isey",
-                            "isex_settled_median", "isey_settled_median"), rows)
+                            "isex_settled_median", "isey_settled_median", *_bound_columns(rep)), rows)
 
 
 def _table1(rep: Reproduction) -> Table | None:
@@ -178,8 +215,9 @@ def _robustness(rep: Reproduction) -> Table | None:
         nominal = _median(rep.robustness["nominal"][label])
         for variant, values in rep.robustness.items():
             value = _median(values[label])
-            rows.append({"method": label, "condition": variant, "itse_median": value, "degradation": value / nominal})
-    return Table("robustness", ("method", "condition", "itse_median", "degradation"), rows)
+            rows.append({"method": label, "condition": variant, "itse_median": value, "degradation": value / nominal,
+                         "breaks_ms_bound": _breaks(rep, label)})
+    return Table("robustness", ("method", "condition", "itse_median", "degradation", *_bound_columns(rep)), rows)
 
 
 def _model_based(rep: Reproduction) -> Table | None:
@@ -207,23 +245,25 @@ def _render_table2(t: Table, rep: Reproduction) -> list[str]:
              f"Median over seeds [min, max]; the paper's value; improvement over untuned (untuned ITSE / "
              f"method ITSE) in this model and in the paper. Tuned on **{scenario_name(*rep.tune_on)}**.", ""]
     for scenario in SCENARIOS:
-        cells = [[r["method"], _fmt(r["itse_median"]), f"[{_fmt(r['itse_min'])}, {_fmt(r['itse_max'])}]",
+        cells = [[_marked(rep, r["method"]), _fmt(r["itse_median"]), f"[{_fmt(r['itse_min'])}, {_fmt(r['itse_max'])}]",
                   _show(r["paper_itse"]), f"{_fmt(r['improvement'])}x", _show(r["paper_improvement"], "x")]
                  for r in t.rows if r["scenario"] == scenario]
         lines += [f"### {scenario}", "", *markdown_table(
             ("method", "ITSE (median)", "[min, max]", "paper", "improvement", "paper's improvement"), cells), ""]
-    return lines
+    return lines + _bound_note(rep, _labels(rep))
 
 
-def _render_table3(t: Table) -> list[str]:
-    cells = [[r["method"], r["scenario"], _fmt(r["isex_median"]), _show(r["paper_isex"]), _fmt(r["isey_median"]),
-              _show(r["paper_isey"]), _fmt(r["isex_settled_median"]), _fmt(r["isey_settled_median"])]
+def _render_table3(t: Table, rep: Reproduction) -> list[str]:
+    cells = [[_marked(rep, r["method"]), r["scenario"], _fmt(r["isex_median"]), _show(r["paper_isex"]),
+              _fmt(r["isey_median"]), _show(r["paper_isey"]), _fmt(r["isex_settled_median"]),
+              _fmt(r["isey_settled_median"])]
              for r in t.rows]
     return ["## Table III: ISEX and ISEY", "",
             f"Medians over seeds; the paper's values beside. The last two columns sum only the samples at t >= "
             f"{DEFAULT_SETTLE_TIME} s, after the opening transient (the same sum, m²·s).", "",
             *markdown_table(("method", "scenario", "ISEX", "paper ISEX", "ISEY", "paper ISEY",
-                             f"ISEX, t >= {DEFAULT_SETTLE_TIME} s", f"ISEY, t >= {DEFAULT_SETTLE_TIME} s"), cells), ""]
+                             f"ISEX, t >= {DEFAULT_SETTLE_TIME} s", f"ISEY, t >= {DEFAULT_SETTLE_TIME} s"), cells), "",
+            *_bound_note(rep, _labels(rep))]
 
 
 def _render_table1(t: Table | None, rep: Reproduction) -> list[str]:
@@ -234,7 +274,7 @@ def _render_table1(t: Table | None, rep: Reproduction) -> list[str]:
              for r in t.rows]
     return [*lines, f"GA-GPS gains of its best seed (seed {_best_seed(rep, 'ga-gps')}) beside the paper's Table I:",
             "", *markdown_table(("joint", "kp", "paper kp", "ki", "paper ki", "kd", "paper kd"), cells), "",
-            "The paper's Table I gains run in this model (row `table1` of Tables II and III): "
+            f"The paper's Table I gains run in this model (row `{_marked(rep, 'table1')}` of Tables II and III): "
             + ", ".join(f"{sc} ITSE {_fmt(_stat(rep, 'table1', sc, 'itse')[0])}" for sc in SCENARIOS) + ".", ""]
 
 
@@ -246,8 +286,23 @@ def _render_budgets(t: Table, rep: Reproduction) -> list[str]:
     return ["## Budgets and wall times", "",
             *markdown_table(("method", "episodes (median)", "iterations (median)", "wall time per run, median (s)",
                              "stop"), cells), "",
-            f"The tuning runs took {tuning / 60:.1f} min in all (sum of their wall times on this machine); "
-            f"this invocation, scoring included and figures and videos not, {rep.total_time / 60:.1f} min.", ""]
+            f"The tuning runs took {tuning / 60:.1f} min in all (the sum of their wall times; {_how_runs_ran(rep)}); "
+            f"this invocation, scoring included and figures and videos not, {rep.total_time / 60:.1f} min; the whole "
+            f"reproduction, {_invocations(rep.invocations)} from its first start to this report, "
+            f"{rep.reproduction_time / 60:.1f} min of wall time.", ""]
+
+
+def _how_runs_ran(rep: Reproduction) -> str:
+    """How this invocation ran its tuning runs, which says how their summed wall times relate to the clock's."""
+    if rep.concurrent:
+        return ("the runs this invocation tuned ran concurrently, one thread each, on a Dask cluster, so the sum "
+                "exceeds the wall time they took")
+    return "the runs this invocation tuned ran one after another"
+
+
+def _invocations(n: int) -> str:
+    """How many invocations the reproduction took, for the budgets' sentence (the pauses between them not counted)."""
+    return "one invocation" if n == 1 else f"{n} invocations (the pauses between them not counted)"
 
 
 def _render_ert(t: Table | None, rep: Reproduction, out: Path) -> list[str]:
@@ -263,9 +318,53 @@ def _render_ert(t: Table | None, rep: Reproduction, out: Path) -> list[str]:
             f"![ecdf](figures/{figure.name}) (the fraction of (run, target) pairs reached against episodes)", ""]
 
 
-def _start(preset: str) -> str:
-    """How the preset's episodes start, as the report's header says it."""
-    return "start on the path" if PRESET_OPTIONS[preset]["start_on_path"] else "start at q = 0"
+def _start(options: EpisodeOptions) -> str:
+    """How the preset's episodes start (`start_on_path`, `initial_q`), as the report's header says it."""
+    if options.start_on_path:
+        return "start on the path, at the reference's first pose and velocity, so the episode opens without a step"
+    q = "0" if not options.initial_q.any() else f"({', '.join(f'{a:g}' for a in options.initial_q)}) rad"
+    return f"start at rest at q = {q}, so the episode opens with a step"
+
+
+def _disturbance(options: EpisodeOptions) -> str:
+    """Where D(t) enters and on which joints (`disturbance_entry`, `disturbance_joints`), for the header."""
+    joints = options.disturbance_joints
+    which = ("all six joints" if len(joints) == params.NJOINTS
+             else "joint" + ("s " if len(joints) > 1 else " ") + ", ".join(str(j + 1) for j in joints))
+    return f"D as {DISTURBANCE_AS[options.disturbance_entry]} on {which}"
+
+
+def _box(preset: str) -> str:
+    """The preset's search box, from the factors its bounds are built of (`gains.box_factors`), for the header."""
+    below, above = (np.reshape(f, (len(GAIN_TYPES), params.NJOINTS)) for f in box_factors(preset))
+    faces = [f"[k0/{lo[0]:g}, {hi[0]:g}·k0]" for lo, hi in zip(below, above, strict=True)]
+    if len(set(faces)) == 1:
+        return f"every gain in {faces[0]}"
+    return ", ".join(f"{kind} in {face}" for kind, face in zip(GAIN_TYPES, faces, strict=True))
+
+
+def _preset_line(rep: Reproduction) -> str:
+    """The header's line on the preset: its box, its Ms bound if it has one, its k0, the feedforward."""
+    bound = _ms_bound(rep)
+    return (f"* Preset: **{rep.preset}** (option `--preset`): every gain set tuned in the preset's box "
+            f"({_box(rep.preset)}"
+            + ("" if bound is None else f"; each joint loop held to Ms <= {bound:g}: the tuners do not simulate "
+               "a gain set beyond it")
+            + ") from its k0 and scored under it; `docs/hardware.md` describes the hardware preset."
+            + ("" if rep.feedforward is None else f" Every episode with the `{rep.feedforward}` feedforward "
+               "(option `--feedforward`, `docs/episodes.md`)."))
+
+
+def _choices(rep: Reproduction) -> str:
+    """The header's paragraph on what the paper leaves open, with this preset's start and disturbance."""
+    options = EpisodeOptions(preset=rep.preset)
+    servo = f" and the {rep.preset} preset's servo" if uses_servo(options) else ""
+    return ("What the paper leaves open and how this model chose (path height 0.15 m, tool 45° down, u = t, "
+            f"one closed path each; {_disturbance(options)}; untuned gains k0 by pole placement, the same rule in "
+            f"both presets; {_start(options)}) is in `docs/episodes.md`; the tuners' settings are in "
+            "`docs/tuners.md`. Numbers of this model and the paper's differ in scale because these choices (and "
+            f"the paper's unpublished k0{servo}) set the error levels; the comparisons that carry over are the "
+            "ratios and the rankings.")
 
 
 def _paper_preset_verdicts() -> list[tuple[str, str]] | None:
@@ -308,11 +407,12 @@ def _render_robustness(t: Table | None, rep: Reproduction) -> list[str]:
     cells = []
     for label in _labels(rep):
         row = {r["condition"]: r for r in t.rows if r["method"] == label}
-        cells.append([label, *(_fmt(row[v]["itse_median"]) + _degradation(row[v]["degradation"], v)
-                               for v in variants)])
+        cells.append([_marked(rep, label), *(_fmt(row[v]["itse_median"]) + _degradation(row[v]["degradation"], v)
+                                             for v in variants)])
     return ["## Robustness beyond the paper", "",
             f"Median ITSE on {scenario_name(*rep.tune_on)} under each condition, and its ratio to the nominal "
-            "ITSE (degradation).", "", *markdown_table(("method", *variants), cells), ""]
+            "ITSE (degradation).", "", *markdown_table(("method", *variants), cells), "",
+            *_bound_note(rep, _labels(rep))]
 
 
 def _render_model_based(t: Table | None, rep: Reproduction) -> list[str]:
@@ -435,8 +535,9 @@ def _figures(rep: Reproduction, out: Path, videos: bool) -> list[str]:
         convergence_over_seeds(rep.runs, fig_dir / "convergence.png", tune)
         lines.append("* Convergence, median and spread over seeds (the paper's Figs. 4-8): "
                      "![convergence](figures/convergence.png)")
-    itse_bars({label: [_stat(rep, label, s, "itse")[0] for s in SCENARIOS] for label in _labels(rep)},
-              paper.TABLE2_ITSE, SCENARIOS, fig_dir / "table2.png")
+    itse_bars({_marked(rep, label): [_stat(rep, label, s, "itse")[0] for s in SCENARIOS] for label in _labels(rep)},
+              {_marked(rep, label): values for label, values in paper.TABLE2_ITSE.items()}, SCENARIOS,
+              fig_dir / "table2.png")
     lines.append("* Table II as bars: ![table2](figures/table2.png)")
     shown = [label for label in ("untuned", "ga", "ga-gps") if label in rep.gains]
     for scen, (trajectory, disturbance) in paper.SCENARIOS.items():
@@ -472,10 +573,7 @@ def write_report(rep: Reproduction, out: Path, *, videos: bool = True) -> Path:
         "# Reproducing Mazhari & Kumar: PUMA 560 PID tuning by GA, SA, GPS and hybrids"
         + ("" if rep.preset == "paper" else f", {rep.preset} preset"),
         "",
-        f"* Preset: **{rep.preset}** (option `--preset`): every gain set tuned (in the preset's box, from its k0) "
-        "and scored under it; `docs/hardware.md` describes the hardware preset."
-        + ("" if rep.feedforward is None else f" Every episode with the `{rep.feedforward}` feedforward "
-           "(option `--feedforward`, `docs/episodes.md`)."),
+        _preset_line(rep),
         f"* Produced by: `{rep.command}`",
         f"* Commit: {_git_commit()}; {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC; "
         f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
@@ -488,17 +586,13 @@ def write_report(rep: Reproduction, out: Path, *, videos: bool = True) -> Path:
         "Every tuned gain set is then scored on all four scenarios. GPS draws no random numbers, so one run "
         "stands for all its seeds (its spread is zero).",
         "",
-        "What the paper leaves open and how this model chose (path height 0.15 m, tool 45° down, u = t, "
-        f"one closed path each; D on all six joints; untuned gains by pole placement; {_start(rep.preset)}) is in "
-        "`docs/episodes.md`; the tuners' settings are in `docs/tuners.md`. Numbers of this model and the "
-        "paper's differ in scale because these choices (and the paper's unpublished k0) set the error "
-        "levels; the comparisons that carry over are the ratios and the rankings.",
+        _choices(rep),
         "",
     ]
     computed, found = tables(rep), claims(rep)
     for table in computed.values():
         write_csv(out / f"{table.name}.csv", table.columns, table.values())
-    body = (_render_table2(computed["table2"], rep) + _render_table3(computed["table3"])
+    body = (_render_table2(computed["table2"], rep) + _render_table3(computed["table3"], rep)
             + _render_table1(computed.get("table1"), rep) + _render_claims(found)
             + _render_paper_preset_claims(found, rep) + _render_budgets(computed["budgets"], rep)
             + _render_ert(computed.get(f"ert_{rep.preset}"), rep, out)

@@ -22,17 +22,28 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from puma_env.episodes.engine import Episode
+from puma_env.episodes.engine import Episode, EpisodeOptions
 from puma_env.episodes.feedforward import check_feedforward
 from puma_env.episodes.gains import TABLE1_GAINS, untuned_gains
 from puma_env.episodes.metrics import EpisodeResult
 from puma_env.episodes.presets import check_preset
 from puma_env.reproduction import paper
+from puma_env.reproduction.invocations import invocation_clock
 from puma_env.reproduction.model_based import model_based_study
-from puma_env.reproduction.protocol import FULL, QUICK, ROBUSTNESS_VARIANTS, TUNED_METHODS, Protocol, Reproduction
+from puma_env.reproduction.projection import projected_seconds
+from puma_env.reproduction.protocol import (
+    FULL,
+    QUICK,
+    ROBUSTNESS_VARIANTS,
+    TUNED_METHODS,
+    Protocol,
+    Reproduction,
+    run_path,
+    tuning_jobs,
+)
 from puma_env.reproduction.report import write_report
 from puma_env.reproduction.rundir import run_directory
-from puma_env.reproduction.tuning import ga_episodes, read_run, tune
+from puma_env.reproduction.tuning import read_run, scenario_name, tune
 from tuners import Result
 
 if TYPE_CHECKING:
@@ -42,23 +53,6 @@ __all__ = ["FULL", "QUICK", "ROBUSTNESS_VARIANTS", "TUNED_METHODS", "Protocol", 
            "reproduce"]
 
 log = logging.getLogger(__name__)
-
-def projected_seconds(protocol: Protocol, tune_on: tuple[str, bool], nthread: int | None = None,
-                      cluster: Cluster | None = None, preset: str = "paper") -> float:
-    """Wall time the tuning runs should take, from a measured batch of 60 episodes (here or on `cluster`).
-
-    One episode per worker runs first and is not timed: it loads the model and compiles the hardware preset's
-    servo loop, which a tuning run pays once per process.
-    """
-    episode = Episode(trajectory=tune_on[0], disturbance=tune_on[1], preset=preset)
-    gains = np.tile(untuned_gains(preset), (60, 1))
-    episode.run(gains[:1 if cluster is None else cluster.threads()], nthread=nthread, cluster=cluster)
-    start = time.perf_counter()
-    episode.run(gains, nthread=nthread, cluster=cluster)
-    per_episode = (time.perf_counter() - start) / 60
-    episodes = protocol.seeds * (ga_episodes(protocol.ga_generations) + (len(TUNED_METHODS) - 2) * protocol.evals)
-    episodes += protocol.evals  # GPS, run once for all seeds
-    return episodes * per_episode
 
 
 def reproduce(
@@ -107,13 +101,15 @@ def reproduce(
     unknown = [m for m in methods if m not in TUNED_METHODS]
     if unknown:
         raise ValueError(f"unknown methods {unknown}; valid: {', '.join(TUNED_METHODS)}")
-    with run_directory(out, resume=resume, overwrite=overwrite) as out_dir:
+    with run_directory(out, resume=resume, overwrite=overwrite) as out_dir, \
+            invocation_clock(out_dir, resume=resume) as clock:
         rep = _run(out_dir, Reproduction(protocol, paper.SCENARIOS[tune_on], preset, feedforward), resume, quiet,
                    nthread, methods, robustness, cluster)
         model_based_study(out_dir, rep, resume=resume, quiet=quiet, nthread=nthread, robustness=robustness,
                           cluster=cluster)
         if command is not None:
             rep.command = command
+        rep.reproduction_time, rep.invocations = clock.total(), clock.invocations
         write_report(rep, out_dir, videos=videos)
     return rep
 
@@ -123,20 +119,16 @@ def _run(out: Path, rep: Reproduction, resume: bool, quiet: bool, nthread: int |
     """Tune (or load) every run and score every gain set: the reproduction before its report."""
     protocol, preset = rep.protocol, rep.preset
     ff = {} if rep.feedforward is None else {"feedforward": rep.feedforward}
-    start = time.perf_counter()
     if not quiet:
-        eta = projected_seconds(protocol, rep.tune_on, nthread, cluster, preset)
-        where = f"{os.cpu_count()} cores" if cluster is None else f"{cluster.threads()} cluster worker threads"
-        log.info(f"reproduce ({protocol.name}, {preset} preset): {len(methods)} methods x {protocol.seeds} seeds "
-                 f"on {rep.tune_on}; projected tuning time {eta / 60:.1f} min on {where}")
-
-    # A method that draws no random numbers (GPS) gives one run for every seed: run it once.
-    jobs = [(name, seed) for name in methods
-            for seed in range(1 if protocol.method(name).deterministic else protocol.seeds)]
+        rep.projected_tuning_time = projected_seconds(protocol, rep.tune_on, nthread, cluster, preset,
+                                                      methods=methods, feedforward=rep.feedforward, out=out)
+        log.info(_projection_line(rep, methods, nthread, cluster))
+    start = time.perf_counter()
+    jobs = tuning_jobs(protocol, methods)
 
     def run_or_load(job: tuple[str, int]) -> Result:
         name, seed = job
-        run_dir = out / "runs" / f"{name}-seed{seed}"
+        run_dir = run_path(out, name, seed)
         result = read_run(run_dir) if resume else None
         if result is not None:
             return result
@@ -159,6 +151,7 @@ def _run(out: Path, rep: Reproduction, resume: bool, quiet: bool, nthread: int |
             finished = dict(zip(jobs, pool.map(run_or_load, jobs), strict=True))
         finally:
             pool.shutdown(wait=False, cancel_futures=True)
+    rep.tuning_time = time.perf_counter() - start
     for name in methods:
         results = [finished[job] for job in jobs if job[0] == name]
         copies = protocol.seeds // len(results)
@@ -173,16 +166,58 @@ def _run(out: Path, rep: Reproduction, resume: bool, quiet: bool, nthread: int |
         rep.scores[label] = {}
         for scenario, (trajectory, disturbance) in paper.SCENARIOS.items():
             episode = Episode(trajectory=trajectory, disturbance=disturbance, preset=preset, **ff)
-            r = episode.run(batch, nthread=nthread, cluster=cluster)
+            r, broken = score_beyond_bound(episode, batch, nthread, cluster)
             rep.scores[label][scenario] = [_pick(r, i) for i in range(len(batch))]
+        rep.breaks_bound[label] = [bool(b) for b in broken]
     if robustness:
         for variant, options in ROBUSTNESS_VARIANTS.items():
             opts = {"trajectory": rep.tune_on[0], "disturbance": rep.tune_on[1], "preset": preset, **ff, **options}
             episode = Episode(**opts)
-            rep.robustness[variant] = {label: list(episode.run(np.stack(g), nthread=nthread, cluster=cluster).itse)
+            rep.robustness[variant] = {label: list(score_beyond_bound(episode, np.stack(g), nthread, cluster)[0].itse)
                                        for label, g in rep.gains.items()}
     rep.total_time = time.perf_counter() - start
+    rep.concurrent = cluster is not None
     return rep
+
+
+def _projection_line(rep: Reproduction, methods: tuple[str, ...], nthread: int | None, cluster: Cluster | None) -> str:
+    """The log line that announces the reproduction and its projected tuning time."""
+    where = (f"{nthread or os.cpu_count()} simulation threads here" if cluster is None
+             else f"{cluster.threads()} cluster worker threads")
+    bound = EpisodeOptions(preset=rep.preset).ms_bound
+    caveat = ("" if bound is None else f" (an upper bound: gain sets that break Ms <= {bound:g} are not simulated, "
+              "and how many there will be only the runs can tell)")
+    return (f"reproduce ({rep.protocol.name}, {rep.preset} preset): {len(methods)} methods x {rep.protocol.seeds} "
+            f"seeds on {scenario_name(*rep.tune_on)}; projected tuning time {rep.projected_tuning_time / 60:.1f} min "
+            f"on {where}{caveat}")
+
+
+def score_beyond_bound(episode: Episode, gains: np.ndarray, nthread: int | None = None,
+                       cluster: Cluster | None = None) -> tuple[EpisodeResult, np.ndarray]:
+    """Scores of gain sets (n, 18) on `episode`, and which of them (n,) break its Ms bound.
+
+    The episode does not simulate a gain set that breaks its bound (every score inf). A report still
+    wants to know how such a set tracks (the paper's Table I gains under the hardware preset), so those
+    rows are scored by the same episode without the bound (`ms_bound=None`); the mask says which they are.
+    """
+    result = episode.run(gains, nthread=nthread, cluster=cluster)
+    broken = result.violated.copy()
+    if broken.any():
+        with Episode(episode.options, ms_bound=None) as unbounded:
+            free = unbounded.run(gains[broken], nthread=nthread, cluster=cluster)
+        result = _with_rows(result, broken, free)
+    return result, broken
+
+
+def _with_rows(result: EpisodeResult, rows: np.ndarray, other: EpisodeResult) -> EpisodeResult:
+    """`result` with its rows `rows` (a mask) replaced by the rows of `other`, in order."""
+    def merged(name: str) -> np.ndarray:
+        values = getattr(result, name).copy()
+        values[rows] = getattr(other, name)
+        return values
+
+    return dataclasses.replace(result, **{f.name: merged(f.name) for f in dataclasses.fields(result)
+                                          if isinstance(getattr(result, f.name), np.ndarray)})
 
 
 def _pick(result: EpisodeResult, i: int) -> EpisodeResult:
