@@ -20,9 +20,10 @@ from puma_env.episodes.gains import TABLE1_GAINS, gain_bounds, untuned_gains
 from puma_env.episodes.presets import MS_BOUND
 from puma_env.reproduction.invocations import INVOCATIONS_NAME
 from puma_env.reproduction.paper import SCENARIOS
-from puma_env.reproduction.projection import jobs_to_do, projected_seconds
+from puma_env.reproduction.projection import batch_pattern, expected_evaluations, jobs_to_do, projected_seconds
 from puma_env.reproduction.report import claims
-from puma_env.reproduction.reproduce import QUICK, TUNED_METHODS, Protocol, Reproduction, reproduce
+from puma_env.reproduction.reproduce import FULL, QUICK, TUNED_METHODS, Protocol, Reproduction, reproduce
+from puma_env.reproduction.tuning import search_box
 from tuners import IterationRecord, Result
 
 TINY = Protocol("tiny", seeds=1, ga_generations=2, hybrid_generations=1, evals=40, video_size=(160, 120),
@@ -244,6 +245,18 @@ def test_the_report_gives_the_whole_reproductions_wall_time_across_invocations(r
     assert EARLIER_INVOCATION / 60 <= float(found[3]) <= (EARLIER_INVOCATION + wall) / 60 + 0.05
 
 
+def test_the_projection_counts_a_run_that_stops_by_its_own_rule_at_its_stop():
+    """GPS on a quadratic bowl stops at its mesh tolerance long before the full protocol's budget; SA runs to its
+    budget. Under a bound the stand-in cannot see, every run counts at its budget."""
+    box, k0 = search_box("paper"), untuned_gains("paper")
+    gps = batch_pattern(FULL.method("gps"), FULL.budget("gps"), box, k0, None)
+    assert gps.stopped and 0 < gps.evaluations < FULL.evals
+    assert expected_evaluations(gps, FULL.budget("gps"), bounded=False) == gps.evaluations
+    assert expected_evaluations(gps, FULL.budget("gps"), bounded=True) == FULL.evals
+    sa = batch_pattern(TINY.method("sa"), TINY.budget("sa"), box, k0, None)
+    assert not sa.stopped and expected_evaluations(sa, TINY.budget("sa"), bounded=False) == TINY.evals
+
+
 def test_a_resumed_reproduction_projects_only_the_runs_left(report_dir, tmp_path):
     assert projected_seconds(TINY, ("circle", False), out=report_dir) == 0.0, "every run is finished"
     out = tmp_path / "partial"
@@ -253,7 +266,7 @@ def test_a_resumed_reproduction_projects_only_the_runs_left(report_dir, tmp_path
     lines = (out / "runs" / "ga-gps-seed0" / "checkpoint.jsonl").read_text().splitlines()[1:]
     recorded = sum(len(batch["points"]) for line in lines for batch in json.loads(line)["evaluations"])
     assert recorded == TINY.evals
-    assert jobs_to_do(TINY, TUNED_METHODS, out) == [("sa", TINY.evals, 0), ("ga-gps", 0, recorded)]
+    assert jobs_to_do(TINY, TUNED_METHODS, out) == [("sa", 0), ("ga-gps", recorded)]
 
 
 def test_a_second_reproduce_into_the_same_directory_is_refused(report_dir):

@@ -12,8 +12,12 @@ counts each for the runs still to do and prices it on this machine (or cluster):
   threads as much as one of 32;
 * each batch size, timed once on the real episode after every thread has run one (`batch_seconds`);
 * the rest of a run: one real tuning run of one episode into a scratch directory, less that episode;
-* the evaluations of a run: its budget (a run that stops early, like GPS at its mesh tolerance, takes less),
-  less what its checkpoint already holds when a reproduction resumes; a finished run costs nothing.
+* the evaluations of a run: its budget, or, for a method whose loop stopped on its own rule within
+  `DRY_SECONDS` on the stand-in (GPS at its mesh tolerance, CMA-ES at tolfun), as many as it took there,
+  less what its checkpoint already holds when a reproduction resumes; a finished run costs nothing. On the
+  paper preset's circle the stand-in's counts for GPS, GA-GPS and CMA-ES (4185, 19373, 3840) were within
+  65% of the full reproduction's (2542, 14228, 6384) one by one and, with GA, SA and GA-SA at their budgets,
+  within 3% in sum, where their budgets (28503 each) made the sum 39% too large.
 
 Runs here run one after another, so their times add up. On a cluster they run concurrently and share its
 workers: they take the longer of the longest run alone and all runs' episodes at full occupancy.
@@ -21,7 +25,8 @@ workers: they take the longer of the longest run alone and all runs' episodes at
 Every evaluation is counted as simulated. Under a preset with an Ms bound (hardware) the episode does not
 simulate a gain set that breaks it, and how many do depends on where each run goes: in the quick protocol
 on the hardware circle, 5% of SA's evaluations were simulated, 40% of CMA-ES's and all of least-squares'
-(which never asks for an infeasible one). For such a preset the projection is an upper bound.
+(which never asks for an infeasible one). The stand-in knows nothing of the bound, so under such a preset
+every run is counted at its budget, and the projection is an upper bound.
 """
 
 from __future__ import annotations
@@ -49,8 +54,9 @@ if TYPE_CHECKING:
 
 TIMED_SHARE = 0.1
 """A batch size is timed if it carries this share of some method's evaluations; the others are interpolated."""
-DRY_SECONDS = 1.0
-"""Longest a method's loop runs on the stand-in objective to show what it asks for, s."""
+DRY_SECONDS = 5.0
+"""Longest a method's loop runs on the stand-in objective to show what it asks for and whether it stops on its
+own, s (per-joint CMA-ES, the slowest to stop on the paper preset, took 2.6 s)."""
 OCCUPANCY = GA().population
 """Episodes of the batch whose time per episode is the cluster's when every worker is busy (at least two per
 worker thread): a GA generation."""
@@ -68,14 +74,15 @@ class Pattern:
     evaluations: int
     own_seconds: float
     """The method's own time per evaluation (all but the objective), s."""
+    stopped: bool
+    """Whether the loop stopped by its own rule, before its budget and before `DRY_SECONDS`."""
 
     def batches_per_evaluation(self) -> dict[int, float]:
         return {size: count / self.evaluations for size, count in self.batches.items()}
 
 
-def evaluations(protocol: Protocol, name: str) -> int:
-    """The evaluations of a method's run under the protocol's budget (the GA's: its generations' episodes)."""
-    budget = protocol.budget(name)
+def budget_evaluations(budget: dict) -> int:
+    """The evaluations a run's budget (`Protocol.budget`) allows: the GA's are its generations' episodes."""
     return ga_episodes(budget["generations"]) if "generations" in budget else budget["max_evals"]
 
 
@@ -105,11 +112,19 @@ def batch_pattern(method: object, budget: dict, box: Box, x0: np.ndarray,
         return objective(gains, box)
 
     start = time.perf_counter()
+    capped = False
+
+    def out_of_time(_: object) -> bool:
+        nonlocal capped
+        capped = time.perf_counter() - start > DRY_SECONDS
+        return capped
+
     with tempfile.TemporaryDirectory() as scratch:
         result = minimize(method, counted, box, seed=0, x0=x0, max_evals=budget.get("max_evals"),
                           max_iter=budget.get("generations"), checkpoint=Path(scratch) / CHECKPOINT_NAME,
-                          constraint=constraint, callback=lambda _: time.perf_counter() - start > DRY_SECONDS)
-    return Pattern(sizes, result.nfev, (time.perf_counter() - start) / result.nfev)
+                          constraint=constraint, callback=out_of_time)
+    stopped = not capped and result.nfev < budget_evaluations(budget)
+    return Pattern(sizes, result.nfev, (time.perf_counter() - start) / result.nfev, stopped)
 
 
 def batch_seconds(episode: Episode, sizes: set[int], gains: np.ndarray, nthread: int | None,
@@ -172,14 +187,21 @@ def per_evaluation(pattern: Pattern, seconds: dict[int, float]) -> float:
     return sum(share * batch[b] for b, share in pattern.batches_per_evaluation().items())
 
 
-def jobs_to_do(protocol: Protocol, methods: tuple[str, ...], out: Path | None) -> list[tuple[str, int, int]]:
-    """(method, evaluations left, evaluations to replay) of every run not finished in `out` (all, without)."""
+def jobs_to_do(protocol: Protocol, methods: tuple[str, ...], out: Path | None) -> list[tuple[str, int]]:
+    """(method, evaluations its checkpoint holds, which a resumed run replays) of every run not finished in `out`
+    (all of them, none done, without)."""
     todo = []
     for name, seed in tuning_jobs(protocol, methods):
         done = 0 if out is None else done_evaluations(run_path(out, name, seed))
         if done is not None:
-            todo.append((name, max(evaluations(protocol, name) - done, 0), done))
+            todo.append((name, done))
     return todo
+
+
+def expected_evaluations(pattern: Pattern, budget: dict, bounded: bool) -> int:
+    """The evaluations a run should take: as many as on the stand-in if its loop stopped there on its own and the
+    preset has no Ms bound (which the stand-in does not know), else its budget."""
+    return pattern.evaluations if pattern.stopped and not bounded else budget_evaluations(budget)
 
 
 def projected_seconds(protocol: Protocol, tune_on: tuple[str, bool], nthread: int | None = None,
@@ -187,8 +209,8 @@ def projected_seconds(protocol: Protocol, tune_on: tuple[str, bool], nthread: in
                       methods: tuple[str, ...] = TUNED_METHODS, feedforward: str | None = None,
                       out: Path | None = None) -> float:
     """Wall time, s, the tuning runs of `methods` still to do in `out` (all of them without `out`) should take
-    here or on `cluster` (see the module docstring: every evaluation counted as simulated, so for a preset
-    with an Ms bound an upper bound)."""
+    here or on `cluster` (see the module docstring: every evaluation counted as simulated, and every run under
+    a preset with an Ms bound at its budget, so for such a preset an upper bound)."""
     todo = jobs_to_do(protocol, methods, out)
     if not todo:
         return 0.0
@@ -197,15 +219,19 @@ def projected_seconds(protocol: Protocol, tune_on: tuple[str, bool], nthread: in
         k0 = untuned_gains(preset)
         box, constraint = search_box(preset), ms_constraint(episode)
         patterns = {name: batch_pattern(protocol.method(name), protocol.budget(name), box, k0, constraint)
-                    for name in dict.fromkeys(name for name, _, _ in todo)}
+                    for name in dict.fromkeys(name for name, _ in todo)}
+        bounded = episode.options.ms_bound is not None
         occupancy = max(OCCUPANCY, 2 * (1 if cluster is None else cluster.threads()))
         seconds = batch_seconds(episode, timed_sizes(list(patterns.values()), occupancy), k0, nthread, cluster)
     overhead = run_overhead(tune_on, seconds[1], nthread, cluster, **options)
     busy = seconds[occupancy] / occupancy
-    costs = [RunCost(overhead + left * (per_evaluation(patterns[name], seconds) + patterns[name].own_seconds)
-                     + replay * patterns[name].own_seconds,
-                     overhead + left * (busy + patterns[name].own_seconds) + replay * patterns[name].own_seconds)
-             for name, left, replay in todo]
+    costs = []
+    for name, replay in todo:
+        pattern = patterns[name]
+        left = max(expected_evaluations(pattern, protocol.budget(name), bounded) - replay, 0)
+        costs.append(RunCost(overhead + left * (per_evaluation(pattern, seconds) + pattern.own_seconds)
+                             + replay * pattern.own_seconds,
+                             overhead + left * (busy + pattern.own_seconds) + replay * pattern.own_seconds))
     if cluster is None:
         return sum(c.alone for c in costs)
     return max(max(c.alone for c in costs), sum(c.shared for c in costs))
