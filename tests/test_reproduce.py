@@ -2,6 +2,7 @@
 the report's claim verdicts on a synthetic reproduction with known answers."""
 
 import csv
+import dataclasses
 import json
 import re
 import shutil
@@ -267,6 +268,22 @@ def test_a_resumed_reproduction_projects_only_the_runs_left(report_dir, tmp_path
     recorded = sum(len(batch["points"]) for line in lines for batch in json.loads(line)["evaluations"])
     assert recorded == TINY.evals
     assert jobs_to_do(TINY, TUNED_METHODS, out) == [("sa", 0), ("ga-gps", recorded)]
+
+
+def test_a_resumed_reproduction_prices_a_methods_runs_left_by_its_finished_runs(report_dir, tmp_path):
+    """With a second seed, every randomized method has one finished run (seed 0) and one to do: each is priced
+    at its finished run's own wall time, here set to an hour, plus a run's overhead (seconds)."""
+    out = tmp_path / "two-seeds"
+    shutil.copytree(report_dir / "runs", out / "runs")
+    hour = 3600.0
+    for path in (out / "runs").glob("*-seed0/gains.json"):
+        data = json.loads(path.read_text())
+        path.write_text(json.dumps(data | {"wall_time": hour}))
+    two = dataclasses.replace(TINY, seeds=2)
+    randomized = [name for name in TUNED_METHODS if not two.method(name).deterministic]
+    assert jobs_to_do(two, TUNED_METHODS, out) == [(name, 0) for name in randomized]
+    projected = projected_seconds(two, ("circle", False), out=out)
+    assert len(randomized) * hour < projected < len(randomized) * (hour + 60.0)
 
 
 def test_a_second_reproduce_into_the_same_directory_is_refused(report_dir):

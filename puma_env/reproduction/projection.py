@@ -19,6 +19,11 @@ counts each for the runs still to do and prices it on this machine (or cluster):
   65% of the full reproduction's (2542, 14228, 6384) one by one and, with GA, SA and GA-SA at their budgets,
   within 3% in sum, where their budgets (28503 each) made the sum 39% too large.
 
+A resumed reproduction knows better than the stand-in for a method with finished runs here: their own
+wall time per evaluation (which has every episode the Ms bound spared, every early stop and this machine's
+load in it) and their median evaluations price that method's runs still to do (`finished_runs`). Only
+here: on a cluster a run's wall time is shared with the runs beside it.
+
 Runs here run one after another, so their times add up. On a cluster they run concurrently and share its
 workers: they take the longer of the longest run alone and all runs' episodes at full occupancy.
 
@@ -163,6 +168,30 @@ def done_evaluations(run_dir: Path) -> int | None:
 
 
 @dataclass(frozen=True)
+class FinishedRuns:
+    """What a method's finished runs in a reproduction's directory took."""
+
+    seconds_per_evaluation: float
+    """Their wall times over their evaluations, s."""
+    evaluations: float
+    """Their median evaluations."""
+
+
+def finished_runs(protocol: Protocol, methods: tuple[str, ...], out: Path | None) -> dict[str, FinishedRuns]:
+    """Per method with at least one finished run in `out`, what its finished runs took ({} without `out`)."""
+    if out is None:
+        return {}
+    results: dict[str, list] = {}
+    for name, seed in tuning_jobs(protocol, methods):
+        result = read_run(run_path(out, name, seed))
+        if result is not None and result.nfev > 0:
+            results.setdefault(name, []).append(result)
+    return {name: FinishedRuns(sum(r.wall_time for r in runs) / sum(r.nfev for r in runs),
+                               float(np.median([r.nfev for r in runs])))
+            for name, runs in results.items()}
+
+
+@dataclass(frozen=True)
 class RunCost:
     """A run still to do, priced, s: alone (its batches one after another), and its share of a cluster's time
     when every worker is busy."""
@@ -209,8 +238,9 @@ def projected_seconds(protocol: Protocol, tune_on: tuple[str, bool], nthread: in
                       methods: tuple[str, ...] = TUNED_METHODS, feedforward: str | None = None,
                       out: Path | None = None) -> float:
     """Wall time, s, the tuning runs of `methods` still to do in `out` (all of them without `out`) should take
-    here or on `cluster` (see the module docstring: every evaluation counted as simulated, and every run under
-    a preset with an Ms bound at its budget, so for such a preset an upper bound)."""
+    here or on `cluster` (see the module docstring: a method with finished runs here priced by them; the others
+    with every evaluation counted as simulated, and under a preset with an Ms bound every run at its budget, so
+    for such a preset an upper bound)."""
     todo = jobs_to_do(protocol, methods, out)
     if not todo:
         return 0.0
@@ -225,9 +255,16 @@ def projected_seconds(protocol: Protocol, tune_on: tuple[str, bool], nthread: in
         seconds = batch_seconds(episode, timed_sizes(list(patterns.values()), occupancy), k0, nthread, cluster)
     overhead = run_overhead(tune_on, seconds[1], nthread, cluster, **options)
     busy = seconds[occupancy] / occupancy
+    measured = finished_runs(protocol, methods, out) if cluster is None else {}
     costs = []
     for name, replay in todo:
         pattern = patterns[name]
+        if name in measured:
+            took = measured[name]
+            alone = overhead + max(took.evaluations - replay, 0) * took.seconds_per_evaluation \
+                + replay * pattern.own_seconds
+            costs.append(RunCost(alone, alone))
+            continue
         left = max(expected_evaluations(pattern, protocol.budget(name), bounded) - replay, 0)
         costs.append(RunCost(overhead + left * (per_evaluation(pattern, seconds) + pattern.own_seconds)
                              + replay * pattern.own_seconds,
