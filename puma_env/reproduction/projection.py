@@ -16,8 +16,9 @@ counts each for the runs still to do and prices it on this machine (or cluster):
   `DRY_SECONDS` on the stand-in (GPS at its mesh tolerance, CMA-ES at tolfun), as many as it took there,
   less what its checkpoint already holds when a reproduction resumes; a finished run costs nothing. On the
   paper preset's circle the stand-in's counts for GPS, GA-GPS and CMA-ES (4185, 19373, 3840) were within
-  65% of the full reproduction's (2542, 14228, 6384) one by one and, with GA, SA and GA-SA at their budgets,
-  within 3% in sum, where their budgets (28503 each) made the sum 39% too large.
+  65% of the committed full reproduction's medians (2542, 13861, 6312, `docs/results/REPORT.md`) one by one
+  and, with GA, SA and GA-SA at their budgets and GPS's one run for all five seeds, within 4% in sum, where
+  their budgets (28503 each) made the sum 39% too large.
 
 A resumed reproduction knows better than the stand-in for a method with finished runs here: their own
 wall time per evaluation (which has every episode the Ms bound spared, every early stop and this machine's
