@@ -3,8 +3,10 @@
 Runs, each in its own resumable directory under `--runs` (default `<out>/runs/`, not committed: a policy
 directory of `puma560 train` with its checkpoint), `--jobs` at a time, each on one core:
 
-* per preset, `ppo`, `sac` and `td3` in residual mode over the preset's tuned gains (`--base-gains tuned`),
-  on the main scenario, butterfly+D, for `--seeds` seeds and `TIMESTEPS` env steps each (`--timesteps`
+* per preset, `ppo`, `sac` and `td3` in residual mode over the study's base, `<out>/base_gains_<preset>.json`:
+  a copy of the preset's shipped tuned gains (`--base-gains tuned`) taken when the study first starts, so
+  that a later refresh of the shipped gains changes neither the runs nor the baselines they are measured
+  against; on the main scenario, butterfly+D, for `--seeds` seeds and `TIMESTEPS` env steps each (`--timesteps`
   sets one budget for all);
 * per preset, the best of them (lowest median final ITSE) again in "gains" and "voltage" modes;
 * per preset, the per-joint tuner on the same scenario (for the cost comparison).
@@ -78,17 +80,26 @@ GENERALIZATION = {
 """Scenarios the best residual policy of each preset is scored on, trained on butterfly+D only."""
 
 
+def study_base(out: Path, preset: str) -> Path:
+    """The study's residual base for `preset`: `<out>/base_gains_<preset>.json`, copied from the preset's
+    shipped tuned gains (`tuned_gains/<preset>.json`, gains and provenance) the first time it is asked for."""
+    base = out / f"base_gains_{preset}.json"
+    if not base.exists():
+        write_text(base, (TUNED_GAINS_DIR / f"{preset}.json").read_text())
+    return base
+
+
 def _run_dir(runs: Path, preset: str, algo: str, mode: str, seed: int) -> Path:
     return runs / f"{preset}-{algo}-{mode}-s{seed}"
 
 
-def _train_one(where: Path, preset: str, algo: str, mode: str, seed: int, timesteps: int) -> str:
+def _train_one(where: Path, base: Path, preset: str, algo: str, mode: str, seed: int, timesteps: int) -> str:
     """One run, in a worker process of its own: one simulation thread, one torch thread, no progress bar."""
     import torch
 
     torch.set_num_threads(1)
-    summary = train(algo, mode, timesteps, preset=preset, seed=seed, out=where, resume=True, quiet=True, nthread=1,
-                    **SCENARIO)
+    summary = train(algo, mode, timesteps, preset=preset, base_gains=str(base), seed=seed, out=where, resume=True,
+                    quiet=True, nthread=1, **SCENARIO)
     return f"{where.name}: eval ITSE {next(iter(summary['scores'].values()))['itse']:.4g} after {timesteps:,} steps"
 
 
@@ -102,8 +113,8 @@ def _train_all(specs: list[tuple[str, str, str, int]], args: argparse.Namespace,
     where = {spec: _run_dir(args.runs, *spec) for spec in specs}
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=args.jobs, mp_context=context) as pool:
-        futures = [pool.submit(_train_one, where[spec], *spec, round(share * _budget(spec[1], args)))
-                   for spec in specs]
+        futures = [pool.submit(_train_one, where[spec], study_base(Path(args.out), spec[0]), *spec,
+                               round(share * _budget(spec[1], args))) for spec in specs]
         for future in as_completed(futures):
             log.info("%s", future.result())
     return where
@@ -125,16 +136,17 @@ def _median_range(values: list[float]) -> str:
     return f"{np.median(values):.4g} [{min(values):.4g}, {max(values):.4g}]"
 
 
-BASELINES = {"untuned PID": ("untuned", None), "tuned PID": ("tuned", None),
-             "tuned PID + feedforward": ("tuned", "inverse_dynamics")}
-"""The horizontal lines of the learning curves: (gains, feedforward) on the main scenario."""
+BASELINES = {"untuned PID": ("untuned", None), "tuned PID": ("base", None),
+             "tuned PID + feedforward": ("base", "inverse_dynamics")}
+"""The horizontal lines of the learning curves: (gains, feedforward) on the main scenario; "base" is the
+study's residual base (`study_base`)."""
 
 
-def _baselines(preset: str) -> dict[str, float]:
+def _baselines(preset: str, base: Path) -> dict[str, float]:
     scores = {}
     for label, (spec, feedforward) in BASELINES.items():
         with Episode(preset=preset, feedforward=feedforward, **SCENARIO) as episode:
-            scores[label] = float(episode.run(load_gains(spec, preset)).itse[0])
+            scores[label] = float(episode.run(load_gains(str(base) if spec == "base" else spec, preset)).itse[0])
     return scores
 
 
@@ -221,7 +233,8 @@ def study(args: argparse.Namespace) -> Path:
         where.update(_train_all(modes, args, args.mode_share))
     final_rows, gen_rows, cost_rows, curve_rows = [], [], [], []
     for preset in args.presets:
-        baselines = _baselines(preset)
+        base = study_base(out, preset)
+        baselines = _baselines(preset, base)
         groups: dict[str, list[Path]] = {}
         for (p, algo, mode, _seed), run in where.items():
             if p == preset:
@@ -230,7 +243,7 @@ def study(args: argparse.Namespace) -> Path:
         figure = _learning_curves(out, preset, groups, baselines)
         lines += [f"## {preset} preset", "",
                   "Baselines on butterfly+D: " + "; ".join(f"{k} {v:.4g}" for k, v in baselines.items())
-                  + " (the tuned PID is `--base-gains tuned`, the residual's base).", "",
+                  + f" (the tuned PID is the residual's base, `{base.name}`).", "",
                   f"![learning curves]({figure.relative_to(out)})", "",
                   "| run | ITSE | ISEX | ISEY | wall time (s) | env steps/s | vs tuned PID |",
                   "|---|---|---|---|---|---|---|"]
@@ -285,7 +298,7 @@ def study(args: argparse.Namespace) -> Path:
             episodes = _episodes_to(groups[label], itse, steps_per_episode)
             lines.append(f"| {label} | {itse:.4g} | {episodes:.0f} | {tuner[label]:.0f} |")
             cost_rows.append([preset, label, itse, episodes, tuner[label]])
-        source = json.loads((TUNED_GAINS_DIR / f"{preset}.json").read_text())["source"]
+        source = json.loads(base.read_text())["source"]
         lines += ["", f"The tuned PID's gains (the residual's base) come from: {source}.", ""]
     write_csv(out / "final.csv", ["preset", "run", "seed", "itse", "isex", "isey", "wall_time", "env_steps"],
               final_rows)
