@@ -1,0 +1,29 @@
+"""The shipped tuned gains (`tuned_gains/<preset>.json`) are what their files say they are."""
+
+import json
+
+import numpy as np
+import pytest
+
+from puma_env.episodes.engine import Episode
+from puma_env.episodes.gains import TUNED_GAINS_DIR, gain_bounds, tuned_gains
+from puma_env.reproduction.paper import SCENARIOS
+
+
+@pytest.mark.parametrize("preset", ["paper", "hardware"])
+def test_shipped_tuned_gains_score_the_itse_their_file_records(preset):
+    """Each file records its gains' ITSE on the four scenarios when it was written; a change to the model or the
+    episode that moves them, or a file refreshed without its scores, fails here (to 1e-9, the engine is
+    deterministic). The gains lie inside the preset's box, and under the hardware preset they pass its Ms bound
+    (a gain set beyond it would score inf)."""
+    data = json.loads((TUNED_GAINS_DIR / f"{preset}.json").read_text())
+    assert data["preset"] == preset
+    gains = tuned_gains(preset)
+    lower, upper = gain_bounds(preset=preset)
+    assert np.all((lower <= gains) & (gains <= upper))
+    assert set(data["itse"]) == set(SCENARIOS)
+    for name, (trajectory, disturbance) in SCENARIOS.items():
+        with Episode(trajectory=trajectory, disturbance=disturbance, preset=preset) as episode:
+            itse = float(episode.run(gains).itse[0])
+        assert np.isfinite(itse)
+        assert itse == pytest.approx(data["itse"][name], rel=1e-9), name
