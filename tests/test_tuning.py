@@ -122,6 +122,17 @@ def test_a_tuned_runs_gains_json_reads_back_as_its_result(tmp_path):
     assert [(h.nfev, h.best, h.mean) for h in back.history] == [(h.nfev, h.best, h.mean) for h in run.result.history]
     summary = json.loads((tmp_path / "gains.json").read_text())
     assert summary["gains"] == list(run.result.x) and summary["itse"] == run.result.fun
+    assert (summary["preset"], summary["feedforward"]) == ("paper", None)
+
+
+def test_gains_json_names_the_preset_and_feedforward_its_scores_were_taken_under(tmp_path):
+    """Gains tuned with the feedforward score differently without it: the file must say which it was."""
+    run = tune("gps", "circle", seed=0, max_evals=6, out=tmp_path, quiet=True, duration=0.3, preset="hardware",
+               feedforward="inverse_dynamics")
+    summary = json.loads((tmp_path / "gains.json").read_text())
+    assert (summary["preset"], summary["feedforward"]) == ("hardware", "inverse_dynamics")
+    with Episode(trajectory="circle", duration=0.3, preset="hardware", feedforward="inverse_dynamics") as episode:
+        assert summary["itse"] == float(episode.run(run.result.x).itse[0])
     header = (tmp_path / "history.csv").read_text().splitlines()[0].split(",")
     assert header[1:3] == ["nfev", "best_itse"]
 

@@ -136,6 +136,8 @@ class TuningRun:
     disturbance: bool
     scenarios: dict[str, EpisodeResult]
     controller: str = "pid"
+    preset: str = "paper"
+    feedforward: str | None = None
 
 
 def evaluate_scenarios(gains: np.ndarray, nthread: int | None = None, cluster: Cluster | None = None,
@@ -209,7 +211,7 @@ def tune(
             identity={"trajectory": trajectory, "disturbance": disturbance,
                       "options": repr(sorted(_without_paper_preset(episode_options).items()))})
         scenarios = evaluate_scenarios(result.x, nthread=nthread, cluster=cluster, **episode_options)
-        run = TuningRun(result, trajectory, disturbance, scenarios, controller)
+        run = TuningRun(result, trajectory, disturbance, scenarios, controller, preset, episode.options.feedforward)
         if out_dir is not None:
             write_run(run, out_dir)
     return run
@@ -225,7 +227,9 @@ def write_run(run: TuningRun, out_dir: Path) -> None:
     """gains.json, history.csv, scenarios.csv and convergence.png of a run, each written atomically.
 
     gains.json is the result's `to_dict` with `x` named "gains" and `fun` named "itse", beside the gain
-    names, the controller, the tuning scenario and the scores on the four scenarios; `read_run` reads it back exactly.
+    names, the controller, the preset and the feedforward it was tuned and scored with (gains tuned with the
+    feedforward are another controller's without it), the tuning scenario and the scores on the four scenarios;
+    `read_run` reads it back exactly.
     """
     r = run.result
     scores = {name: {"itse": float(s.itse[0]), "isex": float(s.isex[0]), "isey": float(s.isey[0]),
@@ -240,7 +244,8 @@ def write_run(run: TuningRun, out_dir: Path) -> None:
                                f"best ITSE {r.fun:.4g} after {r.nfev} episodes")
     summary = {_RENAMED.get(k, k): v for k, v in r.to_dict().items()}
     summary |= {"gain_names": list(gain_names(run.controller)), "controller": run.controller,
-                "trajectory": run.trajectory, "disturbance": run.disturbance, "scenarios": scores,
+                "preset": run.preset, "feedforward": run.feedforward, "trajectory": run.trajectory,
+                "disturbance": run.disturbance, "scenarios": scores,
                 "history": summary.pop("history")}
     write_text(out_dir / GAINS_NAME, json.dumps(summary, indent=2) + "\n")  # last: it marks the run finished
 
