@@ -123,6 +123,8 @@ def test_a_tuned_runs_gains_json_reads_back_as_its_result(tmp_path):
     summary = json.loads((tmp_path / "gains.json").read_text())
     assert summary["gains"] == list(run.result.x) and summary["itse"] == run.result.fun
     assert (summary["preset"], summary["feedforward"]) == ("paper", None)
+    header = (tmp_path / "history.csv").read_text().splitlines()[0].split(",")
+    assert header[1:3] == ["nfev", "best_itse"]
 
 
 def test_gains_json_names_the_preset_and_feedforward_its_scores_were_taken_under(tmp_path):
@@ -133,8 +135,6 @@ def test_gains_json_names_the_preset_and_feedforward_its_scores_were_taken_under
     assert (summary["preset"], summary["feedforward"]) == ("hardware", "inverse_dynamics")
     with Episode(trajectory="circle", duration=0.3, preset="hardware", feedforward="inverse_dynamics") as episode:
         assert summary["itse"] == float(episode.run(run.result.x).itse[0])
-    header = (tmp_path / "history.csv").read_text().splitlines()[0].split(",")
-    assert header[1:3] == ["nfev", "best_itse"]
 
 
 _IMPORT_AND_DRAW = """
