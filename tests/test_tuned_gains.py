@@ -5,9 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from puma_env.episodes.engine import Episode
 from puma_env.episodes.gains import TUNED_GAINS_DIR, gain_bounds, tuned_gains
-from puma_env.reproduction.paper import SCENARIOS
+from puma_env.reproduction.tuning import evaluate_scenarios
 
 
 @pytest.mark.parametrize("preset", ["paper", "hardware"])
@@ -21,9 +20,9 @@ def test_shipped_tuned_gains_score_the_itse_their_file_records(preset):
     gains = tuned_gains(preset)
     lower, upper = gain_bounds(preset=preset)
     assert np.all((lower <= gains) & (gains <= upper))
-    assert set(data["itse"]) == set(SCENARIOS)
-    for name, (trajectory, disturbance) in SCENARIOS.items():
-        with Episode(trajectory=trajectory, disturbance=disturbance, preset=preset) as episode:
-            itse = float(episode.run(gains).itse[0])
+    scores = evaluate_scenarios(gains, preset=preset)
+    assert set(data["itse"]) == set(scores)
+    for name, score in scores.items():
+        itse = float(score.itse[0])
         assert np.isfinite(itse)
         assert itse == pytest.approx(data["itse"][name], rel=1e-9), name
