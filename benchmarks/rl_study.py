@@ -50,8 +50,8 @@ from puma_env.episodes.disturbance import load_step_and_chirp
 from puma_env.episodes.engine import Episode
 from puma_env.episodes.gains import TUNED_GAINS_DIR, load_gains
 from puma_env.episodes.presets import PRESETS
-from puma_env.reproduction.rundir import write_csv, write_text
 from puma_env.reproduction.tuning import tune
+from puma_env.rundir import write_csv, write_text
 
 log = logging.getLogger("rl_study")
 

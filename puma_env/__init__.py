@@ -2,7 +2,8 @@
 
 Layers, each importing only those before it: `model` (the arm) <- `episodes`
 (the paper's experiment) <- `envs` (Gymnasium) and `reproduction` (tuning
-runs, the report) <- `cli`.
+runs, the report) <- `cli`. `rundir` (run directories, files written whole)
+imports none of them and serves `envs` and `reproduction` alike.
 
 >>> import puma_env
 >>> model = puma_env.load_model()

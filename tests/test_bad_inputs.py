@@ -23,8 +23,8 @@ import puma_env
 from puma_env.episodes.engine import Episode
 from puma_env.episodes.gains import untuned_gains
 from puma_env.reproduction.reproduce import reproduce
-from puma_env.reproduction.rundir import RunDirectoryError
 from puma_env.reproduction.tuning import tune
+from puma_env.rundir import RunDirectoryError
 from tuners import CheckpointMismatch
 
 MARKER = "crafted-pickle-ran"

@@ -40,3 +40,37 @@ def test_a_servo_episode_loads_the_compiled_loop_and_the_ms_bound_model():
     loaded = _loaded_after("import puma_env; puma_env.evaluate(puma_env.untuned_gains(), 'circle', "
                            "preset='hardware', duration=0.05)")
     assert set(loaded) == set(SERVO_MODULES)
+
+
+LAYERS = {"model": set(), "episodes": {"model"}, "envs": {"model", "episodes"},
+          "reproduction": {"model", "episodes", "envs", "distributed"}, "distributed": {"model", "episodes"}}
+"""Which of `puma_env`'s layers each layer may import at run time (besides `rundir`, which imports none of them;
+annotations under `TYPE_CHECKING` are not imports)."""
+
+
+def _puma_imports(path: Path) -> set[str]:
+    import ast
+
+    tree = ast.parse(path.read_text())
+    typing_only = {id(node) for block in ast.walk(tree) if isinstance(block, ast.If)
+                   and getattr(block.test, "id", None) == "TYPE_CHECKING" for node in ast.walk(block)}
+    names = set()
+    for node in ast.walk(tree):
+        if id(node) in typing_only:
+            continue
+        if isinstance(node, ast.Import):
+            names.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+            names.add(node.module)
+    return {name.split(".")[1] for name in names if name.startswith("puma_env.") and name.count(".") >= 1}
+
+
+@pytest.mark.parametrize("layer", sorted(LAYERS))
+def test_a_layer_imports_only_the_layers_below_it(layer):
+    for path in sorted((ROOT / "puma_env" / layer).rglob("*.py")):
+        upward = _puma_imports(path) - LAYERS[layer] - {layer, "rundir"}
+        assert not upward, f"{path.relative_to(ROOT)} imports puma_env.{sorted(upward)}"
+
+
+def test_rundir_imports_no_layer_of_puma_env():
+    assert _puma_imports(ROOT / "puma_env" / "rundir.py") == set()

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from puma_env.reproduction.rundir import (
+from puma_env.rundir import (
     LOCK_NAME,
     RunDirectoryError,
     atomic_file,
@@ -19,7 +19,7 @@ from puma_env.reproduction.rundir import (
 
 _HOLD = """
 import sys, time
-from puma_env.reproduction.rundir import run_directory
+from puma_env.rundir import run_directory
 with run_directory(sys.argv[1]):
     print("holding", flush=True)
     time.sleep(60)

@@ -37,7 +37,7 @@ from puma_env.envs import policy_files
 from puma_env.episodes.engine import Episode
 from puma_env.episodes.gains import load_gains
 from puma_env.episodes.tracking import tracking_options
-from puma_env.reproduction.rundir import run_directory, write_csv, write_text
+from puma_env.rundir import run_directory, write_csv, write_text
 
 ALGOS = ("ppo", "sac", "td3")
 HYPERPARAMS_FILE = Path(__file__).with_name("hyperparams.json")

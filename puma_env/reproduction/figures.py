@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from puma_env.reproduction.rundir import atomic_file
+from puma_env.rundir import atomic_file
 from tuners import Result
 
 

@@ -20,7 +20,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
-from puma_env.reproduction.rundir import write_text
+from puma_env.rundir import write_text
 
 INVOCATIONS_NAME = "invocations.json"
 """The file of a reproduction's run directory with one entry per invocation."""

@@ -28,8 +28,8 @@ from puma_env.reproduction import paper, runtime_report
 from puma_env.reproduction.figures import cartesian_tracking, convergence_over_seeds, itse_bars, joint_tracking
 from puma_env.reproduction.model_based import COMPUTED_TORQUE_RUN, CONTROLLERS, FEEDFORWARD, RETUNING_METHOD
 from puma_env.reproduction.protocol import TUNED_METHODS, Reproduction
-from puma_env.reproduction.rundir import write_csv, write_text
 from puma_env.reproduction.tuning import scenario_name
+from puma_env.rundir import write_csv, write_text
 
 SCENARIOS = tuple(paper.SCENARIOS)
 """Names of the scenarios, the tables' column order."""

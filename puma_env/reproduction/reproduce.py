@@ -42,8 +42,8 @@ from puma_env.reproduction.protocol import (
     tuning_jobs,
 )
 from puma_env.reproduction.report import write_report
-from puma_env.reproduction.rundir import run_directory
 from puma_env.reproduction.tuning import read_run, scenario_name, tune
+from puma_env.rundir import run_directory
 from tuners import Result
 
 if TYPE_CHECKING:
@@ -76,7 +76,7 @@ def reproduce(
 ) -> Reproduction:
     """Run the reproduction and write its report into `out` (see the module docstring).
 
-    `out` is a run directory (`puma_env.reproduction.rundir`): one that holds a reproduction is refused
+    `out` is a run directory (`puma_env.rundir`): one that holds a reproduction is refused
     unless `resume` (keep its finished runs, continue the interrupted ones) or `overwrite` (move it aside
     to `<out>.<timestamp>` and start over) is given. Progress is logged at INFO (`quiet`: not at all).
 

@@ -33,7 +33,7 @@ from puma_env.episodes.metrics import EpisodeResult
 from puma_env.episodes.robustness import bound_margins
 from puma_env.reproduction.figures import convergence_plot
 from puma_env.reproduction.paper import GA_GENERATIONS, SCENARIOS
-from puma_env.reproduction.rundir import run_directory, write_csv, write_text
+from puma_env.rundir import run_directory, write_csv, write_text
 from tuners import Box, Result, make_method, minimize
 from tuners.ga import GA
 from tuners.validation import check_integer
@@ -173,7 +173,7 @@ def tune(
         seed: the run's seed; same seed, same result at any thread count.
         max_evals, generations: budgets (default: the paper's GA protocol, see module docs).
         out: the run directory, for gains.json, history.csv, convergence.png, scenarios.csv and the
-            checkpoint; one run per directory (`puma_env.reproduction.rundir`): a directory that holds a
+            checkpoint; one run per directory (`puma_env.rundir`): a directory that holds a
             run is refused unless `resume` or `overwrite` is given.
         resume: continue the run checkpointed in `out`.
         overwrite: start over in `out`, first moving the run it holds aside to `<out>.<timestamp>`.
@@ -185,7 +185,7 @@ def tune(
             controller's gains, box and untuned start (`puma_env.episodes.controllers`).
 
     Raises:
-        puma_env.reproduction.rundir.RunDirectoryError: `out` holds a run or another process runs in it.
+        puma_env.rundir.RunDirectoryError: `out` holds a run or another process runs in it.
         tuners.CheckpointMismatch: `resume` on a checkpoint of another run.
     """
     optimizer = make_method(method) if isinstance(method, str) else method
