@@ -31,3 +31,28 @@ def test_the_error_norm_panels_show_a_millimetre_beside_a_centimetre(tmp_path):
         np.testing.assert_allclose(ax.lines[0].get_ydata(), expected_mm, rtol=1e-9)
         low, high = ax.get_ylim()
         assert low < 1.0 and high > 10.0, "one scale, shared, on which both errors lie inside"
+
+
+def _run(history):
+    from tuners import Result
+    from tuners.problem import IterationRecord
+
+    records = [IterationRecord(i + 1, nfev, best, best, 0.0) for i, (nfev, best) in enumerate(history)]
+    return Result(x=np.ones(18), fun=history[-1][1] if history else 7.0, nfev=history[-1][0] if history else 5,
+                  nit=len(history), history=records, wall_time=0.0, message="evaluation budget exhausted",
+                  method="m", seed=0)
+
+
+def test_a_method_that_ran_no_iteration_is_a_panel_that_says_so(tmp_path):
+    from puma_env.reproduction.figures import convergence_over_seeds, convergence_plot
+
+    runs = {"iterated": [_run([(10, 4.0), (20, 2.0)]), _run([])], "idle": [_run([]), _run([])]}
+    fig = convergence_over_seeds(runs, tmp_path / "c.png", "circle")
+    assert (tmp_path / "c.png").read_bytes()[:4] == b"\x89PNG"
+    iterated, idle = fig.axes[:2]
+    assert not iterated.texts and iterated.lines, "a curve, over the runs that iterated"
+    assert "min-max over 1 of 2 seeds" in [t.get_text() for t in iterated.get_legend().get_texts()]
+    np.testing.assert_allclose(np.nanmax(iterated.lines[0].get_ydata()), 4.0)
+    assert not idle.lines and idle.texts[0].get_text().startswith("no iteration"), "no curve"
+    convergence_plot(_run([]), tmp_path / "one.png")
+    assert (tmp_path / "one.png").read_bytes()[:4] == b"\x89PNG"

@@ -11,6 +11,7 @@ import warnings
 from pathlib import Path
 
 import numpy as np
+from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from puma_env.rundir import atomic_file
@@ -26,11 +27,16 @@ def _save(fig: Figure, path: str | Path) -> None:
 
 def convergence_plot(result: Result, path: str | Path, title: str | None = None) -> None:
     """Best (and mean) ITSE per iteration, like the paper's Figs. 4-8; log scale."""
+    fig = Figure(figsize=(7, 4.2), dpi=120)
+    ax = fig.subplots()
+    title = title or f"{result.method}: best ITSE {result.fun:.4g} after {result.nfev} evaluations"
+    if not result.history:
+        _no_iteration(ax, title, result.nfev)
+        _save(fig, path)
+        return
     it = np.array([r.iteration for r in result.history])
     best = np.array([r.best for r in result.history])
     mean = np.array([r.mean for r in result.history])
-    fig = Figure(figsize=(7, 4.2), dpi=120)
-    ax = fig.subplots()
     ax.plot(it, best, label="best", color="tab:blue", lw=1.8)
     finite = np.isfinite(mean)
     if finite.any():
@@ -41,32 +47,48 @@ def convergence_plot(result: Result, path: str | Path, title: str | None = None)
     ax.set_yscale("log")
     ax.set_xlabel("iteration (generation)")
     ax.set_ylabel("ITSE")
-    ax.set_title(title or f"{result.method}: best ITSE {result.fun:.4g} after {result.nfev} evaluations")
+    ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
     _save(fig, path)
 
 
-def convergence_over_seeds(runs: dict[str, list[Result]], path: str | Path, scenario: str) -> None:
-    """Median best ITSE over seeds against episodes, min-max band, one panel per method (Figs. 4-8)."""
+def _no_iteration(ax: Axes, title: str, nfev: int) -> None:
+    """A panel without a curve: a run whose budget ended before its first iteration has no history."""
+    ax.text(0.5, 0.5, f"no iteration\n({nfev} episodes, fewer than one iteration)", ha="center", va="center",
+            transform=ax.transAxes)
+    ax.set_xticks([])
+    ax.set_yticks([])
+    ax.set_title(title)
+
+
+def convergence_over_seeds(runs: dict[str, list[Result]], path: str | Path, scenario: str) -> Figure:
+    """Median best ITSE over seeds against episodes, min-max band, one panel per method (Figs. 4-8); a
+    method none of whose runs finished an iteration says so in its panel, and the band and median are over
+    the runs that did."""
     names = list(runs)
     cols = 3
     rows = int(np.ceil(len(names) / cols))
     fig = Figure(figsize=(4.2 * cols, 3.2 * rows), dpi=110)
     axes = fig.subplots(rows, cols, squeeze=False)
     for ax, name in zip(axes.flat, names, strict=False):
-        grid = np.linspace(1, max(r.nfev for r in runs[name]), 200)
+        iterated = [r for r in runs[name] if r.history]
+        if not iterated:
+            _no_iteration(ax, name, max(r.nfev for r in runs[name]))
+            continue
+        grid = np.linspace(1, max(r.nfev for r in iterated), 200)
         curves = []
-        for r in runs[name]:
+        for r in iterated:
             nfev = np.array([h.nfev for h in r.history])
             best = np.array([h.best for h in r.history])
             idx = np.clip(np.searchsorted(nfev, grid, side="right") - 1, 0, len(best) - 1)
             curves.append(np.where(grid >= nfev[0], best[idx], np.nan))
         curves = np.array(curves)
+        seeds = f"{len(curves)}" if len(curves) == len(runs[name]) else f"{len(curves)} of {len(runs[name])}"
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)  # columns before a run's first record are all NaN
             ax.fill_between(grid, np.nanmin(curves, axis=0), np.nanmax(curves, axis=0), alpha=0.25,
-                            color="tab:blue", label=f"min-max over {len(curves)} seeds")
+                            color="tab:blue", label=f"min-max over {seeds} seeds")
             ax.plot(grid, np.nanmedian(curves, axis=0), color="tab:blue", lw=1.6, label="median best")
         ax.set_yscale("log")
         ax.set_title(name)
@@ -77,6 +99,7 @@ def convergence_over_seeds(runs: dict[str, list[Result]], path: str | Path, scen
     for ax in list(axes.flat)[len(names):]:
         ax.axis("off")
     _save(fig, path)
+    return fig
 
 
 def joint_tracking(traces: dict[str, object], path: str | Path, title: str) -> None:

@@ -30,6 +30,7 @@ from puma_env.reproduction.model_based import COMPUTED_TORQUE_RUN, CONTROLLERS, 
 from puma_env.reproduction.protocol import TUNED_METHODS, Reproduction
 from puma_env.reproduction.tuning import scenario_name
 from puma_env.rundir import write_csv, write_text
+from tuners import Result
 
 SCENARIOS = tuple(paper.SCENARIOS)
 """Names of the scenarios, the tables' column order."""
@@ -200,10 +201,19 @@ def _table1(rep: Reproduction) -> Table | None:
     return Table("table1", ("joint", "kp", "ki", "kd", "paper_kp", "paper_ki", "paper_kd"), rows)
 
 
+def _stop(runs: list[Result]) -> str:
+    """Why a method's runs stopped; a budget that ended before the first iteration says so (such a run's
+    gains are the best of the episodes it ran, and it has no convergence curve)."""
+    idle = sum(r.nit == 0 for r in runs)
+    if idle == 0:
+        return runs[0].message
+    return f"{runs[0].message}; no iteration" + ("" if idle == len(runs) else f" in {idle} of {len(runs)} runs")
+
+
 def _budgets(rep: Reproduction) -> Table:
     rows = [{"method": label, "episodes_median": _median([r.nfev for r in runs]),
              "iterations_median": _median([r.nit for r in runs]), "wall_time_median_s": _median(rep.wall_time[label]),
-             "stop": runs[0].message} for label, runs in rep.runs.items()]
+             "stop": _stop(runs)} for label, runs in rep.runs.items()]
     return Table("budgets", ("method", "episodes_median", "iterations_median", "wall_time_median_s", "stop"), rows)
 
 

@@ -118,10 +118,13 @@ class ITSEObjective:
 
 
 def ms_constraint(episode: Episode) -> Callable[[np.ndarray], np.ndarray] | None:
-    """The episode's Ms bound as a constraint on gain sets (n, 18) -> (n, 6), feasible where <= 0 (None
-    without a bound): `robustness.bound_margins` with the servo's timestep, delay and derivative filter."""
+    """The episode's Ms bound as a constraint on PID gain sets (n, 18) -> (n, 6), feasible where <= 0 (None
+    without a bound): `robustness.bound_margins` with the servo's timestep, delay and derivative filter.
+
+    The bound is on the PID's linear loop, so an episode of another controller (computed torque) has none,
+    as its own `violations` (all zero) says."""
     bound = episode.options.ms_bound
-    if episode.servo is None or bound is None:
+    if episode.servo is None or bound is None or episode.options.controller != "pid":
         return None
     s = episode.servo.settings
     return lambda gains: bound_margins(gains, bound, s.timestep, s.delay, s.derivative_filter)
