@@ -10,8 +10,8 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
-import json
 import logging
+import re
 import signal
 import sys
 import threading
@@ -21,7 +21,7 @@ import mujoco
 import numpy as np
 
 from puma_env.envs.train import ALGOS
-from puma_env.episodes.controllers import CONTROLLERS
+from puma_env.episodes.controllers import CONTROLLERS, load_gains
 from puma_env.episodes.feedforward import FEEDFORWARDS
 from puma_env.episodes.presets import PRESETS
 from puma_env.episodes.tracking import ACTION_MODES
@@ -35,6 +35,8 @@ PROG = "puma560"
 RUNTIME_ERRORS = (ValueError, RuntimeError, OSError)
 """What a command may raise for a person to act on: printed as one line, exit code 1."""
 DEFAULT_REPRODUCE_OUT = "results"
+SCHEDULER_SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
+"""The schemes of a `--scheduler` address: Dask distributed's network protocols."""
 
 
 class Interrupted(KeyboardInterrupt):
@@ -55,6 +57,40 @@ def _positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
     return value
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {value}")
+    return value
+
+
+def _scheduler(text: str) -> str:
+    """`--scheduler`'s form, checked before any work starts (a malformed address would otherwise wait for a
+    connection timeout): SCHEME://HOST:PORT with a scheme Dask speaks, or local:N."""
+    local = re.fullmatch(r"local:(\d+)", text)
+    if local and int(local.group(1)) >= 1:
+        return text
+    address = re.fullmatch(r"([a-z]+)://(\[[0-9a-fA-F:.]+\]|[A-Za-z0-9._-]+):(\d{1,5})", text)
+    if address and address.group(1) in SCHEDULER_SCHEMES and 1 <= int(address.group(3)) <= 65535:
+        return text
+    raise argparse.ArgumentTypeError(f"must be SCHEME://HOST:PORT with SCHEME one of {', '.join(SCHEDULER_SCHEMES)} "
+                                     f"(e.g. tcp://127.0.0.1:8786) or local:N with N >= 1 worker processes, "
+                                     f"got {text!r}")
+
+
+def _video(text: str) -> str:
+    from puma_env.envs.video import check_video_path
+
+    try:
+        check_video_path(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+    return text
 
 
 def _parent(title: str) -> tuple[argparse.ArgumentParser, argparse._ArgumentGroup]:
@@ -105,7 +141,7 @@ def _feedforward(args: argparse.Namespace) -> dict:
 
 def _seed_options() -> argparse.ArgumentParser:
     parser, group = _parent("randomness")
-    group.add_argument("--seed", type=int, default=0, help="same seed, same result at any thread count")
+    group.add_argument("--seed", type=_non_negative_int, default=0, help="same seed, same result at any thread count")
     return parser
 
 
@@ -134,7 +170,7 @@ def _compute_options() -> argparse.ArgumentParser:
 
 def _cluster_options() -> argparse.ArgumentParser:
     parser, group = _parent("cluster")
-    group.add_argument("--scheduler", metavar="ADDRESS",
+    group.add_argument("--scheduler", metavar="ADDRESS", type=_scheduler,
                        help="run the episodes on the Dask scheduler at ADDRESS (tcp://host:8786, tls://...), "
                             "or local:N for N worker processes on this machine (default: Dask's "
                             "scheduler-address setting, e.g. DASK_SCHEDULER_ADDRESS; without one, here)")
@@ -180,24 +216,6 @@ def _print_scores(label: str, scores: dict) -> None:
         print(f"{name:14s} {s.itse[0]:12.6g} {s.isex[0]:10.5g} {s.isey[0]:10.5g}{flag}")
 
 
-def _load_gains(spec: str, preset: str, controller: str = "pid") -> np.ndarray:
-    """`load_gains`, with the file named in every error."""
-    from puma_env.episodes.controllers import gain_names, load_gains
-
-    try:
-        return load_gains(spec, preset, controller)
-    except json.JSONDecodeError as err:
-        raise ValueError(f"the gains file is not valid JSON: {err.msg} at line {err.lineno} column {err.colno} "
-                         f"({spec})") from None
-    except (KeyError, TypeError, IndexError):
-        raise ValueError(f"the gains file has no list of {len(gain_names(controller))} gains under the key "
-                         f"\"gains\" ({spec})") from None
-    except OSError as err:
-        raise ValueError(f"cannot read the gains file: {err.strerror} ({spec})") from None
-    except ValueError as err:
-        raise ValueError(f"{err} ({spec})") from None
-
-
 def _tune(args: argparse.Namespace) -> None:
     from puma_env.distributed import cluster_for
     from puma_env.reproduction.tuning import tune
@@ -229,7 +247,7 @@ def _evaluate(args: argparse.Namespace) -> None:
         raise ValueError("evaluate needs --gains (a gain set) or --policy (a policy directory of `train`)")
     args.preset = args.preset or "paper"
     args.trajectory = args.trajectory or "all"
-    gains = _load_gains(args.gains, args.preset, args.controller)
+    gains = load_gains(args.gains, args.preset, args.controller)
     scenarios = {name: (t, d) for name, (t, d) in SCENARIOS.items()
                  if args.trajectory in (t, "all") and args.disturbance in (None, d)}
     with cluster_for(args.scheduler) as cluster:
@@ -262,7 +280,7 @@ def _render(args: argparse.Namespace) -> None:
     from puma_env.envs.video import controller_label, render_episodes
 
     specs = args.compare.split(",") if args.compare else [args.gains]
-    gains = [_load_gains(spec, args.preset) for spec in specs]
+    gains = [load_gains(spec, args.preset) for spec in specs]
     controllers = dict(zip([controller_label(spec, args.preset) for spec in specs], gains, strict=True))
     if len(controllers) < len(specs):
         raise ValueError(f"--compare names a gain set twice: {args.compare}")
@@ -364,7 +382,7 @@ def build_parser() -> argparse.ArgumentParser:
     gain_sets.add_argument("--gains", default="untuned", help="'untuned', 'table1' or a gains.json from `tune`")
     gain_sets.add_argument("--compare", metavar="GAINS,GAINS[,...]",
                            help="two or more gain sets (as --gains), side by side on one time base")
-    render.add_argument("--out", default="episode.mp4", help="the MP4 to write")
+    render.add_argument("--out", default="episode.mp4", type=_video, help="the MP4 to write (.mp4)")
     render.add_argument("--width", type=_positive_int, default=640, help="of each controller's picture, px")
     render.add_argument("--height", type=_positive_int, default=480, help="px")
     render.add_argument("--fps", type=_positive_int, default=30)

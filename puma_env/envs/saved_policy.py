@@ -13,7 +13,10 @@ VecNormalize does in evaluation (frozen statistics, clipped); the PID is the
 
 from __future__ import annotations
 
+import contextlib
 import json
+import zipfile
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -21,38 +24,69 @@ import numpy as np
 
 from puma_env.envs import policy_files
 from puma_env.episodes.engine import Episode
-from puma_env.episodes.tracking import tracking_options
+from puma_env.episodes.gains import read_gains_file
+from puma_env.episodes.pid import GAIN_NAMES, check_gains
+from puma_env.episodes.tracking import ACTION_MODES, tracking_options
 
 POLICY_FILES = ("policy.json", "policy.npz", "obs_rms.npz", "base_gains.json")
+SETTINGS_TYPES = {"format": int, "algo": str, "seed": int, "env_options": dict, "hyperparams": dict}
+"""The keys of policy.json read here, with their types."""
+ENV_OPTION_TYPES = {"action_mode": str, "trajectory": str, "disturbance": bool, "preset": str}
+"""The keys of policy.json's env_options read here, with their types (the rest go to the environment)."""
+_JSON_TYPES = {int: "an integer", str: "a string", dict: "an object", bool: "true or false"}
 
 
 class SavedPolicy:
-    """A policy of `puma_env.envs.train` with its normalization and base PID (see the module docstring)."""
+    """A policy of `puma_env.envs.train` with its normalization and base PID (see the module docstring).
+
+    Every file is checked as it is read: a missing file, key or array, a value of the wrong type, or a
+    network that does not match policy.json, is a ValueError that names the file."""
 
     def __init__(self, directory: str | Path):
         from puma_env.envs.sb3 import Puma560SB3VecEnv
-        from puma_env.envs.train import POLICY_FORMAT, build_model
+        from puma_env.envs.train import ALGOS, POLICY_FORMAT, build_model
 
         self.directory = d = Path(directory)
+        if not d.is_dir():
+            raise ValueError(f"not a policy directory: {'not a directory' if d.exists() else 'no such directory'} "
+                             f"({d})")
         missing = [name for name in POLICY_FILES if not (d / name).exists()]
         if missing:
             raise ValueError(f"not a policy directory: missing {', '.join(missing)} ({d})")
-        self.settings = s = json.loads((d / "policy.json").read_text())
-        if s.get("format") != POLICY_FORMAT:
-            raise ValueError(f"policy.json has format {s.get('format')!r}, this version reads {POLICY_FORMAT} ({d})")
-        self.base_gains = np.asarray(json.loads((d / "base_gains.json").read_text())["gains"], dtype=float)
-        self.base_source = json.loads((d / "base_gains.json").read_text()).get("source", str(d / "base_gains.json"))
+        settings_file = d / "policy.json"
+        self.settings = s = _read_json(settings_file)
+        _check_types(s, SETTINGS_TYPES, "", settings_file)
+        if s["format"] != POLICY_FORMAT:
+            raise ValueError(f"policy.json has format {s['format']!r}, this version reads {POLICY_FORMAT} ({d})")
+        _check_types(s["env_options"], ENV_OPTION_TYPES, "env_options.", settings_file)
+        _check_choice(s["algo"], ALGOS, "algo", settings_file)
+        _check_choice(s["env_options"]["action_mode"], ACTION_MODES, "env_options.action_mode", settings_file)
+        self.base_gains = read_gains_file(d / "base_gains.json", len(GAIN_NAMES), check_gains)
+        source = _read_json(d / "base_gains.json").get("source")
+        self.base_source = source if isinstance(source, str) else str(d / "base_gains.json")
         self.env_options = dict(s["env_options"])
         self.algo = s["algo"]
         self.action_mode = self.env_options["action_mode"]
-        shell = Puma560SB3VecEnv(1, nthread=1, **self._options({}))
+        try:
+            shell = Puma560SB3VecEnv(1, nthread=1, **self._options({}))
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"policy.json's env_options make no environment: {_flat(err)} ({settings_file})") from None
         try:
             self.model = build_model(self.algo, shell, s["seed"], s["hyperparams"],
                                      residual=self.action_mode == "residual")
+            observations = shell.observation_space.shape
+        except (KeyError, TypeError, ValueError, AttributeError) as err:
+            raise ValueError(f"policy.json's hyperparams make no {self.algo} model: {_flat(err)} "
+                             f"({settings_file})") from None
         finally:
             shell.close()
-        self.model.policy.load_state_dict(policy_files.load_state_dict(d / "policy.npz"))
-        self.obs_rms = policy_files.load_obs_rms(d / "obs_rms.npz")
+        with _npz_errors(d / "policy.npz", f"the {self.algo} network of policy.json"):
+            self.model.policy.load_state_dict(policy_files.load_state_dict(d / "policy.npz"))
+        with _npz_errors(d / "obs_rms.npz", "an observation normalization (mean, var, count, clip, epsilon)"):
+            self.obs_rms = policy_files.load_obs_rms(d / "obs_rms.npz")
+            if self.obs_rms["mean"].shape != observations or self.obs_rms["var"].shape != observations:
+                raise ValueError(f"mean and var must have shape {observations}, got {self.obs_rms['mean'].shape} "
+                                 f"and {self.obs_rms['var'].shape}")
 
     def _options(self, overrides: dict[str, Any]) -> dict[str, Any]:
         options = {**self.env_options, **overrides}
@@ -100,3 +134,47 @@ class SavedPolicy:
 
 def load_policy(directory: str | Path) -> SavedPolicy:
     return SavedPolicy(directory)
+
+
+def _flat(err: BaseException) -> str:
+    return " ".join(str(err).split())
+
+
+def _read_json(path: Path) -> dict[str, Any]:
+    """A JSON object from `path`; every error names the file."""
+    try:
+        data = json.loads(path.read_text())
+    except UnicodeDecodeError:
+        raise ValueError(f"{path.name} is not JSON text ({path})") from None
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{path.name} is not valid JSON: {err.msg} at line {err.lineno} column {err.colno} "
+                         f"({path})") from None
+    except OSError as err:
+        raise ValueError(f"cannot read {path.name}: {err.strerror} ({path})") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{path.name} must hold a JSON object, got {type(data).__name__} ({path})")
+    return data
+
+
+def _check_types(data: dict[str, Any], types: dict[str, type], prefix: str, path: Path) -> None:
+    for key, kind in types.items():
+        if key not in data:
+            raise ValueError(f"{path.name} has no key {prefix}{key} ({path})")
+        value = data[key]
+        if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
+            raise ValueError(f"{path.name}'s {prefix}{key} must be {_JSON_TYPES[kind]}, got {value!r} ({path})")
+
+
+def _check_choice(value: str, choices: tuple[str, ...], key: str, path: Path) -> None:
+    if value not in choices:
+        raise ValueError(f"{path.name}'s {key} must be one of {', '.join(choices)}, got {value!r} ({path})")
+
+
+@contextlib.contextmanager
+def _npz_errors(path: Path, what: str) -> Iterator[None]:
+    """Errors of reading an .npz (truncated, not a zip, missing or misshapen arrays) as one naming the file."""
+    try:
+        yield
+    except (OSError, EOFError, KeyError, TypeError, ValueError, RuntimeError, zipfile.BadZipFile) as err:
+        reason = err.strerror if isinstance(err, OSError) and err.strerror else _flat(err)
+        raise ValueError(f"{path.name} is not {what}: {reason} ({path})") from None

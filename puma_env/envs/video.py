@@ -26,6 +26,16 @@ def controller_label(spec: str, preset: str) -> str:
     return f"{name}, {preset} preset"
 
 
+VIDEO_SUFFIX = ".mp4"
+
+
+def check_video_path(path: str | Path) -> Path:
+    """The path of a video to write: an .mp4 file (the one format written)."""
+    if Path(path).suffix.lower() != VIDEO_SUFFIX:
+        raise ValueError(f"the video must be an {VIDEO_SUFFIX} file, got {str(path)!r}")
+    return Path(path)
+
+
 def render_episodes(
     path: str | Path,
     controllers: dict[str, np.ndarray],
@@ -45,6 +55,7 @@ def render_episodes(
     the PID runs at exactly these gains, as the "residual" action mode with a
     zero residual. A controller whose episode diverges keeps its last frame.
     """
+    check_video_path(path)
     if not (isinstance(fps, int) and fps > 0):
         raise ValueError(f"fps must be a positive integer, got {fps!r}")
     if not controllers:

@@ -15,7 +15,6 @@ PID, on both presets.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -91,5 +90,4 @@ def load_gains(spec: str, preset: str = "paper", controller: str = "pid") -> np.
     path = Path(spec)
     if not path.exists():
         raise ValueError(f"computed-torque gains must be 'untuned' or an existing gains.json file, got {spec!r}")
-    data = json.loads(path.read_text())
-    return check_gains(np.asarray(data["gains"], dtype=float), controller)[0]
+    return pid_gains.read_gains_file(path, len(gain_names(controller)), lambda g: check_gains(g, controller))

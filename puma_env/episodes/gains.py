@@ -24,12 +24,13 @@ than 30 rad/s.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable
 from pathlib import Path
 
 import mujoco
 import numpy as np
 
-from puma_env.episodes.pid import check_gains
+from puma_env.episodes.pid import GAIN_NAMES, check_gains
 from puma_env.episodes.presets import BOX_FACTORS, GAIN_TYPES, check_preset
 from puma_env.model import params
 from puma_env.model.mjcf import build_mjcf
@@ -110,5 +111,24 @@ def load_gains(spec: str, preset: str = "paper") -> np.ndarray:
     path = Path(spec)
     if not path.exists():
         raise ValueError(f"gains must be 'untuned', 'tuned', 'table1' or an existing gains.json file, got {spec!r}")
-    data = json.loads(path.read_text())
-    return check_gains(np.asarray(data["gains"], dtype=float))[0]
+    return read_gains_file(path, len(GAIN_NAMES), check_gains)
+
+
+def read_gains_file(path: str | Path, count: int, check: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
+    """The gain set under the key "gains" of a JSON file (`tune`'s gains.json, a policy's base_gains.json),
+    checked by `check` (a controller's `check_gains`, `count` gains); every error is a ValueError that names
+    the file and what it should hold."""
+    try:
+        data = json.loads(Path(path).read_text())
+        return check(np.asarray(data["gains"], dtype=float))[0]
+    except UnicodeDecodeError:
+        raise ValueError(f"the gains file is not JSON text ({path})") from None
+    except json.JSONDecodeError as err:
+        raise ValueError(f"the gains file is not valid JSON: {err.msg} at line {err.lineno} column {err.colno} "
+                         f"({path})") from None
+    except (KeyError, TypeError, IndexError):
+        raise ValueError(f"the gains file has no list of {count} gains under the key \"gains\" ({path})") from None
+    except OSError as err:
+        raise ValueError(f"cannot read the gains file: {err.strerror} ({path})") from None
+    except ValueError as err:
+        raise ValueError(f"{err} ({path})") from None
