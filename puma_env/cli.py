@@ -20,6 +20,7 @@ from collections.abc import Iterator
 import mujoco
 import numpy as np
 
+from puma_env.envs.render import MAX_HEIGHT, MAX_WIDTH
 from puma_env.envs.train import ALGOS
 from puma_env.episodes.controllers import CONTROLLERS, load_gains
 from puma_env.episodes.feedforward import FEEDFORWARDS
@@ -29,6 +30,7 @@ from puma_env.episodes.trajectories import NAMED as TRAJECTORIES
 from puma_env.model import kinematics, params
 from puma_env.model.load import load_model
 from puma_env.reproduction.paper import SCENARIOS
+from puma_env.rundir import run_kind
 from tuners import METHODS
 
 PROG = "puma560"
@@ -57,6 +59,26 @@ def _positive_int(text: str) -> int:
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
     return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}") from None
+    if not (np.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
+    return value
+
+
+def _at_most(limit: int):
+    """A positive integer up to `limit` (px of the off-screen buffer)."""
+    def parse(text: str) -> int:
+        value = _positive_int(text)
+        if value > limit:
+            raise argparse.ArgumentTypeError(f"must lie in 1..{limit} (the model's off-screen buffer), got {value}")
+        return value
+    return parse
 
 
 def _non_negative_int(text: str) -> int:
@@ -216,10 +238,26 @@ def _print_scores(label: str, scores: dict) -> None:
         print(f"{name:14s} {s.itse[0]:12.6g} {s.isex[0]:10.5g} {s.isey[0]:10.5g}{flag}")
 
 
+def _check_run_directory(out: str | None, kind: str, args: argparse.Namespace) -> None:
+    """Refuse, before any work, an --out that holds another command's run, and a --resume with no run to
+    continue (the run directory's own rules, `puma_env.rundir`, come after)."""
+    if out is None:
+        return
+    held = run_kind(out)
+    if held not in (None, kind) and not args.overwrite:
+        raise ValueError(f"--out holds a {held} run, not a {kind} run: choose another --out, or --overwrite to move "
+                         f"that run aside ({out})")
+    if args.resume and held is None:
+        raise ValueError(f"--resume: there is no {kind} run here to continue; start one without --resume ({out})")
+
+
 def _tune(args: argparse.Namespace) -> None:
     from puma_env.distributed import cluster_for
     from puma_env.reproduction.tuning import tune
 
+    if args.out is None and (args.resume or args.overwrite):
+        raise ValueError(f"{'--resume' if args.resume else '--overwrite'} needs the run directory --out")
+    _check_run_directory(args.out, "tune", args)
     with cluster_for(args.scheduler) as cluster:
         run = tune(args.method, args.trajectory, args.disturbance, seed=args.seed, max_evals=args.max_evals,
                    generations=args.generations, out=args.out, resume=args.resume, overwrite=args.overwrite,
@@ -279,7 +317,9 @@ def _print_beside(label: str, plain: dict, with_ff: dict) -> None:
 def _render(args: argparse.Namespace) -> None:
     from puma_env.envs.video import controller_label, render_episodes
 
-    specs = args.compare.split(",") if args.compare else [args.gains]
+    specs = ["untuned" if args.gains is None else args.gains] if args.compare is None else args.compare.split(",")
+    if args.compare is not None and (len(specs) < 2 or "" in specs):
+        raise ValueError(f"--compare needs two or more gain sets separated by commas, got {args.compare!r}")
     gains = [load_gains(spec, args.preset) for spec in specs]
     controllers = dict(zip([controller_label(spec, args.preset) for spec in specs], gains, strict=True))
     if len(controllers) < len(specs):
@@ -302,6 +342,7 @@ def _print_policy_scores(scores: dict) -> None:
 def _train(args: argparse.Namespace) -> None:
     from puma_env.envs.train import train
 
+    _check_run_directory(args.out, "train", args)
     options = {} if args.voltage_scale is None else {"voltage_scale": args.voltage_scale}
     summary = train(args.algo, args.action_mode, args.timesteps, trajectory=args.trajectory,
                     disturbance=args.disturbance, seed=args.seed, out=args.out, base_gains=args.base_gains,
@@ -333,6 +374,7 @@ def _reproduce(args: argparse.Namespace) -> None:
     if args.max_evals is not None:
         protocol = dataclasses.replace(protocol, evals=args.max_evals)
     out = args.out or DEFAULT_REPRODUCE_OUT
+    _check_run_directory(out, "reproduce", args)
     with cluster_for(args.scheduler) as cluster:
         reproduce(out, protocol=protocol, seeds=args.seeds, tune_on=args.tune_on, resume=args.resume,
                   overwrite=args.overwrite, quiet=args.quiet, nthread=args.nthread, videos=args.videos,
@@ -379,12 +421,13 @@ def build_parser() -> argparse.ArgumentParser:
     render = command("render", _render, "write an MP4 of an episode: the arm on the desired path, the path's plane "
                      "in mm, time and running ITSE", scenario, preset, feedforward)
     gain_sets = render.add_mutually_exclusive_group()
-    gain_sets.add_argument("--gains", default="untuned", help="'untuned', 'table1' or a gains.json from `tune`")
+    gain_sets.add_argument("--gains", help="'untuned' (default), 'table1' or a gains.json from `tune`")
     gain_sets.add_argument("--compare", metavar="GAINS,GAINS[,...]",
                            help="two or more gain sets (as --gains), side by side on one time base")
     render.add_argument("--out", default="episode.mp4", type=_video, help="the MP4 to write (.mp4)")
-    render.add_argument("--width", type=_positive_int, default=640, help="of each controller's picture, px")
-    render.add_argument("--height", type=_positive_int, default=480, help="px")
+    render.add_argument("--width", type=_at_most(MAX_WIDTH), default=640,
+                        help=f"of each controller's picture, px (up to {MAX_WIDTH})")
+    render.add_argument("--height", type=_at_most(MAX_HEIGHT), default=480, help=f"px (up to {MAX_HEIGHT})")
     render.add_argument("--fps", type=_positive_int, default=30)
     render.add_argument("--camera", default="path", help="'path' (the path and the arm's end), 'workspace' (the "
                         "whole arm) or 'free'")
@@ -400,7 +443,7 @@ def build_parser() -> argparse.ArgumentParser:
                          "'table1' or a gains.json")
     tr.add_argument("--timesteps", type=_positive_int, default=100_000, help="env steps of the whole run")
     tr.add_argument("--eval-freq", type=_positive_int, help="env steps between evaluations (default: hyperparams)")
-    tr.add_argument("--voltage-scale", type=float, help="volts per unit of action (default: hyperparams)")
+    tr.add_argument("--voltage-scale", type=_positive_float, help="volts per unit of action (default: hyperparams)")
     tr.add_argument("--out", default="runs/sb3", help="the run directory (a policy directory)")
     flags = tr.add_mutually_exclusive_group()
     flags.add_argument("--resume", action="store_true", help="continue the run that --out holds")
@@ -475,6 +518,8 @@ def _resume_hint(args: argparse.Namespace) -> str:
         return ""
     if args.command == "tune" and not args.out:
         return "; nothing was kept (no --out)"
+    if run_kind(args.out or DEFAULT_REPRODUCE_OUT) is None:
+        return "; nothing was kept yet: start the command again without --resume"
     argv = [a for a in args.argv if a != "--overwrite"]
     resume = " ".join([PROG, *argv, *([] if "--resume" in argv else ["--resume"])])
     kept = "the last evaluation is" if args.command == "train" else "every finished iteration is"

@@ -33,8 +33,11 @@ log = logging.getLogger(__name__)
 
 LOCK_NAME = "run.lock"
 """The lock file inside a run directory, holding the pid of the process that runs there."""
-RUN_FILES = ("gains.json", "history.csv", "checkpoint.jsonl", "checkpoint.pkl", "REPORT.md", "runs", "progress.csv")
-"""Entries whose presence says a directory already holds a run (of `tune`, `reproduce` or `train`)."""
+RUN_KINDS = {"reproduce": ("REPORT.md", "runs"), "train": ("progress.csv",),
+             "tune": ("gains.json", "history.csv", "checkpoint.jsonl", "checkpoint.pkl")}
+"""The entries whose presence says a directory holds a run of `reproduce`, `train` or `tune`."""
+RUN_FILES = tuple(name for names in RUN_KINDS.values() for name in names)
+"""Entries whose presence says a directory already holds a run (of any kind)."""
 
 
 class RunDirectoryError(RuntimeError):
@@ -53,6 +56,14 @@ def holds_run(path: str | os.PathLike) -> bool:
     """True if `path` is a directory with one of the `RUN_FILES` in it."""
     path = Path(path)
     return path.is_dir() and any((path / name).exists() for name in RUN_FILES)
+
+
+def run_kind(path: str | os.PathLike) -> str | None:
+    """The kind of run (a key of `RUN_KINDS`) that the directory `path` holds, or None."""
+    path = Path(path)
+    if not path.is_dir():
+        return None
+    return next((kind for kind, names in RUN_KINDS.items() if any((path / name).exists() for name in names)), None)
 
 
 @contextlib.contextmanager

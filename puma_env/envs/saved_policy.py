@@ -137,7 +137,8 @@ def load_policy(directory: str | Path) -> SavedPolicy:
 
 
 def _flat(err: BaseException) -> str:
-    return " ".join(str(err).split())
+    """An exception's message on one line (a KeyError's: the key it missed)."""
+    return f"no key {err.args[0]!r}" if isinstance(err, KeyError) and err.args else " ".join(str(err).split())
 
 
 def _read_json(path: Path) -> dict[str, Any]:
@@ -173,6 +174,8 @@ def _check_choice(value: str, choices: tuple[str, ...], key: str, path: Path) ->
 @contextlib.contextmanager
 def _npz_errors(path: Path, what: str) -> Iterator[None]:
     """Errors of reading an .npz (truncated, not a zip, missing or misshapen arrays) as one naming the file."""
+    if path.is_file() and not zipfile.is_zipfile(path):  # np.load would take it for a pickle
+        raise ValueError(f"{path.name} is not {what}: not an .npz archive ({path})")
     try:
         yield
     except (OSError, EOFError, KeyError, TypeError, ValueError, RuntimeError, zipfile.BadZipFile) as err:

@@ -88,6 +88,6 @@ def load_gains(spec: str, preset: str = "paper", controller: str = "pid") -> np.
     if spec == "untuned":
         return untuned_gains(controller, preset)
     path = Path(spec)
-    if not path.exists():
+    if not spec or not path.exists():
         raise ValueError(f"computed-torque gains must be 'untuned' or an existing gains.json file, got {spec!r}")
     return pid_gains.read_gains_file(path, len(gain_names(controller)), lambda g: check_gains(g, controller))

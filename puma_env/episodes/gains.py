@@ -109,7 +109,7 @@ def load_gains(spec: str, preset: str = "paper") -> np.ndarray:
     if spec == "table1":
         return TABLE1_GAINS.copy()
     path = Path(spec)
-    if not path.exists():
+    if not spec or not path.exists():
         raise ValueError(f"gains must be 'untuned', 'tuned', 'table1' or an existing gains.json file, got {spec!r}")
     return read_gains_file(path, len(GAIN_NAMES), check_gains)
 
@@ -120,15 +120,18 @@ def read_gains_file(path: str | Path, count: int, check: Callable[[np.ndarray], 
     the file and what it should hold."""
     try:
         data = json.loads(Path(path).read_text())
-        return check(np.asarray(data["gains"], dtype=float))[0]
     except UnicodeDecodeError:
         raise ValueError(f"the gains file is not JSON text ({path})") from None
     except json.JSONDecodeError as err:
         raise ValueError(f"the gains file is not valid JSON: {err.msg} at line {err.lineno} column {err.colno} "
                          f"({path})") from None
-    except (KeyError, TypeError, IndexError):
-        raise ValueError(f"the gains file has no list of {count} gains under the key \"gains\" ({path})") from None
     except OSError as err:
         raise ValueError(f"cannot read the gains file: {err.strerror} ({path})") from None
+    try:
+        gains = np.asarray(data["gains"], dtype=float)
+    except (KeyError, TypeError, IndexError, ValueError):  # no such key, not an object, strings, ragged lists
+        raise ValueError(f"the gains file has no list of {count} gains under the key \"gains\" ({path})") from None
+    try:
+        return check(gains)[0]
     except ValueError as err:
         raise ValueError(f"{err} ({path})") from None
