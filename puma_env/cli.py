@@ -156,6 +156,13 @@ def _controller(args: argparse.Namespace) -> dict:
     return {} if args.controller == "pid" else {"controller": args.controller}
 
 
+def _check_controller(args: argparse.Namespace) -> None:
+    """`--feedforward` with `--controller`, refused before any episode runs."""
+    if args.feedforward is not None and args.controller != "pid":
+        raise ValueError(f"--feedforward {args.feedforward} adds to the PID's voltages: it does not go with "
+                         f"--controller {args.controller}, which computes its own model torques")
+
+
 def _feedforward(args: argparse.Namespace) -> dict:
     """The episode option of `--feedforward`, only when given (so that runs without it keep their identity)."""
     return {} if args.feedforward is None else {"feedforward": args.feedforward}
@@ -255,6 +262,7 @@ def _tune(args: argparse.Namespace) -> None:
     from puma_env.distributed import cluster_for
     from puma_env.reproduction.tuning import tune
 
+    _check_controller(args)
     if args.out is None and (args.resume or args.overwrite):
         raise ValueError(f"{'--resume' if args.resume else '--overwrite'} needs the run directory --out")
     _check_run_directory(args.out, "tune", args)
@@ -283,6 +291,7 @@ def _evaluate(args: argparse.Namespace) -> None:
         return _evaluate_policy(args)
     if args.gains is None:
         raise ValueError("evaluate needs --gains (a gain set) or --policy (a policy directory of `train`)")
+    _check_controller(args)
     args.preset = args.preset or "paper"
     args.trajectory = args.trajectory or "all"
     gains = load_gains(args.gains, args.preset, args.controller)

@@ -153,3 +153,18 @@ def test_importing_and_drawing_leave_the_users_matplotlib_backend_alone(tmp_path
                           text=True, env={**os.environ, "MPLBACKEND": "svg"}, check=True)
     assert done.stdout.split() == ["svg", "False"]
     assert (tmp_path / "c.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_computed_torque_has_no_ms_bound_so_every_method_tunes_it_under_the_hardware_preset():
+    from puma_env.episodes.controllers import untuned_gains as controller_gains
+    from puma_env.reproduction.tuning import ms_constraint
+
+    hardware = {"trajectory": "circle", "preset": "hardware", "duration": 0.2}
+    with Episode(**hardware) as pid, Episode(controller="computed_torque", **hardware) as ct:
+        assert ms_constraint(pid) is not None, "the PID's loop has the hardware preset's bound"
+        assert ms_constraint(ct) is None
+        gains = np.tile(controller_gains("computed_torque", "hardware"), (3, 1)) * [[1.0], [3.0], [0.3]]
+        assert np.all(ct.run(gains).violation == 0.0), "the episode's own word: no bound"
+    for method in [m for m in METHODS if m not in PEERS]:
+        run = tune(method, seed=0, max_evals=30, generations=2, quiet=True, controller="computed_torque", **hardware)
+        assert run.result.x.shape == (12,) and math.isfinite(run.result.fun), method

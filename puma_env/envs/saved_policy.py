@@ -43,7 +43,6 @@ class SavedPolicy:
     network that does not match policy.json, is a ValueError that names the file."""
 
     def __init__(self, directory: str | Path):
-        from puma_env.envs.sb3 import Puma560SB3VecEnv
         from puma_env.envs.train import ALGOS, POLICY_FORMAT, build_model
 
         self.directory = d = Path(directory)
@@ -67,6 +66,8 @@ class SavedPolicy:
         self.env_options = dict(s["env_options"])
         self.algo = s["algo"]
         self.action_mode = self.env_options["action_mode"]
+        from puma_env.envs.sb3 import Puma560SB3VecEnv  # gymnasium and SB3: once the files have been checked
+
         try:
             shell = Puma560SB3VecEnv(1, nthread=1, **self._options({}))
         except (TypeError, ValueError) as err:
