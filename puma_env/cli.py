@@ -15,7 +15,7 @@ import re
 import signal
 import sys
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 
 import mujoco
 import numpy as np
@@ -71,7 +71,7 @@ def _positive_float(text: str) -> float:
     return value
 
 
-def _at_most(limit: int):
+def _at_most(limit: int) -> Callable[[str], int]:
     """A positive integer up to `limit` (px of the off-screen buffer)."""
     def parse(text: str) -> int:
         value = _positive_int(text)
@@ -94,14 +94,16 @@ def _non_negative_int(text: str) -> int:
 def _scheduler(text: str) -> str:
     """`--scheduler`'s form, checked before any work starts (a malformed address would otherwise wait for a
     connection timeout): SCHEME://HOST:PORT with a scheme Dask speaks, or local:N."""
-    local = re.fullmatch(r"local:(\d+)", text)
+    from puma_env.distributed.cluster import LOCAL_PREFIX
+
+    local = re.fullmatch(rf"{LOCAL_PREFIX}(\d+)", text)
     if local and int(local.group(1)) >= 1:
         return text
     address = re.fullmatch(r"([a-z]+)://(\[[0-9a-fA-F:.]+\]|[A-Za-z0-9._-]+):(\d{1,5})", text)
     if address and address.group(1) in SCHEDULER_SCHEMES and 1 <= int(address.group(3)) <= 65535:
         return text
     raise argparse.ArgumentTypeError(f"must be SCHEME://HOST:PORT with SCHEME one of {', '.join(SCHEDULER_SCHEMES)} "
-                                     f"(e.g. tcp://127.0.0.1:8786) or local:N with N >= 1 worker processes, "
+                                     f"(e.g. tcp://127.0.0.1:8786) or {LOCAL_PREFIX}N with N >= 1 worker processes, "
                                      f"got {text!r}")
 
 
