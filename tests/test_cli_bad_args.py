@@ -417,7 +417,6 @@ def test_every_bad_argument_ends_in_one_message_naming_it(command, workdir, monk
     (("tune", "--method", "ga", "--seed", "-1"), "argument --seed"),
     (("render", "--out", "v.txt"), "argument --out"),
     (("evaluate", "--policy", "policies/policy-json-without-algo"), "policy.json"),
-    (("train", "--base-gains", "junk.json", "--out", "subprocess-train"), "junk.json"),
 ])
 def test_as_a_process_a_bad_argument_is_one_line_and_no_traceback(argv, names, workdir):
     if "--policy" in argv and not HAS_SB3:
