@@ -35,10 +35,11 @@ from mujoco import rollout
 from puma_env.episodes.controllers import check_gains
 from puma_env.episodes.disturbance import Disturbance
 from puma_env.episodes.metrics import EpisodeResult, MetricsAccumulator
-from puma_env.episodes.pid import controller_settings, set_model_gains
+from puma_env.episodes.pid import controller_settings, onboard_voltages, set_model_gains
 from puma_env.episodes.setup import CONTROL_SPEC, EpisodeOptions, EpisodeSetup, state_slices, uses_servo
 from puma_env.episodes.trajectories import JointReference
 from puma_env.model.kinematics import tool_position
+from puma_env.model.motor import armature_currents
 
 if TYPE_CHECKING:
     from puma_env.distributed import Cluster
@@ -204,27 +205,58 @@ class Episode:
 
 @dataclass(frozen=True)
 class EpisodeTrace:
-    """One episode sample by sample (for figures): times (n,), joints (n, 6), tool positions (n, 3)."""
+    """One episode sample by sample (for figures and analysis).
+
+    Attributes:
+        t: times of the samples (n,), s, t = 0 first.
+        q, q_ref: joint angles and their reference at each sample (n, 6), rad.
+        tool, tool_ref: tool positions and their reference at each sample (n, 3), m.
+        voltage: the armature voltage held over each step, from t_k to t_(k+1) (n - 1, 6), V: what the
+            amplifier delivers (after its limits, the disturbance included where it enters as a voltage);
+            None for a controller whose voltages are not traced (computed torque).
+        current: the paper's armature current at each sample (n, 6), A.
+    """
 
     t: np.ndarray
     q: np.ndarray
     q_ref: np.ndarray
     tool: np.ndarray
     tool_ref: np.ndarray
+    voltage: np.ndarray | None
+    current: np.ndarray
+
+    @property
+    def error(self) -> np.ndarray:
+        """The joint errors e = q_ref - q at each sample (n, 6), rad."""
+        return self.q_ref - self.q
 
 
 def trace(episode: Episode, gains: np.ndarray) -> EpisodeTrace:
-    """Simulate one gain set and keep every sample, including t = 0 (not for batches: memory grows with n)."""
+    """Simulate one gain set and keep every sample, including t = 0 (not for batches: memory grows with n).
+
+    The same simulation as `Episode.run` (the same runner, the same steps); the voltages are the
+    controller's, computed from the kept states by the controller's own law, so tracing costs nothing on
+    the path that scores.
+    """
     ref = episode.reference
     if episode.servo is not None:
-        q = episode.servo.simulate(episode.servo.check(gains)[:1], keep=True)[1][0]
-        return EpisodeTrace(ref.t, q, ref.q, tool_position(q), ref.position)
-    model = episode.candidate_models(np.atleast_2d(gains)[:1])[0]
-    states, _ = rollout.rollout(model, mujoco.MjData(model), episode.initial_state[None], episode.controls,
-                                control_spec=CONTROL_SPEC)
+        servo = episode.servo
+        states, voltage = servo.trace(servo.check(gains)[:1], voltages=episode.options.controller == "pid")
+        model = servo.model
+        path = slice(servo.approach_steps, None)
+        states, voltage = states[path], None if voltage is None else voltage[path]
+    else:
+        g = check_gains(gains)[:1]
+        model = episode.candidate_models(g)[0]
+        kept, _ = rollout.rollout(model, mujoco.MjData(model), episode.initial_state[None], episode.controls,
+                                  control_spec=CONTROL_SPEC)
+        states = np.vstack([episode.initial_state, kept[0]])
+        voltage = onboard_voltages(model, g[0], states[:-1], ref, episode.setup.feedforward,
+                                   episode.options.voltage_limit)
     qpos, _ = state_slices(model)
-    q = np.vstack([episode.initial_state[qpos], states[0, :, qpos]])
-    return EpisodeTrace(ref.t, q, ref.q, tool_position(q), ref.position)
+    q = states[:, qpos]
+    return EpisodeTrace(ref.t, q, ref.q, tool_position(q), ref.position, voltage,
+                        armature_currents(model, states))
 
 
 def evaluate(

@@ -24,6 +24,7 @@ than 30 rad/s.
 from __future__ import annotations
 
 import json
+from functools import cache
 from pathlib import Path
 
 import mujoco
@@ -48,15 +49,24 @@ TABLE1_GAINS = np.array([
 """The paper's GA-GPS gains (its Table I) in the order [kp1..6, ki1..6, kd1..6]."""
 
 
-def nominal_inertia() -> np.ndarray:
-    """Diagonal of M(q) at qn, rotor inertia included, kg·m²."""
-    model = mujoco.MjModel.from_xml_string(build_mjcf(friction=False))
+@cache
+def joint_inertia(payload: float = 0.0, mass_scale: float = 1.0) -> np.ndarray:
+    """Diagonal of M(q) at qn, rotor inertia included, kg·m², of the arm carrying `payload` kg at the tool with
+    its links' masses scaled by `mass_scale` (read-only)."""
+    model = mujoco.MjModel.from_xml_string(build_mjcf(friction=False, payload=payload, mass_scale=mass_scale))
     data = mujoco.MjData(model)
     data.qpos[:] = params.NAMED_POSES["qn"]
     mujoco.mj_forward(model, data)
     M = np.zeros((model.nv, model.nv))
     mujoco.mj_fullM(model, data, M)
-    return np.diag(M).copy()
+    diagonal = np.diag(M).copy()
+    diagonal.setflags(write=False)
+    return diagonal
+
+
+def nominal_inertia() -> np.ndarray:
+    """Diagonal of M(q) at qn of the nominal arm (no payload), rotor inertia included, kg·m² (read-only)."""
+    return joint_inertia()
 
 
 def untuned_gains(preset: str = "paper") -> np.ndarray:

@@ -213,6 +213,30 @@ class ServoEpisode:
         return metrics, kept
 
 
+    def trace(self, gains: np.ndarray, voltages: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+        """One gain set (1, 18) from the start, approach included: the full physics states (steps + 1, nstate)
+        and, with `voltages`, the armature voltages (steps, 6), V, held over each step.
+
+        The states are those of `simulate` (the same group, the same steps). The voltages come from the
+        servo law run again on them, sample by sample: the same compiled law on the same inputs, so the
+        same voltages the loop applied, without a trace in the loop itself.
+        """
+        steps = self.approach_steps + self.nsteps
+        states = np.empty((1, steps + 1, len(self.initial_state)))
+        states[0, 0] = self.initial_state
+        self.group(gains, states[:, 0].copy()).advance(0, steps, states[:, 1:])
+        states = states[0]
+        if not voltages:
+            return states, None
+        law = ServoLaw(self.settings, gains[:, :6], gains[:, 6:12], gains[:, 12:])
+        law.start(states[:1, self._qpos], states[:1, self._qvel])
+        voltage = np.empty((steps, params.NJOINTS))
+        for k in range(steps):
+            law.command(states[k: k + 1, self._qpos], states[k: k + 1, self._qvel], self.q_ref[k], self.qd_ref[k],
+                        self.feedforward[k: k + 1], out=voltage[k: k + 1])
+        return states, voltage + self.disturbance_voltage[:steps]
+
+
 class _Group:
     """Arms stepped together on one thread: their servo law, state and `MjData` (see `native`)."""
 

@@ -21,21 +21,46 @@ filter (1 - z⁻¹)/(T_f + h - T_f·z⁻¹). The closed loop's characteristic
 polynomial is affine in the gains, A0 + kp·A1 + ki·A2 + kd·A3, so the poles
 and Ms of n gain sets cost one batched eigenvalue problem and one
 frequency sweep. A gain set whose loop is unstable on some joint has Ms = inf.
+
+The plant is the nominal arm's unless a `LoopPlant` says otherwise
+(`loop_plant(payload=2.5)`: the inertia at qn of the arm carrying a tool),
+so a scenario's loops are checked on the arm the scenario runs.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import cache
 
 import numpy as np
 from numpy.polynomial import polynomial as P
 from scipy.signal import cont2discrete
 
-from puma_env.episodes.gains import nominal_inertia
+from puma_env.episodes.gains import joint_inertia
 from puma_env.model import params
 
 FREQUENCIES = 4000
 """Points of the frequency sweep, log-spaced from 0.01 rad/s to the Nyquist frequency π/h."""
+
+
+@dataclass(frozen=True)
+class LoopPlant:
+    """What the joint loops drive: each joint's inertia J at qn, kg·m², and a factor on its viscous friction."""
+
+    inertia: tuple[float, ...]
+    friction_scale: float = 1.0
+
+
+@cache
+def loop_plant(payload: float = 0.0, mass_scale: float = 1.0, friction_scale: float = 1.0) -> LoopPlant:
+    """The loops' plant for the arm with `payload` kg at the tool, link masses times `mass_scale` and friction
+    times `friction_scale` (the `ModelOptions` of those names); the defaults are the nominal arm."""
+    return LoopPlant(tuple(float(j) for j in joint_inertia(payload, mass_scale)), float(friction_scale))
+
+
+def sweep_frequencies(timestep: float = params.TIMESTEP) -> np.ndarray:
+    """The sweep's frequencies, rad/s: `FREQUENCIES` points from 0.01 rad/s to π/h."""
+    return np.geomspace(1e-2, np.pi / timestep, FREQUENCIES)
 
 
 def _zoh(num: np.ndarray, den: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
@@ -46,19 +71,30 @@ def _zoh(num: np.ndarray, den: np.ndarray, h: float) -> tuple[np.ndarray, np.nda
 
 
 @cache
-def loop_polynomials(timestep: float, delay: bool, derivative_filter: float | None) -> np.ndarray:
-    """(6, 4, d) coefficients (ascending powers of z) of A0, A1, A2, A3 per joint (see module docs)."""
-    J = nominal_inertia()
+def plant_polynomials(timestep: float, plant: LoopPlant | None = None) -> tuple[tuple[np.ndarray, ...], ...]:
+    """Per joint, the ZOH plant from voltage to angle and to velocity, (num_q, den_q, num_v, den_v), ascending
+    powers of z (the nominal arm's without `plant`)."""
+    plant = plant or loop_plant()
     rows = []
     for j, m in enumerate(params.MOTORS):
         electrical = np.array([m.L, m.R])
-        mechanical = np.array([J[j], m.B * m.N**2])
+        mechanical = np.array([plant.inertia[j], plant.friction_scale * m.B * m.N**2])
         velocity_den = np.polymul(electrical, mechanical) + np.array([0.0, 0.0, m.N**2 * m.Km * m.Ke])
         num_p, den_p = _zoh([m.N * m.Km], np.polymul(velocity_den, [1.0, 0.0]), timestep)
+        num_v, den_v = _zoh([m.N * m.Km], velocity_den, timestep)
+        rows.append((num_p, den_p, num_v, den_v))
+    return tuple(rows)
+
+
+@cache
+def loop_polynomials(timestep: float, delay: bool, derivative_filter: float | None,
+                     plant: LoopPlant | None = None) -> np.ndarray:
+    """(6, 4, d) coefficients (ascending powers of z) of A0, A1, A2, A3 per joint (see module docs)."""
+    rows = []
+    for num_p, den_p, num_v, den_v in plant_polynomials(timestep, plant):
         lag = np.array([0.0, 1.0]) if delay else np.array([1.0])
         z_minus_1 = np.array([-1.0, 1.0])
         if derivative_filter is None:
-            num_v, den_v = _zoh([m.N * m.Km], velocity_den, timestep)
             base = P.polymul(P.polymul(lag, z_minus_1), P.polymul(den_p, den_v))
             a1 = P.polymul(z_minus_1, P.polymul(num_p, den_v))
             a2 = timestep * P.polymul(num_p, den_v)
@@ -76,10 +112,10 @@ def loop_polynomials(timestep: float, delay: bool, derivative_filter: float | No
 
 
 def closed_loop_poles(gains: np.ndarray, timestep: float = params.TIMESTEP, delay: bool = False,
-                      derivative_filter: float | None = None) -> np.ndarray:
+                      derivative_filter: float | None = None, plant: LoopPlant | None = None) -> np.ndarray:
     """Poles (n, 6, d - 1) of each joint's linear closed loop in the z-plane."""
     g = np.atleast_2d(gains)
-    poly = _characteristic(g, loop_polynomials(timestep, delay, derivative_filter))
+    poly = _characteristic(g, loop_polynomials(timestep, delay, derivative_filter, plant))
     monic = poly[..., :-1] / poly[..., -1:]
     d = monic.shape[-1]
     companion = np.zeros((*monic.shape[:-1], d, d))
@@ -95,39 +131,46 @@ def _characteristic(g: np.ndarray, polys: np.ndarray) -> np.ndarray:
 
 
 @cache
-def _frequency_responses(timestep: float, delay: bool, derivative_filter: float | None) -> np.ndarray:
+def _frequency_responses(timestep: float, delay: bool, derivative_filter: float | None,
+                         plant: LoopPlant | None) -> np.ndarray:
     """(6, 4, FREQUENCIES) A0..A3 of each joint on the sweep's points e^(jωh), computed once per loop structure
     (tuners call `bound_margins` for single points many times)."""
-    polys = loop_polynomials(timestep, delay, derivative_filter)
-    omega = np.geomspace(1e-2, np.pi / timestep, FREQUENCIES)
-    z = np.exp(1j * omega * timestep)
+    polys = loop_polynomials(timestep, delay, derivative_filter, plant)
+    z = np.exp(1j * sweep_frequencies(timestep) * timestep)
     powers = z[None, :] ** np.arange(polys.shape[-1])[:, None]
     response = polys @ powers
     response.flags.writeable = False
     return response
 
 
-def _margins(gains: np.ndarray, timestep: float, delay: bool,
-             derivative_filter: float | None) -> tuple[np.ndarray, np.ndarray]:
-    """Per joint (n, 6): the peak of |S| over the sweep, and the closed loop's spectral radius."""
+def sensitivity(gains: np.ndarray, timestep: float = params.TIMESTEP, delay: bool = False,
+                derivative_filter: float | None = None, plant: LoopPlant | None = None) -> np.ndarray:
+    """S(e^(jωh)) = 1/(1 + L) (n, 6, FREQUENCIES) of each joint's loop on the sweep (`sweep_frequencies`);
+    the complementary sensitivity is T = 1 - S."""
     g = np.atleast_2d(gains)
-    response = _frequency_responses(timestep, delay, derivative_filter)
+    response = _frequency_responses(timestep, delay, derivative_filter, plant)
     char = (response[None, :, 0] + g[:, :6, None] * response[None, :, 1] + g[:, 6:12, None] * response[None, :, 2]
             + g[:, 12:, None] * response[None, :, 3])
-    peak = np.max(np.abs(response[None, :, 0]) / np.abs(char), axis=-1)
-    radius = np.abs(closed_loop_poles(g, timestep, delay, derivative_filter)).max(axis=-1)
+    return response[None, :, 0] / char
+
+
+def _margins(gains: np.ndarray, timestep: float, delay: bool, derivative_filter: float | None,
+             plant: LoopPlant | None) -> tuple[np.ndarray, np.ndarray]:
+    """Per joint (n, 6): the peak of |S| over the sweep, and the closed loop's spectral radius."""
+    peak = np.max(np.abs(sensitivity(gains, timestep, delay, derivative_filter, plant)), axis=-1)
+    radius = np.abs(closed_loop_poles(gains, timestep, delay, derivative_filter, plant)).max(axis=-1)
     return peak, radius
 
 
 def max_sensitivity(gains: np.ndarray, timestep: float = params.TIMESTEP, delay: bool = False,
-                    derivative_filter: float | None = None) -> np.ndarray:
+                    derivative_filter: float | None = None, plant: LoopPlant | None = None) -> np.ndarray:
     """Ms (n, 6) of each joint's loop; inf where the closed loop is unstable."""
-    peak, radius = _margins(gains, timestep, delay, derivative_filter)
+    peak, radius = _margins(gains, timestep, delay, derivative_filter, plant)
     return np.where(radius < 1.0, peak, np.inf)
 
 
 def bound_margins(gains: np.ndarray, bound: float, timestep: float = params.TIMESTEP, delay: bool = False,
-                  derivative_filter: float | None = None) -> np.ndarray:
+                  derivative_filter: float | None = None, plant: LoopPlant | None = None) -> np.ndarray:
     """Per joint (n, 6), the signed distance to the bound Ms <= bound: <= 0 where the joint satisfies it.
 
     For a stable loop 1/bound - 1/|S|max (negative inside the bound: how much
@@ -135,12 +178,12 @@ def bound_margins(gains: np.ndarray, bound: float, timestep: float = params.TIME
     1/bound + (ρ - 1) > 0; a constraint function for methods that keep every
     point they evaluate feasible (`tuners.least_squares`).
     """
-    peak, radius = _margins(gains, timestep, delay, derivative_filter)
+    peak, radius = _margins(gains, timestep, delay, derivative_filter, plant)
     return np.where(radius < 1.0, 1.0 / bound - 1.0 / peak, 1.0 / bound + radius - 1.0)
 
 
 def bound_violation(gains: np.ndarray, bound: float, timestep: float = params.TIMESTEP, delay: bool = False,
-                    derivative_filter: float | None = None) -> np.ndarray:
+                    derivative_filter: float | None = None, plant: LoopPlant | None = None) -> np.ndarray:
     """How far each gain set (n,) is from satisfying Ms <= bound on every joint; 0 where it does.
 
     Per joint, for a stable loop max(0, 1/bound - 1/|S|max) (how much closer
@@ -152,4 +195,4 @@ def bound_violation(gains: np.ndarray, bound: float, timestep: float = params.TI
     lets a tuner move an infeasible point towards the feasible set
     (`puma_env.reproduction.tuning.ITSEObjective`).
     """
-    return np.maximum(0.0, bound_margins(gains, bound, timestep, delay, derivative_filter)).sum(axis=-1)
+    return np.maximum(0.0, bound_margins(gains, bound, timestep, delay, derivative_filter, plant)).sum(axis=-1)

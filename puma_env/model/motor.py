@@ -79,8 +79,18 @@ def armature_current(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarray:
     Requires the model's inductance (the current is then an activation state,
     the last of each motor's activations, after the PID's integrator if any).
     """
+    return data.act[_current_addresses(model)] / CURRENT_SCALE
+
+
+def armature_currents(model: mujoco.MjModel, states: np.ndarray) -> np.ndarray:
+    """The paper's armature currents I (..., 6), A, from full physics states (..., nstate) of `model`
+    (`mujoco.mjtState.mjSTATE_FULLPHYSICS`: time, qpos, qvel, act), as `armature_current` reads one MjData."""
+    return np.asarray(states)[..., 1 + model.nq + model.nv + _current_addresses(model)] / CURRENT_SCALE
+
+
+def _current_addresses(model: mujoco.MjModel) -> np.ndarray:
+    """Where motors 1..6 keep their current among the activations (the last of each motor's)."""
     ids = [model.actuator(f"motor{j + 1}").id for j in range(params.NJOINTS)]
     if not np.all(model.actuator_dynprm[ids, 0] > 0):
         raise ValueError("the model has no current state: it was built without inductance")
-    adr = model.actuator_actadr[ids] + model.actuator_actnum[ids] - 1
-    return data.act[adr] / CURRENT_SCALE
+    return model.actuator_actadr[ids] + model.actuator_actnum[ids] - 1

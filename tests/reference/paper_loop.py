@@ -31,6 +31,7 @@ def run(gains, reference, disturbance_torque, *, voltage_limit=None, integral_li
     h = reference.timestep
     integral = np.zeros(6)
     q = np.zeros((reference.nsteps, 6))
+    voltages = np.zeros((reference.nsteps, 6))
     for k in range(reference.nsteps):
         e = reference.q[k] - data.qpos
         e_dot = reference.qd[k] - data.qvel
@@ -43,6 +44,7 @@ def run(gains, reference, disturbance_torque, *, voltage_limit=None, integral_li
         if integral_limit is not None:
             integral = np.clip(integral, -integral_limit, integral_limit)
         data.ctrl[:] = voltage
+        voltages[k] = voltage
         data.qfrc_applied[:] = disturbance_torque[k]
         mujoco.mj_step(model, data)
         q[k] = data.qpos
@@ -56,4 +58,5 @@ def run(gains, reference, disturbance_torque, *, voltage_limit=None, integral_li
         "isex": float(np.sum((desired[:, 0] - tool[:, 0]) ** 2)),
         "isey": float(np.sum((desired[:, 1] - tool[:, 1]) ** 2)),
         "q": q,
+        "voltage": voltages,
     }

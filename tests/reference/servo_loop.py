@@ -56,6 +56,7 @@ def run(gains, reference, disturbance_torque, *, delay=False, quantization=False
     last = _measure(data.qpos, quantization)
     pending = [0.0] * 6
     q = np.zeros((reference.nsteps, 6))
+    voltages = np.zeros((approach_steps + reference.nsteps, 6))
     for k in range(approach_steps + reference.nsteps):
         path = k - approach_steps
         q_ref = reference.q[max(path, 0)]
@@ -92,6 +93,7 @@ def run(gains, reference, disturbance_torque, *, delay=False, quantization=False
             applied[j] = out
         last = y
         data.ctrl[:] = applied
+        voltages[k] = applied
         data.qfrc_applied[:] = {"joint": d, "motor_shaft": np.array(GEAR) * d}.get(entry, np.zeros(6))
         mujoco.mj_step(model, data)
         if path >= 0:
@@ -109,4 +111,5 @@ def run(gains, reference, disturbance_torque, *, delay=False, quantization=False
         "isex_settled": float(np.sum(dx[late] ** 2)),
         "isey_settled": float(np.sum(dy[late] ** 2)),
         "q": q,
+        "voltage": voltages[approach_steps:],
     }
