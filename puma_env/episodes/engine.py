@@ -210,6 +210,7 @@ class EpisodeTrace:
     Attributes:
         t: times of the samples (n,), s, t = 0 first.
         q, q_ref: joint angles and their reference at each sample (n, 6), rad.
+        qd: joint velocities at each sample (n, 6), rad/s.
         tool, tool_ref: tool positions and their reference at each sample (n, 3), m.
         voltage: the armature voltage held over each step, from t_k to t_(k+1) (n - 1, 6), V: what the
             amplifier delivers (after its limits, the disturbance included where it enters as a voltage);
@@ -220,6 +221,7 @@ class EpisodeTrace:
     t: np.ndarray
     q: np.ndarray
     q_ref: np.ndarray
+    qd: np.ndarray
     tool: np.ndarray
     tool_ref: np.ndarray
     voltage: np.ndarray | None
@@ -253,9 +255,9 @@ def trace(episode: Episode, gains: np.ndarray) -> EpisodeTrace:
         states = np.vstack([episode.initial_state, kept[0]])
         voltage = onboard_voltages(model, g[0], states[:-1], ref, episode.setup.feedforward,
                                    episode.options.voltage_limit)
-    qpos, _ = state_slices(model)
+    qpos, qvel = state_slices(model)
     q = states[:, qpos]
-    return EpisodeTrace(ref.t, q, ref.q, tool_position(q), ref.position, voltage,
+    return EpisodeTrace(ref.t, q, ref.q, states[:, qvel], tool_position(q), ref.position, voltage,
                         armature_currents(model, states))
 
 

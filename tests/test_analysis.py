@@ -1,0 +1,127 @@
+"""`analyze`: a gain set's loop figures against a loop built here from the motor equations with python-control,
+the classical bounds that Ms sets on the margins, and the episode's voltages against their limits."""
+
+import json
+import math
+
+import control
+import numpy as np
+import pytest
+
+from puma_env.episodes.analysis import FIGURES, analyze
+from puma_env.episodes.gains import load_gains, nominal_inertia, untuned_gains
+from puma_env.episodes.presets import AMPLIFIER_VOLTAGE_LIMIT, DERIVATIVE_FILTER_TIME, MS_BOUND
+from puma_env.episodes.robustness import bound_margins
+from puma_env.episodes.servo import COUNTS_PER_RADIAN
+from puma_env.model import params
+
+SHORT = {"duration": 0.3}
+
+
+@pytest.fixture(scope="module")
+def hardware():
+    gains = load_gains("tuned", "hardware")
+    return gains, analyze(gains, preset="hardware", **SHORT)
+
+
+def _independent_loop(j, gains, delay, derivative_filter, inertia=None):
+    """Joint j's loop L = C·G from eqs. (2)-(5) and the servo's description, and C's part on the measured angle."""
+    h, m = params.TIMESTEP, params.MOTORS[j]
+    J = nominal_inertia()[j] if inertia is None else inertia
+    s, z = control.TransferFunction.s, control.TransferFunction.z
+    velocity = m.N * m.Km / ((m.L * s + m.R) * (J * s + m.B * m.N**2) + m.N**2 * m.Km * m.Ke)
+    angle = control.sample_system(velocity / s, h, method="zoh")
+    rate = control.sample_system(velocity, h, method="zoh")
+    kp, ki, kd = gains[j], gains[6 + j], gains[12 + j]
+    lag = 1 / z if delay else 1
+    pi = kp + ki * h / (z - 1)
+    if derivative_filter is None:
+        loop = lag * (pi * angle + kd * rate)
+        measured = lag * pi
+    else:
+        measured = lag * (pi + kd * (z - 1) / ((derivative_filter + h) * z - derivative_filter))
+        loop = measured * angle
+    return control.minreal(loop, verbose=False), control.minreal(measured, verbose=False)
+
+
+@pytest.mark.parametrize("preset", ["hardware", "paper"])
+def test_loop_figures_equal_an_independent_construction(preset, hardware):
+    gains = hardware[0] if preset == "hardware" else load_gains("tuned", "paper")
+    result = hardware[1] if preset == "hardware" else analyze(gains, **SHORT)
+    delay, tf = (True, DERIVATIVE_FILTER_TIME) if preset == "hardware" else (False, None)
+    h = params.TIMESTEP
+    omega = np.geomspace(1e-2, math.pi / h, 40000)
+    for j, figures in enumerate(result.joints):
+        loop, measured = _independent_loop(j, gains, delay, tf)
+        response = loop(np.exp(1j * omega * h))
+        sensitivity = 1 / (1 + response)
+        assert figures.ms == pytest.approx(np.max(np.abs(sensitivity)), rel=1e-3)
+        assert figures.mt == pytest.approx(np.max(np.abs(1 - sensitivity)), rel=1e-3)
+        _, pm, _, _, w_gc, _ = control.stability_margins(loop, method="frd")
+        assert figures.phase_margin_deg == pytest.approx(pm, rel=1e-3)
+        assert figures.gain_crossover_rad_s == pytest.approx(w_gc, rel=1e-3)
+        upward = [g for g in np.atleast_1d(control.stability_margins(loop, returnall=True, method="frd")[0])
+                  if g > 1]
+        assert figures.gain_margin == pytest.approx(min(upward) if upward else math.inf, rel=1e-3)
+        noise = np.abs(measured(np.exp(1j * omega * h)) * sensitivity)
+        assert figures.noise_gain == pytest.approx(np.max(noise), rel=1e-3)
+        closed = control.feedback(loop, 1)
+        step = control.step_info(closed)
+        assert figures.overshoot == pytest.approx(step["Overshoot"] / 100, rel=1e-3, abs=1e-6)
+        assert figures.rise_time_s == pytest.approx(step["RiseTime"], abs=1.5 * h)
+        assert figures.settling_time_s == pytest.approx(step["SettlingTime"], abs=1.5 * h)
+        poles = closed.poles()
+        slowest = np.log(poles[np.argmax(np.abs(poles))]) / h
+        assert figures.slowest_pole_damping == pytest.approx(-slowest.real / abs(slowest), rel=1e-4)
+        below = omega[np.abs(1 - sensitivity) < 1 / math.sqrt(2)][0]
+        assert figures.bandwidth_rad_s == pytest.approx(below, rel=5e-3)  # the sweep steps by 0.3%
+
+
+def test_margins_keep_the_classical_bounds_of_ms(hardware):
+    """|1 + L| >= 1/Ms everywhere, so GM >= Ms/(Ms - 1) and PM >= 2·asin(1/(2·Ms))."""
+    for figures in hardware[1].joints:
+        ms = figures.ms
+        assert figures.gain_margin >= ms / (ms - 1)
+        assert figures.phase_margin_deg >= math.degrees(2 * math.asin(1 / (2 * ms)))
+        if figures.gain_reduction_margin is not None:
+            assert figures.gain_reduction_margin <= ms / (ms + 1)
+
+
+def test_ms_is_the_tuners_ms_check_and_the_voltage_keeps_its_limit(hardware):
+    gains, result = hardware
+    margins = bound_margins(gains, MS_BOUND, delay=True, derivative_filter=DERIVATIVE_FILTER_TIME)[0]
+    np.testing.assert_allclose([j.ms for j in result.joints], 1 / (1 / MS_BOUND - margins), rtol=1e-12)
+    assert all(j.ms <= MS_BOUND for j in result.joints)
+    assert all(0 < j.peak_voltage <= AMPLIFIER_VOLTAGE_LIMIT and j.rms_voltage <= j.peak_voltage
+               for j in result.joints)
+    for j, figures in enumerate(result.joints):
+        assert figures.noise_gain_per_count == pytest.approx(figures.noise_gain / COUNTS_PER_RADIAN[j])
+
+
+def test_a_payload_moves_the_loop_and_the_json_has_every_figure(hardware):
+    gains, nominal = hardware
+    loaded = analyze(gains, preset="hardware", payload=2.5, **SHORT)
+    assert loaded.scenario["payload"] == 2.5
+    assert max(j.ms for j in loaded.joints) > max(j.ms for j in nominal.joints)
+    document = json.loads(json.dumps(nominal.to_json()))
+    assert document["preset"] == "hardware" and len(document["joints"]) == 6
+    assert set(FIGURES) <= set(document["joints"][0])
+
+
+def test_saturation_and_energy_of_an_episode_that_hits_the_limits():
+    gains = 4 * untuned_gains("hardware")
+    result = analyze(gains, "butterfly", True, preset="hardware", ms_bound=None, voltage_limit=5.0, duration=0.4)
+    assert max(j.saturation_fraction for j in result.joints) > 0.05
+    assert all(j.peak_voltage <= 5.0 + 1e-12 for j in result.joints)
+    unlimited = analyze(gains, "butterfly", True, preset="paper", duration=0.4)
+    assert all(j.saturation_fraction == 0.0 for j in unlimited.joints)
+    assert all(math.isfinite(j.energy_j) for j in unlimited.joints)
+
+
+def test_computed_torque_has_the_episodes_figures_only():
+    from puma_env.episodes.controllers import untuned_gains as controller_k0
+
+    result = analyze(controller_k0("computed_torque", "hardware"), preset="hardware", controller="computed_torque",
+                     **SHORT)
+    assert all(j.ms is None and j.gain_margin is None for j in result.joints)
+    assert all(j.peak_current > 0 for j in result.joints)
