@@ -24,14 +24,16 @@ from puma_env.envs.train import ALGOS
 from puma_env.episodes.controllers import CONTROLLERS
 from puma_env.episodes.feedforward import FEEDFORWARDS
 from puma_env.episodes.presets import PRESETS
+from puma_env.episodes.setup import options_record
 from puma_env.episodes.tracking import ACTION_MODES
-from puma_env.episodes.trajectories import NAMED as TRAJECTORIES
 from puma_env.model import kinematics, params
 from puma_env.model.load import load_model
 from puma_env.reproduction.paper import SCENARIOS
+from puma_env.scenario_args import add_scenario_arguments, describe_scenario, scenario_options
 from tuners import METHODS
 
 PROG = "puma560"
+log = logging.getLogger(PROG)
 RUNTIME_ERRORS = (ValueError, RuntimeError, OSError)
 """What a command may raise for a person to act on: printed as one line, exit code 1."""
 DEFAULT_REPRODUCE_OUT = "results"
@@ -62,9 +64,9 @@ def _parent(title: str) -> tuple[argparse.ArgumentParser, argparse._ArgumentGrou
     return parser, parser.add_argument_group(title)
 
 
-def _scenario_options() -> argparse.ArgumentParser:
+def _scenario_options(plane_height: bool = True) -> argparse.ArgumentParser:
     parser, group = _parent("scenario")
-    group.add_argument("--trajectory", default="circle", choices=TRAJECTORIES, help="the reference path")
+    add_scenario_arguments(group, plane_height=plane_height)
     group.add_argument("--disturbance", action="store_true", help="with the paper's disturbance torque")
     return parser
 
@@ -202,11 +204,13 @@ def _tune(args: argparse.Namespace) -> None:
     from puma_env.distributed import cluster_for
     from puma_env.reproduction.tuning import tune
 
+    scenario = scenario_options(args)
+    trajectory = scenario.pop("trajectory")
     with cluster_for(args.scheduler) as cluster:
-        run = tune(args.method, args.trajectory, args.disturbance, seed=args.seed, max_evals=args.max_evals,
+        run = tune(args.method, trajectory, args.disturbance, seed=args.seed, max_evals=args.max_evals,
                    generations=args.generations, out=args.out, resume=args.resume, overwrite=args.overwrite,
                    quiet=args.quiet, nthread=args.nthread, cluster=cluster, preset=args.preset, **_feedforward(args),
-                   **_controller(args))
+                   **_controller(args), **scenario)
     r = run.result
     print(f"{r.method}: best ITSE {r.fun:.6g} after {r.nfev} episodes, {r.nit} iterations, "
           f"{r.wall_time:.1f} s ({r.message})")
@@ -214,6 +218,7 @@ def _tune(args: argparse.Namespace) -> None:
     print(f"gains [{order}]:", np.array2string(r.x, precision=4, max_line_width=120))
     with_ff = "" if args.feedforward is None else f", {args.feedforward} feedforward"
     with_ff += "" if args.controller == "pid" else f", {args.controller}"
+    with_ff += f", {describe_scenario(scenario)}" if scenario else ""
     _print_scores(f"tuned gains on the paper's four scenarios ({args.preset} preset{with_ff}):", run.scenarios)
     if args.out:
         print(f"wrote {args.out}/gains.json, history.csv, scenarios.csv, convergence.png")
@@ -228,23 +233,51 @@ def _evaluate(args: argparse.Namespace) -> None:
     if args.gains is None:
         raise ValueError("evaluate needs --gains (a gain set) or --policy (a policy directory of `train`)")
     args.preset = args.preset or "paper"
-    args.trajectory = args.trajectory or "all"
     gains = _load_gains(args.gains, args.preset, args.controller)
-    scenarios = {name: (t, d) for name, (t, d) in SCENARIOS.items()
-                 if args.trajectory in (t, "all") and args.disturbance in (None, d)}
+    scenario = scenario_options(args)
+    _warn_if_tuned_otherwise(args, scenario)
+    trajectory = scenario.pop("trajectory", None) or "all"
+    if isinstance(trajectory, str):
+        scenarios = {name: (t, d) for name, (t, d) in SCENARIOS.items()
+                     if trajectory in (t, "all") and args.disturbance in (None, d)}
+    else:
+        scenarios = {f"{trajectory.name}{'+D' if d else ''}": (trajectory, d) for d in (False, True)
+                     if args.disturbance in (None, d)}
     with cluster_for(args.scheduler) as cluster:
         def scores(**options: object) -> dict:
-            return {name: Episode(trajectory=t, disturbance=d, preset=args.preset, **_controller(args), **options).run(
-                gains, cluster=cluster) for name, (t, d) in scenarios.items()}
+            return {name: Episode(trajectory=t, disturbance=d, preset=args.preset, **_controller(args), **scenario,
+                                  **options).run(gains, cluster=cluster) for name, (t, d) in scenarios.items()}
 
         plain = scores()
         with_ff = scores(**_feedforward(args)) if args.feedforward else None
+    where = f", {describe_scenario(scenario)}" if scenario else ""
     if with_ff is None:
         controller = "" if args.controller == "pid" else f", {args.controller}"
-        _print_scores(f"gains {args.gains}, {args.preset} preset{controller}:", plain)
+        _print_scores(f"gains {args.gains}, {args.preset} preset{controller}{where}:", plain)
     else:
-        _print_beside(f"gains {args.gains}, {args.preset} preset: the PID alone and with the {args.feedforward} "
+        _print_beside(f"gains {args.gains}, {args.preset} preset{where}: the PID alone and with the {args.feedforward} "
                       "feedforward (ratio: ITSE with / ITSE alone):", plain, with_ff)
+
+
+def _warn_if_tuned_otherwise(args: argparse.Namespace, scenario: dict) -> None:
+    """A warning for each way in which a run's gains.json says its gains were tuned otherwise than they are
+    scored here: another preset, controller, feedforward or scenario (payload, path, ...)."""
+    from puma_env.episodes.gains import recorded_tuning
+
+    recorded = recorded_tuning(args.gains)
+    if recorded is None:
+        return
+    asked = {"preset": args.preset, "controller": args.controller, "feedforward": args.feedforward}
+    for name, value in asked.items():
+        if name in recorded and recorded[name] != value:
+            log.warning("%s was tuned with %s %s, scored here with %s %s", args.gains, name, recorded[name], name,
+                        value)
+    tuned_on = recorded.get("scenario", {})
+    here = options_record(scenario)
+    for name in sorted(set(tuned_on) | set(here)):
+        if name != "trajectory" and tuned_on.get(name) != here.get(name):
+            log.warning("%s was tuned with %s %s, scored here with %s %s", args.gains, name,
+                        tuned_on.get(name, "(default)"), name, here.get(name, "(default)"))
 
 
 def _print_beside(label: str, plain: dict, with_ff: dict) -> None:
@@ -266,9 +299,10 @@ def _render(args: argparse.Namespace) -> None:
     controllers = dict(zip([controller_label(spec, args.preset) for spec in specs], gains, strict=True))
     if len(controllers) < len(specs):
         raise ValueError(f"--compare names a gain set twice: {args.compare}")
-    infos = render_episodes(args.out, controllers, args.trajectory, args.disturbance, width=args.width,
+    scenario = scenario_options(args)
+    infos = render_episodes(args.out, controllers, scenario.pop("trajectory"), args.disturbance, width=args.width,
                             height=args.height, fps=args.fps, camera=args.camera, preset=args.preset,
-                            **_feedforward(args))
+                            **_feedforward(args), **scenario)
     for label, info in infos.items():
         print(f"{label}: ITSE {info['itse']:.6g}, ISEX {info['isex']:.5g}, ISEY {info['isey']:.5g}")
     print(f"wrote {args.out}: {next(iter(infos.values()))['frames']} frames")
@@ -285,10 +319,11 @@ def _train(args: argparse.Namespace) -> None:
     from puma_env.envs.train import train
 
     options = {} if args.voltage_scale is None else {"voltage_scale": args.voltage_scale}
-    summary = train(args.algo, args.action_mode, args.timesteps, trajectory=args.trajectory,
+    scenario = scenario_options(args)
+    summary = train(args.algo, args.action_mode, args.timesteps, trajectory=scenario.pop("trajectory"),
                     disturbance=args.disturbance, seed=args.seed, out=args.out, base_gains=args.base_gains,
                     resume=args.resume, overwrite=args.overwrite, eval_freq=args.eval_freq, nthread=args.nthread,
-                    quiet=args.quiet, preset=args.preset, **options, **_feedforward(args))
+                    quiet=args.quiet, preset=args.preset, **options, **_feedforward(args), **scenario)
     _print_policy_scores(summary["scores"])
     print(f"wrote {args.out}/policy.npz, obs_rms.npz, policy.json, base_gains.json, progress.csv and "
           f"evaluation.json")
@@ -326,6 +361,7 @@ def _reproduce(args: argparse.Namespace) -> None:
 def build_parser() -> argparse.ArgumentParser:
     """The `puma560` argument parser: commands built from the shared option groups."""
     scenario, seed, budget, preset = _scenario_options(), _seed_options(), _budget_options(), _preset_options()
+    framed_scenario = _scenario_options(plane_height=False)  # render and train: their --height is the frame's
     run, compute, cluster, messages = _run_options(), _compute_options(), _cluster_options(), _log_options()
     feedforward, controller = _feedforward_options(), _controller_options()
     parser = argparse.ArgumentParser(prog=PROG, description=__doc__,
@@ -353,13 +389,14 @@ def build_parser() -> argparse.ArgumentParser:
     what.add_argument("--policy", metavar="DIR",
                       help="a policy directory of `train` (policy.npz, obs_rms.npz, base_gains.json): scored "
                            "beside its base PID, on its own scenario unless --trajectory/--disturbance/--preset")
-    ev.add_argument("--trajectory", choices=[*TRAJECTORIES, "all"],
-                    help="default: all for --gains, the policy's own for --policy")
-    ev.add_argument("--disturbance", action=argparse.BooleanOptionalAction, default=None,
-                    help="only with (--disturbance) or without (--no-disturbance); default both")
+    ev_scenario = ev.add_argument_group("scenario (default: the paper's four for --gains, the policy's own for "
+                                        "--policy)")
+    add_scenario_arguments(ev_scenario, trajectory_default=None, extra_trajectories=("all",))
+    ev_scenario.add_argument("--disturbance", action=argparse.BooleanOptionalAction, default=None,
+                             help="only with (--disturbance) or without (--no-disturbance); default both")
 
     render = command("render", _render, "write an MP4 of an episode: the arm on the desired path, the path's plane "
-                     "in mm, time and running ITSE", scenario, preset, feedforward)
+                     "in mm, time and running ITSE", framed_scenario, preset, feedforward)
     gain_sets = render.add_mutually_exclusive_group()
     gain_sets.add_argument("--gains", default="untuned", help="'untuned', 'table1' or a gains.json from `tune`")
     gain_sets.add_argument("--compare", metavar="GAINS,GAINS[,...]",
@@ -372,7 +409,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "whole arm) or 'free'")
 
     tr = command("train", _train, "train a Stable-Baselines3 policy on the batched simulation (needs the 'rl' "
-                 "extra; settings: puma_env/envs/hyperparams.json)", scenario, preset, feedforward, seed, compute)
+                 "extra; settings: puma_env/envs/hyperparams.json)", framed_scenario, preset, feedforward, seed,
+                 compute)
     tr.add_argument("--algo", default="ppo", choices=ALGOS)
     tr.add_argument("--action-mode", default="residual", choices=ACTION_MODES,
                     help="residual (default): voltages added to the PID at --base-gains; gains: gain scheduling; "

@@ -122,3 +122,17 @@ def load_gains(spec: str, preset: str = "paper") -> np.ndarray:
         raise ValueError(f"gains must be 'untuned', 'tuned', 'table1' or an existing gains.json file, got {spec!r}")
     data = json.loads(path.read_text())
     return check_gains(np.asarray(data["gains"], dtype=float))[0]
+
+
+RECORDED_TUNING = ("preset", "controller", "feedforward", "scenario")
+"""What a run's gains.json records of the episode its gains were tuned on (`recorded_tuning`)."""
+
+
+def recorded_tuning(spec: str) -> dict | None:
+    """What a gains.json of `tune` says its gains were tuned under (the keys of `RECORDED_TUNING` it has), or
+    None for a named gain set ('untuned', 'tuned', 'table1') or a file that records none of them."""
+    if spec in ("untuned", "tuned", "table1"):
+        return None
+    data = json.loads(Path(spec).read_text())
+    recorded = {key: data[key] for key in RECORDED_TUNING if isinstance(data, dict) and key in data}
+    return recorded or None

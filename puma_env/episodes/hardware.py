@@ -151,14 +151,16 @@ class ServoEpisode:
         return _Group(self, gains, states)
 
     def violations(self, gains: np.ndarray) -> np.ndarray:
-        """(n,) how far each gain set's loops are from the Ms bound: > 0 where it breaks it (0 without a bound)."""
+        """(n,) how far each gain set's loops, on the scenario's arm, are from the Ms bound: > 0 where it breaks
+        it (0 without a bound)."""
         g = check_gains(gains)
         if self.options.ms_bound is None:
             return np.zeros(len(g))
-        from puma_env.episodes.robustness import bound_violation  # scipy.signal: only with a bound
+        from puma_env.episodes.robustness import bound_violation, loop_plant  # scipy.signal: only with a bound
 
-        s = self.settings
-        return bound_violation(g, self.options.ms_bound, s.timestep, s.delay, s.derivative_filter)
+        s, o = self.settings, self.options
+        return bound_violation(g, o.ms_bound, s.timestep, s.delay, s.derivative_filter,
+                               loop_plant(o.payload, o.mass_scale, o.friction_scale))
 
     def run(self, gains: np.ndarray, nthread: int, residuals: bool = False) -> EpisodeResult:
         """Score every gain set; those breaking the Ms bound are flagged and not simulated.

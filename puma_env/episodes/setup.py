@@ -237,3 +237,19 @@ class EpisodeSetup:
         state = np.empty(mujoco.mj_stateSize(self.model, STATE_SPEC))
         mujoco.mj_getState(self.model, data, state, STATE_SPEC)
         return state
+
+
+def options_record(options: dict) -> dict:
+    """Episode options (a dict of some of `EpisodeOptions`' fields) as JSON values, for a run's files: a CSV
+    path by its file name, form and SHA-256, arrays and tuples as lists."""
+    record = {}
+    for name, value in options.items():
+        if hasattr(value, "digest"):
+            record[name] = {"file": value.name, "kind": value.kind, "sha256": value.digest}
+        elif isinstance(value, np.ndarray):
+            record[name] = value.tolist()
+        elif isinstance(value, tuple):
+            record[name] = list(value)
+        else:
+            record[name] = value
+    return record

@@ -41,8 +41,9 @@ from functools import lru_cache
 
 import numpy as np
 
+from puma_env.episodes.path_files import PathFile
 from puma_env.model import params
-from puma_env.model.kinematics import IKError, ikine
+from puma_env.model.kinematics import IKError, fkine, ikine
 
 CIRCLE_DURATION = np.pi
 BUTTERFLY_DURATION = 2 * np.pi
@@ -164,9 +165,12 @@ def joint_reference(
     Args:
         trajectory: "circle" or "butterfly" (the paper's, in the plane z =
             `height`); a callable mapping times (n,) to tool positions (n, 3)
-            in metres (orientation `rotation`); or tool positions (n + 1, 3)
-            or poses (n + 1, 4, 4) sampled every `timestep` from t = 0.
-        duration: episode length, s (default: the path's own; required for callables).
+            in metres (orientation `rotation`); tool positions (n + 1, 3),
+            poses (n + 1, 4, 4) or joint angles (n + 1, 6) sampled every
+            `timestep` from t = 0; or a CSV file's path
+            (`puma_env.episodes.path_files.read_path_file`).
+        duration: episode length, s (default: the path's own; required for callables; for a sampled path
+            or a file at most its own, which it then cuts).
         height: plane of the named paths, m.
         rotation: tool orientation for position-only paths, (3, 3).
         config: arm configuration (k1, k2, k3) for the IK.
@@ -176,6 +180,8 @@ def joint_reference(
         ValueError: unknown name, bad arguments, or an infeasible path (naming
             the time of the first bad point and why).
     """
+    if isinstance(trajectory, PathFile):
+        return _from_file(trajectory, duration, np.asarray(rotation, dtype=float), config, timestep)
     if isinstance(trajectory, str):
         if trajectory not in _PATHS:
             raise ValueError(f"unknown trajectory {trajectory!r}; valid names: {', '.join(NAMED)}")
@@ -186,7 +192,7 @@ def joint_reference(
         if duration is None:
             raise ValueError("duration is required for a trajectory given as a callable")
         return _from_callable("custom", trajectory, duration, rotation, config, timestep)
-    return _from_samples(np.asarray(trajectory, dtype=float), rotation, config, timestep)
+    return _from_samples(np.asarray(trajectory, dtype=float), rotation, config, timestep, duration)
 
 
 @lru_cache(maxsize=32)
@@ -227,20 +233,37 @@ def _from_callable(name: str, position: Callable[[np.ndarray], np.ndarray], dura
     return JointReference(name, timestep, t, q, qd, p)
 
 
-def _from_samples(samples: np.ndarray, rotation: np.ndarray, config: tuple[int, int, int],
-                  timestep: float) -> JointReference:
+def _from_file(path: PathFile, duration: float | None, rotation: np.ndarray, config: tuple[int, int, int],
+               timestep: float) -> JointReference:
+    if path.timestep != timestep:
+        raise ValueError(f"the path {path.name} was resampled to {path.timestep} s, the episode runs at {timestep} s")
+    return _from_samples(path.samples, rotation, config, timestep, duration, name=path.name)
+
+
+def _from_samples(samples: np.ndarray, rotation: np.ndarray, config: tuple[int, int, int], timestep: float,
+                  duration: float | None = None, name: str = "sampled") -> JointReference:
+    if duration is not None:
+        if not (np.isfinite(duration) and timestep <= duration <= (len(samples) - 1) * timestep * (1 + 1e-12)):
+            raise ValueError(f"duration must lie within the {name} path's {(len(samples) - 1) * timestep:g} s, "
+                             f"got {duration!r}")
+        samples = samples[: round(duration / timestep) + 1]
+    joints = samples.ndim == 2 and samples.shape[1] == params.NJOINTS
     if samples.ndim == 2 and samples.shape[1] == 3:
         poses = _poses(samples, rotation)
     elif samples.ndim == 3 and samples.shape[1:] == (4, 4):
         poses = samples
-    else:
-        raise ValueError(f"sampled trajectories are positions (n, 3) or poses (n, 4, 4), got shape {samples.shape}")
-    if len(poses) < 3:
-        raise ValueError(f"a sampled trajectory needs at least 3 samples, got {len(poses)}")
-    nsteps = len(poses) - 1
+    elif not joints:
+        raise ValueError(f"sampled trajectories are positions (n, 3), poses (n, 4, 4) or joint angles (n, 6), "
+                         f"got shape {samples.shape}")
+    if len(samples) < 3:
+        raise ValueError(f"a sampled trajectory needs at least 3 samples, got {len(samples)}")
+    if not np.all(np.isfinite(samples)):
+        raise ValueError("a sampled trajectory must be finite: it holds NaN or inf")
+    nsteps = len(samples) - 1
     _check_time(nsteps * timestep, timestep)
     t = np.arange(nsteps + 1) * timestep
-    q = _unwrap_into_limits(_solve(poses, t, config))
+    q = samples.copy() if joints else _unwrap_into_limits(_solve(poses, t, config))
     _check_continuity(q, t)
     qd = np.gradient(q, timestep, axis=0, edge_order=2)
-    return JointReference("sampled", timestep, t, q, qd, poses[:, :3, 3].copy())
+    position = fkine(q)[:, :3, 3] if joints else poses[:, :3, 3].copy()
+    return JointReference(name, timestep, t, q, qd, position)

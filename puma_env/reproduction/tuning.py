@@ -30,7 +30,8 @@ import numpy as np
 from puma_env.episodes.controllers import gain_bounds, gain_names, untuned_gains
 from puma_env.episodes.engine import Episode
 from puma_env.episodes.metrics import EpisodeResult
-from puma_env.episodes.robustness import bound_margins
+from puma_env.episodes.robustness import bound_margins, loop_plant
+from puma_env.episodes.setup import options_record
 from puma_env.reproduction.figures import convergence_plot
 from puma_env.reproduction.paper import GA_GENERATIONS, SCENARIOS
 from puma_env.rundir import run_directory, write_csv, write_text
@@ -119,12 +120,14 @@ class ITSEObjective:
 
 def ms_constraint(episode: Episode) -> Callable[[np.ndarray], np.ndarray] | None:
     """The episode's Ms bound as a constraint on gain sets (n, 18) -> (n, 6), feasible where <= 0 (None
-    without a bound): `robustness.bound_margins` with the servo's timestep, delay and derivative filter."""
+    without a bound): `robustness.bound_margins` with the servo's timestep, delay and derivative filter, on the
+    loops of the scenario's arm (its payload, masses and friction)."""
     bound = episode.options.ms_bound
     if episode.servo is None or bound is None:
         return None
-    s = episode.servo.settings
-    return lambda gains: bound_margins(gains, bound, s.timestep, s.delay, s.derivative_filter)
+    s, o = episode.servo.settings, episode.options
+    plant = loop_plant(o.payload, o.mass_scale, o.friction_scale)
+    return lambda gains: bound_margins(gains, bound, s.timestep, s.delay, s.derivative_filter, plant)
 
 
 @dataclass
@@ -138,6 +141,8 @@ class TuningRun:
     controller: str = "pid"
     preset: str = "paper"
     feedforward: str | None = None
+    scenario: dict = dataclasses.field(default_factory=dict)
+    """The tuning scenario's other episode options (payload, path file, ...), as recorded in gains.json."""
 
 
 def evaluate_scenarios(gains: np.ndarray, nthread: int | None = None, cluster: Cluster | None = None,
@@ -208,13 +213,21 @@ def tune(
             search_box(preset, controller), seed=seed, constraint=ms_constraint(episode),
             x0=untuned_gains(controller, preset), max_evals=max_evals, max_iter=generations,
             checkpoint=None if out_dir is None else out_dir / CHECKPOINT_NAME, resume=resume, quiet=quiet,
-            identity={"trajectory": trajectory, "disturbance": disturbance,
+            identity={"trajectory": options_record({"trajectory": trajectory})["trajectory"],
+                      "disturbance": disturbance,
                       "options": repr(sorted(_without_paper_preset(episode_options).items()))})
         scenarios = evaluate_scenarios(result.x, nthread=nthread, cluster=cluster, **episode_options)
-        run = TuningRun(result, trajectory, disturbance, scenarios, controller, preset, episode.options.feedforward)
+        run = TuningRun(result, getattr(trajectory, "name", trajectory), disturbance, scenarios, controller, preset,
+                        episode.options.feedforward, options_record(_scenario_of(trajectory, episode_options)))
         if out_dir is not None:
             write_run(run, out_dir)
     return run
+
+
+def _scenario_of(trajectory: object, episode_options: dict) -> dict:
+    """The tuning scenario's options besides the preset, controller and feedforward (recorded on their own)."""
+    return {"trajectory": trajectory} | {k: v for k, v in episode_options.items()
+                                         if k not in ("preset", "controller", "feedforward")}
 
 
 def _without_paper_preset(episode_options: dict) -> dict:
@@ -245,7 +258,7 @@ def write_run(run: TuningRun, out_dir: Path) -> None:
     summary = {_RENAMED.get(k, k): v for k, v in r.to_dict().items()}
     summary |= {"gain_names": list(gain_names(run.controller)), "controller": run.controller,
                 "preset": run.preset, "feedforward": run.feedforward, "trajectory": run.trajectory,
-                "disturbance": run.disturbance, "scenarios": scores,
+                "disturbance": run.disturbance, "scenario": run.scenario, "scenarios": scores,
                 "history": summary.pop("history")}
     write_text(out_dir / GAINS_NAME, json.dumps(summary, indent=2) + "\n")  # last: it marks the run finished
 

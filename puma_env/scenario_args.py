@@ -1,0 +1,158 @@
+"""The scenario options of every `puma560` command, parsed in one place into episode options.
+
+A scenario is the arm and the path an episode runs: `--trajectory` (a named
+path or a CSV file, `puma_env.episodes.path_files`), `--disturbance`,
+`--payload`, `--mass-scale`, `--friction-scale`, `--duration`, `--height`,
+and `--option KEY=VALUE` for any other field of `EpisodeOptions`, read by
+the field's type. Only the options given become episode options, so that a
+run started without them keeps its identity (its checkpoint still resumes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import types
+import typing
+from dataclasses import fields
+
+import numpy as np
+
+from puma_env.episodes.setup import EpisodeOptions
+from puma_env.episodes.trajectories import NAMED as TRAJECTORIES
+
+FLAGS = {"payload": "--payload", "mass_scale": "--mass-scale", "friction_scale": "--friction-scale",
+         "duration": "--duration", "height": "--height"}
+"""The EpisodeOptions fields with a flag of their own."""
+NOT_OPTIONS = ("trajectory", "disturbance", "preset", "feedforward", "controller", "disturbance_joints")
+"""Fields set by flags of their own elsewhere (or, for the joints D acts on, only from Python)."""
+OPTION_KEYS = tuple(f.name for f in fields(EpisodeOptions)
+                    if f.init and not f.name.startswith("_") and f.name not in (*FLAGS, *NOT_OPTIONS))
+"""The keys `--option KEY=VALUE` takes."""
+_TYPES = typing.get_type_hints(EpisodeOptions)
+_TRUE, _FALSE = ("true", "yes", "on", "1"), ("false", "no", "off", "0")
+
+
+def _number(flag: str, low: float, strict: bool):
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{flag} must be a number, got {text!r}") from None
+        if not math.isfinite(value) or value < low or (strict and value == low):
+            bound = f"above {low:g}" if strict else f"at least {low:g}"
+            raise argparse.ArgumentTypeError(f"{flag} must be a finite number {bound}, got {text!r}")
+        return value
+    return parse
+
+
+def _trajectory(text: str) -> str:
+    if text in TRAJECTORIES or text.lower().endswith(".csv"):
+        return text
+    raise argparse.ArgumentTypeError(f"--trajectory must be one of {', '.join(TRAJECTORIES)} or a CSV file "
+                                     f"(t,x,y,z or t,q1,...,q6), got {text!r}")
+
+
+def add_scenario_arguments(group: argparse._ArgumentGroup, *, trajectory_default: str | None = "circle",
+                           extra_trajectories: tuple[str, ...] = (), plane_height: bool = True) -> None:
+    """The scenario flags, into an argument group (`trajectory_default` None: the command chooses;
+    `plane_height` False: no `--height`, for the commands whose `--height` is the video frame's)."""
+    names = ", ".join((*TRAJECTORIES, *extra_trajectories))
+    group.add_argument("--trajectory", default=trajectory_default, metavar="PATH",
+                       type=lambda text: text if text in extra_trajectories else _trajectory(text),
+                       help=f"the reference path: {names} or a CSV file with a header t,x,y,z (tool positions, m; "
+                            "the tool orientation of --option rotation) or t,q1,...,q6 (joint angles, rad), "
+                            "times in s from 0 (default: %(default)s)")
+    group.add_argument("--payload", type=_number("--payload", 0.0, False), metavar="KG",
+                       help="a point mass at the tool, kg (the PUMA's rated payload is 2.5; default 0)")
+    group.add_argument("--mass-scale", type=_number("--mass-scale", 0.0, True), metavar="F",
+                       help="factor on every link's mass and inertia (default 1)")
+    group.add_argument("--friction-scale", type=_number("--friction-scale", 0.0, True), metavar="F",
+                       help="factor on every friction term (default 1)")
+    group.add_argument("--duration", type=_number("--duration", 0.0, True), metavar="S",
+                       help="episode length, s (default: the whole path; a CSV path's last time)")
+    if plane_height:
+        group.add_argument("--height", type=_number("--height", -math.inf, False), metavar="M",
+                           help="the named paths' plane above the floor, m (default 0.15)")
+    group.add_argument("--option", action="append", default=[], metavar="KEY=VALUE", type=parse_option,
+                       help=f"any other episode option: {', '.join(OPTION_KEYS)} (booleans true/false, "
+                            "'none' where allowed, arrays as comma-separated numbers)")
+
+
+def parse_option(text: str) -> tuple[str, object]:
+    """`KEY=VALUE` as (key, value), the value read by the `EpisodeOptions` field's type."""
+    key, sep, raw = text.partition("=")
+    key = key.strip().replace("-", "_")
+    if not sep:
+        raise argparse.ArgumentTypeError(f"--option takes KEY=VALUE, got {text!r}")
+    if key not in OPTION_KEYS:
+        own = {**FLAGS, "trajectory": "--trajectory", "disturbance": "--disturbance", "preset": "--preset",
+               "feedforward": "--feedforward", "controller": "--controller"}.get(key)
+        hint = f"use {own}" if own else f"allowed: {', '.join(OPTION_KEYS)}"
+        raise argparse.ArgumentTypeError(f"--option: unknown key {key!r}; {hint}")
+    kind = _TYPES[key]
+    choices = typing.get_args(kind) if isinstance(kind, types.UnionType) else (kind,)
+    raw = raw.strip()
+    if type(None) in choices and raw.lower() == "none":
+        return key, None
+    for choice in choices:
+        value = _read(raw, choice)
+        if value is not None:
+            return key, value
+    allowed = " or ".join(_describe(c) for c in choices)
+    raise argparse.ArgumentTypeError(f"--option {key}={raw}: expected {allowed}")
+
+
+def _read(raw: str, kind: object) -> object:
+    """raw as a value of `kind`, or None if it is not one."""
+    try:
+        if kind is bool:
+            return True if raw.lower() in _TRUE else False if raw.lower() in _FALSE else None
+        if kind is float:
+            return float(raw)
+        if kind is str:
+            return raw
+        if kind is np.ndarray:
+            return np.array([float(x) for x in raw.split(",")])
+        if typing.get_origin(kind) is tuple:
+            return tuple(int(x) for x in raw.split(","))
+    except ValueError:
+        return None
+    return None
+
+
+def _describe(kind: object) -> str:
+    return {bool: "true or false", float: "a number", str: "a name", np.ndarray: "comma-separated numbers",
+            type(None): "none"}.get(kind, "comma-separated integers")
+
+
+def scenario_options(args: argparse.Namespace) -> dict:
+    """The episode options of the scenario flags given (a CSV path read here, once, with every error naming
+    the file); flags not given are left out."""
+    options = {name: getattr(args, name) for name in FLAGS if getattr(args, name, None) is not None}
+    options |= dict(getattr(args, "option", []))
+    trajectory = getattr(args, "trajectory", None)
+    if trajectory is not None and trajectory.lower().endswith(".csv"):
+        from puma_env.episodes.path_files import read_path_file
+
+        probe = EpisodeOptions(**{k: v for k, v in options.items() if k in ("rotation", "config", "timestep")})
+        options["trajectory"] = read_path_file(trajectory, probe.timestep, probe.rotation, probe.config)
+    elif trajectory is not None:
+        options["trajectory"] = trajectory
+    return options
+
+
+def describe_scenario(options: dict) -> str:
+    """A scenario's options in words, for titles and headers: 'payload 2.5 kg, path my_path.csv'."""
+    parts = []
+    for name, value in options.items():
+        if name == "trajectory":
+            parts.append(f"path {getattr(value, 'name', value)}")
+        elif name == "payload":
+            parts.append(f"payload {value:g} kg")
+        elif isinstance(value, np.ndarray):
+            parts.append(f"{name} {np.array2string(value, precision=4, separator=',')}")
+        else:
+            parts.append(f"{name} {value}")
+    return ", ".join(parts)
+
