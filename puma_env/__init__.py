@@ -24,6 +24,7 @@ __all__ = [
     "EpisodeResult",
     "ModelOptions",
     "Puma560TrackEnv",
+    "analyze",
     "armature_current",
     "evaluate",
     "gain_bounds",
@@ -44,9 +45,14 @@ if "Puma560Track-v0" not in gym.registry:
 
 
 def __getattr__(name: str) -> object:
-    """`puma_env.tune` on first use: the tuning layer pulls in the tuners and matplotlib."""
+    """`puma_env.tune` and `puma_env.analyze` on first use: the tuning layer pulls in the tuners and matplotlib,
+    the analysis python-control and scipy.signal."""
     if name == "tune":
         from puma_env.reproduction.tuning import tune
 
         return tune
+    if name == "analyze":
+        from puma_env.episodes.analysis import analyze
+
+        return analyze
     raise AttributeError(f"module 'puma_env' has no attribute {name!r}")

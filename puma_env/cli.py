@@ -1,4 +1,4 @@
-"""The `puma560` command: info, tune, evaluate, render, train, reproduce.
+"""The `puma560` command: info, tune, evaluate, analyze, render, train, reproduce.
 
 Exit codes: 0 done; 1 a runtime error, printed as one line `puma560: error: <what> (<where>)`; 2 an
 argument error, with the usage (argparse's); 130 interrupted by SIGINT (Ctrl-C) and 143 by SIGTERM, after
@@ -340,6 +340,26 @@ def _evaluate_policy(args: argparse.Namespace) -> None:
     _print_policy_scores(scores)
 
 
+def _analyze(args: argparse.Namespace) -> None:
+    from puma_env.episodes.analysis import analyze
+    from puma_env.reproduction.figures import loop_plots
+    from puma_env.rundir import write_text
+
+    gains = _load_gains(args.gains, args.preset, args.controller)
+    scenario = scenario_options(args)
+    result = analyze(gains, scenario.pop("trajectory"), args.disturbance, preset=args.preset, **_controller(args),
+                     **_feedforward(args), **scenario)
+    print(f"gains {args.gains} on {result.scenario['trajectory']}{'+D' if args.disturbance else ''}, "
+          f"{args.preset} preset{', ' + describe_scenario(scenario) if scenario else ''}: ITSE {result.itse:.6g}")
+    print(result.table())
+    if args.json:
+        write_text(args.json, json.dumps(result.to_json(), indent=2) + "\n")
+        print(f"wrote {args.json}")
+    if args.plots:
+        for path in loop_plots(result, args.plots):
+            print(f"wrote {path}")
+
+
 def _reproduce(args: argparse.Namespace) -> None:
     from puma_env.distributed import cluster_for
     from puma_env.reproduction.reproduce import FULL, QUICK, reproduce
@@ -426,6 +446,14 @@ def build_parser() -> argparse.ArgumentParser:
     flags.add_argument("--resume", action="store_true", help="continue the run that --out holds")
     flags.add_argument("--overwrite", action="store_true",
                        help="start over: the run that --out holds is first moved aside to <out>.<timestamp>")
+
+    an = command("analyze", _analyze, "a gain set in control terms: per joint Ms, Mt, gain and phase margins, "
+                 "bandwidth, step response and noise gain of the linear loop, and the episode's voltage, current, "
+                 "saturation and energy (docs: analysing a controller)", scenario, preset, controller, feedforward)
+    an.add_argument("--gains", default="tuned", help="'untuned', 'tuned' (default), 'table1' or a gains.json")
+    an.add_argument("--json", metavar="FILE", help="write the figures as JSON")
+    an.add_argument("--plots", metavar="DIR", help="write per joint Bode plots of L, |S| and |T| and the step "
+                    "response as PNG")
 
     rp = command("reproduce", _reproduce,
                  f"the paper's tables and figures in this model, beside the paper's (--out default: "

@@ -24,7 +24,7 @@ are given, and the loop figures are None.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
@@ -79,6 +79,17 @@ class JointAnalysis:
 
 
 @dataclass(frozen=True)
+class LoopCurves:
+    """A joint loop's responses, for plots: on the sweep ω (rad/s) L, S and T = 1 - S, and T's step response."""
+
+    omega: np.ndarray
+    loop: np.ndarray
+    sensitivity: np.ndarray
+    step_t: np.ndarray
+    step_y: np.ndarray
+
+
+@dataclass(frozen=True)
 class Analysis:
     """A gain set's figures on one scenario: per joint (`joints`), with the episode's ITSE."""
 
@@ -88,6 +99,8 @@ class Analysis:
     gains: tuple[float, ...]
     itse: float
     joints: tuple[JointAnalysis, ...]
+    curves: tuple[LoopCurves, ...] = field(default=(), repr=False, compare=False)
+    """Per joint, the loop's responses (empty for computed torque)."""
 
     def to_json(self) -> dict:
         """The JSON document of `puma560 analyze --json` (NaN and inf written as strings)."""
@@ -97,6 +110,14 @@ class Analysis:
         return {"preset": self.preset, "controller": self.controller, "scenario": self.scenario,
                 "gains": list(self.gains), "itse": value(self.itse),
                 "joints": [{k: value(v) for k, v in asdict(j).items()} for j in self.joints]}
+
+    def table(self) -> str:
+        """The figures as a text table, a row per figure and a column per joint."""
+        rows = [f"{'figure':24s}" + "".join(f"{'joint ' + str(j.joint):>12s}" for j in self.joints)]
+        for name in FIGURES:
+            cells = [getattr(j, name) for j in self.joints]
+            rows.append(f"{name:24s}" + "".join(f"{'-' if c is None else format(c, '.4g'):>12s}" for c in cells))
+        return "\n".join(rows)
 
     def worst(self, name: str) -> float | None:
         """The worst joint's value of a figure: the largest, but the smallest of a margin or a bandwidth."""
@@ -123,10 +144,13 @@ def analyze(gains: np.ndarray, trajectory: object = "circle", disturbance: objec
         traced = trace(episode, g)
         itse = float(episode.run(g).itse[0])
         armature = episode.disturbance_torque if o.disturbance_entry == "armature_voltage" else 0.0
-    loops = _loop_figures(g, o) if o.controller == "pid" else [dict.fromkeys(_LOOP_FIGURES)] * params.NJOINTS
+    if o.controller == "pid":
+        loops, curves = _loop_figures(g, o)
+    else:
+        loops, curves = [dict.fromkeys(_LOOP_FIGURES)] * params.NJOINTS, ()
     effort = _effort_figures(traced, o, armature)
     joints = tuple(JointAnalysis(joint=j + 1, **loops[j], **effort[j]) for j in range(params.NJOINTS))
-    return Analysis(o.preset, o.controller, scenario_of(o), tuple(float(x) for x in g), itse, joints)
+    return Analysis(o.preset, o.controller, scenario_of(o), tuple(float(x) for x in g), itse, joints, curves)
 
 
 def scenario_of(options: EpisodeOptions) -> dict:
@@ -142,8 +166,8 @@ _LOOP_FIGURES = FIGURES[: FIGURES.index("peak_voltage")]
 """The figures of the linear loop (the rest are the episode's)."""
 
 
-def _loop_figures(gains: np.ndarray, options: EpisodeOptions) -> list[dict]:
-    """Per joint, the linear loop's figures (see the module docstring)."""
+def _loop_figures(gains: np.ndarray, options: EpisodeOptions) -> tuple[list[dict], tuple[LoopCurves, ...]]:
+    """Per joint, the linear loop's figures (see the module docstring) and its curves."""
     import control
     from numpy.polynomial import polynomial as P
 
@@ -160,7 +184,7 @@ def _loop_figures(gains: np.ndarray, options: EpisodeOptions) -> list[dict]:
     poles = robustness.closed_loop_poles(gains, **structure)[0]
     polys = robustness.loop_polynomials(h, delay, derivative_filter, plant)
     z = np.exp(1j * omega * h)
-    out = []
+    out, curves = [], []
     for j, (num_q, den_q, _, _) in enumerate(robustness.plant_polynomials(h, plant)):
         kp, ki, kd = gains[j], gains[6 + j], gains[12 + j]
         a0, a1, a2, a3 = polys[j]
@@ -172,7 +196,11 @@ def _loop_figures(gains: np.ndarray, options: EpisodeOptions) -> list[dict]:
         dominant = poles[j][np.argmax(np.abs(poles[j]))]
         pole_s = np.log(complex(dominant)) / h
         closed = control.feedback(loop, 1)
-        step = control.step_info(closed, SettlingTimeThreshold=0.02) if ms[j] < np.inf else {}
+        stable = ms[j] < np.inf
+        response = control.step_response(closed) if stable else None
+        step = control.step_info(response.outputs, response.time, SettlingTimeThreshold=0.02) if stable else {}
+        curves.append(LoopCurves(omega, P.polyval(z, feedback) / P.polyval(z, a0), s[j],
+                                 response.time if stable else np.empty(0), response.outputs if stable else np.empty(0)))
         # The controller's part on the measured angle (the derivative too, where it differentiates the angle):
         # C·S = (that part of L's numerator) / (the characteristic polynomial · G).
         measured = feedback if derivative_filter is not None else kp * a1 + ki * a2
@@ -191,7 +219,7 @@ def _loop_figures(gains: np.ndarray, options: EpisodeOptions) -> list[dict]:
             "noise_gain": noise,
             "noise_gain_per_count": noise / COUNTS_PER_RADIAN[j] if options.encoder_quantization else None,
         })
-    return out
+    return out, tuple(curves)
 
 
 def _margins(loop: object, timestep: float) -> dict:

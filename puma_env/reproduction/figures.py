@@ -9,12 +9,16 @@ from __future__ import annotations
 
 import warnings
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.figure import Figure
 
 from puma_env.rundir import atomic_file
 from tuners import Result
+
+if TYPE_CHECKING:
+    from puma_env.episodes.analysis import Analysis
 
 
 def _save(fig: Figure, path: str | Path) -> None:
@@ -162,3 +166,42 @@ def itse_bars(ours: dict[str, list[float]], paper: dict[str, tuple[float, ...]],
     axes[0].set_ylabel("ITSE")
     axes[0].legend(fontsize=8)
     _save(fig, path)
+
+
+def loop_plots(analysis: Analysis, out_dir: str | Path) -> list[Path]:
+    """Per joint, `joint<j>.png` in out_dir: the Bode plot of L, |S| and |T| with the Ms and Mt marks, and the
+    step response of T (`puma_env.episodes.analysis`); the paths written."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for figures, curves in zip(analysis.joints, analysis.curves, strict=True):
+        fig = Figure(figsize=(11, 7.5), dpi=110)
+        (gain, phase), (sens, step) = fig.subplots(2, 2).reshape(2, 2)
+        w = curves.omega
+        gain.semilogx(w, 20 * np.log10(np.abs(curves.loop)), color="C0")
+        gain.axhline(0.0, color="0.6", lw=0.8)
+        gain.set(ylabel="|L| (dB)", title=f"joint {figures.joint}: loop L = C·G")
+        degrees = np.degrees(np.unwrap(np.angle(curves.loop)))
+        phase.semilogx(w, degrees - 360.0 * np.ceil(degrees[0] / 360.0), color="C0")  # starts in (-360, 0]
+        phase.axhline(-180.0, color="0.6", lw=0.8)
+        phase.set(ylabel="phase of L (deg)", xlabel="ω (rad/s)",
+                  title=f"GM {figures.gain_margin:.3g}, PM {figures.phase_margin_deg:.3g}°")
+        sens.semilogx(w, 20 * np.log10(np.abs(curves.sensitivity)), color="C1", label="|S|")
+        sens.semilogx(w, 20 * np.log10(np.abs(1 - curves.sensitivity)), color="C2", label="|T|")
+        sens.axhline(20 * np.log10(figures.ms), color="C1", ls="--", lw=0.8, label=f"Ms = {figures.ms:.3g}")
+        sens.axhline(20 * np.log10(figures.mt), color="C2", ls="--", lw=0.8, label=f"Mt = {figures.mt:.3g}")
+        sens.set(ylabel="dB", xlabel="ω (rad/s)", title="sensitivity S = 1/(1 + L), T = 1 - S")
+        sens.legend(fontsize=8)
+        step.plot(curves.step_t, np.ravel(curves.step_y), color="C3")
+        step.axhline(1.0, color="0.6", lw=0.8)
+        if np.isfinite(figures.settling_time_s):
+            step.set_xlim(0.0, 3.0 * figures.settling_time_s)
+        step.set(xlabel="t (s)", ylabel="q / q_ref", title=f"step response of T: overshoot {figures.overshoot:.0%}, "
+                 f"2% settling {figures.settling_time_s:.3g} s")
+        for ax in (gain, phase, sens, step):
+            ax.grid(True, which="both", alpha=0.3)
+        fig.tight_layout()
+        path = out / f"joint{figures.joint}.png"
+        _save(fig, path)
+        paths.append(path)
+    return paths
