@@ -88,7 +88,8 @@ def read_path_file(path: str | Path, timestep: float = params.TIMESTEP,
     header = tuple(cell.strip().lower() for cell in rows[0])
     kind = {TOOL_COLUMNS: "tool", JOINT_COLUMNS: "joints"}.get(header)
     if kind is None:
-        expected = TOOL_COLUMNS if len(header) <= len(TOOL_COLUMNS) else JOINT_COLUMNS
+        tool_like = len(set(header) & set(TOOL_COLUMNS[1:])) >= len(set(header) & set(JOINT_COLUMNS[1:]))
+        expected = TOOL_COLUMNS if tool_like else JOINT_COLUMNS
         missing = [c for c in expected if c not in header]
         extra = [c for c in header if c not in expected]
         what = (f"missing column {', '.join(missing)}" if missing else "") + (
@@ -125,7 +126,7 @@ def read_path_file(path: str | Path, timestep: float = params.TIMESTEP,
         outside = (points < params.QMIN) | (points > params.QMAX)
         if np.any(outside):
             i, j = (int(k) for k in np.argwhere(outside)[0])
-            raise ValueError(f"row {i + 1}, column q{j + 1}: {points[i, j]!r} rad lies outside joint {j + 1}'s "
+            raise ValueError(f"row {i + 1}, column q{j + 1}: {float(points[i, j]):g} rad lies outside joint {j + 1}'s "
                              f"limits [{params.QMIN[j]:.4f}, {params.QMAX[j]:.4f}] rad ({path})")
     samples = _resample(t, points, timestep)
     if kind == "joints":

@@ -1,0 +1,157 @@
+"""Scenarios from the command line: a user's CSV path in both forms, the scenario flags, `--option`, what a run
+records of its scenario, and every bad input of a path file named in one line."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import puma_env
+from puma_env import cli
+from puma_env.episodes.path_files import read_path_file
+from puma_env.episodes.trajectories import joint_reference
+from puma_env.model import params
+from puma_env.model.kinematics import fkine
+
+SECONDS = 0.4
+
+
+def _tool_path(t):
+    """An ellipse in a tilted plane that no test or path of the project uses, m."""
+    return np.column_stack([0.38 + 0.05 * np.cos(3 * t), 0.17 + 0.04 * np.sin(3 * t), 0.13 + 0.02 * np.sin(t)])
+
+
+def _write(path, header, rows):
+    path.write_text(",".join(header) + "\n" + "\n".join(",".join(repr(float(v)) for v in row) for row in rows) + "\n")
+    return path
+
+
+@pytest.fixture(scope="module")
+def paths(tmp_path_factory):
+    root = tmp_path_factory.mktemp("paths")
+    t = np.arange(round(SECONDS / params.TIMESTEP) + 1) * params.TIMESTEP
+    tool = _write(root / "tool.csv", ("t", "x", "y", "z"), np.column_stack([t, _tool_path(t)]))
+    q = joint_reference(_tool_path, duration=SECONDS).q
+    joints = _write(root / "joints.csv", ("t", *(f"q{j}" for j in range(1, 7))), np.column_stack([t, q]))
+    coarse_t = np.linspace(0, SECONDS, 41)
+    coarse = _write(root / "coarse.csv", ("t", "x", "y", "z"), np.column_stack([coarse_t, _tool_path(coarse_t)]))
+    return {"tool": tool, "joints": joints, "coarse": coarse, "root": root}
+
+
+def test_tool_and_joint_forms_of_one_path_score_the_same(paths):
+    gains = puma_env.untuned_gains("hardware")
+    scores = [puma_env.evaluate(gains, read_path_file(paths[form]), preset="hardware").itse[0]
+              for form in ("tool", "joints")]
+    assert scores[0] == pytest.approx(scores[1], rel=1e-9)
+    reference = joint_reference(read_path_file(paths["joints"]))
+    np.testing.assert_allclose(reference.position, fkine(reference.q)[:, :3, 3])
+
+
+def test_a_coarse_path_is_resampled_by_a_spline_through_its_rows(paths):
+    resampled = read_path_file(paths["coarse"])
+    assert resampled.samples.shape == (round(SECONDS / params.TIMESTEP) + 1, 3)
+    t = np.arange(len(resampled.samples)) * params.TIMESTEP
+    np.testing.assert_allclose(resampled.samples[::10], _tool_path(t[::10]), atol=1e-12)  # the rows themselves
+    np.testing.assert_allclose(resampled.samples, _tool_path(t), atol=2e-6)  # a cubic between 10 ms rows
+
+
+def _run(capsys, *argv):
+    with pytest.raises(SystemExit) as stop:
+        cli.main([str(a) for a in argv])
+    out = capsys.readouterr()
+    return stop.value.code, out.out, out.err
+
+
+def test_tune_on_a_csv_path_with_a_payload_records_its_scenario_and_evaluate_scores_it(paths, capsys, tmp_path):
+    out = tmp_path / "run"
+    assert cli.main(["tune", "--method", "per-joint", "--preset", "hardware", "--payload", "2.5", "--trajectory",
+                     str(paths["tool"]), "--max-evals", "12", "--out", str(out), "--quiet"]) == 0
+    recorded = json.loads((out / "gains.json").read_text())
+    assert recorded["trajectory"] == "tool.csv"
+    assert recorded["scenario"]["payload"] == 2.5
+    assert recorded["scenario"]["trajectory"]["file"] == "tool.csv" and len(recorded["scenario"]["trajectory"]
+                                                                            ["sha256"]) == 64
+    gains = np.array(recorded["gains"])
+    expected = puma_env.evaluate(gains, read_path_file(paths["tool"]), preset="hardware", payload=2.5).itse[0]
+    assert recorded["itse"] == pytest.approx(expected, rel=1e-12)
+    capsys.readouterr()
+    assert cli.main(["evaluate", "--gains", str(out / "gains.json"), "--preset", "hardware", "--payload", "2.5",
+                     "--trajectory", str(paths["tool"]), "--no-disturbance"]) == 0
+    printed = capsys.readouterr()
+    row = next(line for line in printed.out.splitlines() if line.startswith("tool.csv"))
+    assert float(row.split()[1]) == pytest.approx(expected, rel=1e-5)
+    assert "warning" not in printed.err
+    assert cli.main(["evaluate", "--gains", str(out / "gains.json"), "--trajectory", "circle",
+                     "--no-disturbance", "--duration", "0.05"]) == 0
+    warned = capsys.readouterr().err
+    assert "tuned with preset hardware, scored here with preset paper" in warned
+    assert "tuned with payload 2.5, scored here with payload (default)" in warned
+
+
+def test_option_reads_each_field_by_its_type(capsys):
+    done = puma_env.evaluate(puma_env.untuned_gains(), "circle", duration=0.05, voltage_limit=20.0,
+                             coulomb=False, initial_q=np.full(6, 0.1)).itse[0]
+    assert cli.main(["evaluate", "--gains", "untuned", "--trajectory", "circle", "--no-disturbance",
+                     "--duration", "0.05", "--option", "voltage_limit=20", "--option", "coulomb=false",
+                     "--option", "initial_q=0.1,0.1,0.1,0.1,0.1,0.1"]) == 0
+    row = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("circle"))
+    assert float(row.split()[1]) == pytest.approx(done, rel=1e-5)
+
+
+@pytest.mark.parametrize(("content", "message"), [
+    ("t,x,y\n0,0.4,0.2\n", "missing column z"),
+    ("t,x,y,z,w\n0,0.4,0.2,0.1,1\n", "unknown column w"),
+    ("t,x,y,z\n0,0.4,0.2,0.13\n0.01,0.4,abc,0.13\n", "row 2, column y: 'abc' is not a number"),
+    ("t,x,y,z\n0,0.4,0.2,0.13\n0.01,0.4,nan,0.13\n", "row 2, column y: 'nan' is not finite"),
+    ("t,x,y,z\n0.1,0.4,0.2,0.13\n0.2,0.4,0.2,0.13\n", "row 1, column t: the times must start at 0 s"),
+    ("t,x,y,z\n0,0.4,0.2,0.13\n0.02,0.4,0.2,0.13\n0.01,0.4,0.2,0.13\n", "row 3, column t: the times must increase"),
+    ("t,x,y,z\n0,0.4,0.2,0.13\n0.01,3.0,0.2,0.13\n", "row 2: the tool position [3.0, 0.2, 0.13] m is unreachable"),
+    ("t,x,y,z\n0,0.4,0.2,0.13\n", "at least 2 rows"),
+    ("t,x,y,z\n0,0.4,0.2\n", "row 1 has 3 cells, the header 4"),
+    ("", "the path file is empty"),
+    ("t,q1,q2,q3,q4,q5,q6\n0,0,0,0,0,0,0\n0.01,0,4.5,0,0,0,0\n", "row 2, column q2: 4.5 rad lies outside"),
+    ("t,q1,q2,q3,q4,q5,q6\n0,0,0,0,0,0,0\n0.002,0.5,0,0,0,0,0\n", "the path is too fast at t = 0.001 s: joint 1"),
+], ids=lambda x: x if len(x) < 30 else None)
+def test_bad_path_files_are_refused_naming_the_row_and_column(tmp_path, capsys, content, message):
+    path = tmp_path / "bad.csv"
+    path.write_text(content)
+    with pytest.raises(ValueError, match=None) as err:
+        read_path_file(path)
+    assert message in str(err.value) and "bad.csv" in str(err.value)
+    code, _, err_text = _run(capsys, "tune", "--method", "ga", "--trajectory", path, "--out", tmp_path / "r")
+    assert code == 1 and message in err_text and "Traceback" not in err_text
+    assert not (tmp_path / "r").exists(), "nothing is written for a bad path"
+
+
+@pytest.mark.parametrize(("argv", "message"), [
+    (["--payload", "-1"], "--payload must be a finite number at least 0"),
+    (["--payload", "nan"], "--payload must be a finite number at least 0"),
+    (["--mass-scale", "0"], "--mass-scale must be a finite number above 0"),
+    (["--friction-scale", "x"], "--friction-scale must be a number"),
+    (["--duration", "-2"], "--duration must be a finite number above 0"),
+    (["--option", "voltage_limit"], "--option takes KEY=VALUE"),
+    (["--option", "colour=red"], "--option: unknown key 'colour'; allowed: friction"),
+    (["--option", "payload=2"], "--option: unknown key 'payload'; use --payload"),
+    (["--option", "coulomb=maybe"], "--option coulomb=maybe: expected true or false"),
+    (["--option", "voltage_limit=abc"], "--option voltage_limit=abc: expected a number or none"),
+    (["--trajectory", "square"], "--trajectory must be one of circle, butterfly or a CSV file"),
+    (["--trajectory", "missing.csv"], "cannot read the path file"),
+])
+def test_bad_scenario_flags_are_refused_in_one_line(capsys, argv, message):
+    code, _, err = _run(capsys, "tune", "--method", "ga", *argv)
+    assert code in (1, 2) and message in err and "Traceback" not in err
+
+
+def test_analyze_prints_and_writes_every_figure(capsys, tmp_path):
+    assert cli.main(["analyze", "--gains", "tuned", "--preset", "hardware", "--duration", "0.1", "--json",
+                     str(tmp_path / "a.json"), "--plots", str(tmp_path / "plots")]) == 0
+    printed = capsys.readouterr().out
+    document = json.loads((tmp_path / "a.json").read_text())
+    assert [j["joint"] for j in document["joints"]] == [1, 2, 3, 4, 5, 6]
+    for key in ("ms", "mt", "gain_margin", "phase_margin_deg", "gain_crossover_rad_s", "bandwidth_rad_s",
+                "rise_time_s", "overshoot", "settling_time_s", "peak_voltage", "rms_voltage", "peak_current",
+                "saturation_fraction", "energy_j", "noise_gain"):
+        assert key in printed
+        assert all(isinstance(j[key], float) and math.isfinite(j[key]) for j in document["joints"]), key
+    assert sorted(p.name for p in (tmp_path / "plots").iterdir()) == [f"joint{j}.png" for j in range(1, 7)]
