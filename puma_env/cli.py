@@ -24,12 +24,18 @@ from puma_env.envs.train import ALGOS
 from puma_env.episodes.controllers import CONTROLLERS
 from puma_env.episodes.feedforward import FEEDFORWARDS
 from puma_env.episodes.presets import PRESETS
-from puma_env.episodes.setup import options_record
+from puma_env.episodes.setup import ROBUST, options_record
 from puma_env.episodes.tracking import ACTION_MODES
 from puma_env.model import kinematics, params
 from puma_env.model.load import load_model
 from puma_env.reproduction.paper import SCENARIOS
-from puma_env.scenario_args import add_scenario_arguments, describe_scenario, scenario_options
+from puma_env.scenario_args import (
+    add_scenario_arguments,
+    describe_scenario,
+    parse_scenario,
+    scenario_options,
+    scenario_set,
+)
 from tuners import METHODS
 
 PROG = "puma560"
@@ -210,7 +216,7 @@ def _tune(args: argparse.Namespace) -> None:
         run = tune(args.method, trajectory, args.disturbance, seed=args.seed, max_evals=args.max_evals,
                    generations=args.generations, out=args.out, resume=args.resume, overwrite=args.overwrite,
                    quiet=args.quiet, nthread=args.nthread, cluster=cluster, preset=args.preset, **_feedforward(args),
-                   **_controller(args), **scenario)
+                   **_controller(args), scenarios=scenario_set(args), robust=args.robust, **scenario)
     r = run.result
     print(f"{r.method}: best ITSE {r.fun:.6g} after {r.nfev} episodes, {r.nit} iterations, "
           f"{r.wall_time:.1f} s ({r.message})")
@@ -399,6 +405,13 @@ def build_parser() -> argparse.ArgumentParser:
                    "default: the paper's GA protocol)", scenario, preset, controller, feedforward, seed, budget, run,
                    compute, cluster)
     tune.add_argument("--method", required=True, choices=list(METHODS))
+    several = tune.add_argument_group("several scenarios at once (a real arm carries different tools)")
+    several.add_argument("--scenario", action="append", default=[], type=parse_scenario, metavar='"KEY=VALUE ..."',
+                         help="a scenario to tune over, laid over the flags above (repeat it: --scenario payload=0 "
+                              "--scenario payload=2.5); keys: payload, mass_scale, friction_scale, duration, height, "
+                              "trajectory, disturbance and those of --option")
+    several.add_argument("--robust", choices=ROBUST, default="sum",
+                         help="the objective over the scenarios: the sum of their ITSE (default) or the worst")
 
     ev = command("evaluate", _evaluate, "print ITSE, ISEX, ISEY of a gain set (with --feedforward: beside the PID "
                  "alone), or of a policy beside its base PID", controller, feedforward, cluster)

@@ -126,6 +126,47 @@ def _describe(kind: object) -> str:
             type(None): "none"}.get(kind, "comma-separated integers")
 
 
+_NUMBERS = {"payload": (0.0, False), "mass_scale": (0.0, True), "friction_scale": (0.0, True),
+            "duration": (0.0, True), "height": (-math.inf, False)}
+"""The scenario flags' ranges: (low, whether low itself is excluded)."""
+
+
+def parse_scenario(text: str) -> dict:
+    """`tune --scenario "KEY=VALUE [KEY=VALUE ...]"` as episode options: the keys of the scenario flags
+    (payload, mass_scale, friction_scale, duration, height), trajectory (a name or a CSV file), disturbance
+    (true/false) and those of `--option`."""
+    scenario = {}
+    for item in text.split():
+        key, sep, raw = item.partition("=")
+        key = key.replace("-", "_")
+        if not sep:
+            raise argparse.ArgumentTypeError(f"--scenario takes KEY=VALUE pairs, got {item!r}")
+        if key in _NUMBERS:
+            scenario[key] = _number(f"--scenario {key}", *_NUMBERS[key])(raw)
+        elif key == "trajectory":
+            scenario[key] = _trajectory(raw)
+        elif key == "disturbance":
+            if raw.lower() not in (*_TRUE, *_FALSE):
+                raise argparse.ArgumentTypeError(f"--scenario disturbance={raw}: expected true or false")
+            scenario[key] = raw.lower() in _TRUE
+        else:
+            try:
+                scenario.update([parse_option(item)])
+            except argparse.ArgumentTypeError as err:
+                raise argparse.ArgumentTypeError(str(err).replace("--option", "--scenario", 1)) from None
+    if not scenario:
+        raise argparse.ArgumentTypeError("--scenario needs at least one KEY=VALUE")
+    return scenario
+
+
+def scenario_set(args: argparse.Namespace) -> list[dict]:
+    """The `--scenario` sets of `tune`, with CSV paths read (each error naming its file)."""
+    from puma_env.episodes.path_files import read_path_file
+
+    return [{k: read_path_file(v) if k == "trajectory" and v.lower().endswith(".csv") else v
+             for k, v in scenario.items()} for scenario in getattr(args, "scenario", [])]
+
+
 def scenario_options(args: argparse.Namespace) -> dict:
     """The episode options of the scenario flags given (a CSV path read here, once, with every error naming
     the file); flags not given are left out."""

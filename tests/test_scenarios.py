@@ -155,3 +155,62 @@ def test_analyze_prints_and_writes_every_figure(capsys, tmp_path):
         assert key in printed
         assert all(isinstance(j[key], float) and math.isfinite(j[key]) for j in document["joints"]), key
     assert sorted(p.name for p in (tmp_path / "plots").iterdir()) == [f"joint{j}.png" for j in range(1, 7)]
+
+
+@pytest.fixture(scope="module")
+def payloads():
+    from puma_env.episodes.engine import Episode
+
+    return [Episode(trajectory="circle", duration=0.3, preset="hardware", payload=p) for p in (0.0, 2.5)]
+
+
+def test_the_objective_over_several_scenarios_keeps_the_block_and_residual_structure(payloads):
+    from puma_env.reproduction.tuning import ITSEObjective
+
+    rng = np.random.default_rng(4)
+    gains = puma_env.untuned_gains("hardware") * 1.6 ** rng.uniform(-1, 1, size=(5, 18))
+    alone = np.stack([ITSEObjective(e)(gains) for e in payloads])
+    assert np.all(alone < 1e3), "the test's gain sets must be feasible on both arms"
+    total = ITSEObjective(payloads)(gains)
+    np.testing.assert_allclose(total, alone.sum(axis=0), rtol=1e-15)
+    np.testing.assert_array_equal(ITSEObjective(payloads, robust="worst")(gains), alone.max(axis=0))
+    for robust, expected in (("sum", alone.sum(axis=0)), ("worst", alone.max(axis=0))):
+        blocks = ITSEObjective(payloads, per_joint=True, robust=robust)(gains)
+        np.testing.assert_allclose(blocks.sum(axis=1), expected, rtol=1e-12)
+        residuals = ITSEObjective(payloads, residuals=True, robust=robust)(gains)
+        np.testing.assert_allclose(np.sum(residuals**2, axis=1), expected, rtol=1e-9)
+    with pytest.raises(ValueError, match="robust must be one of sum, worst, got 'mean'"):
+        ITSEObjective(payloads, robust="mean")
+
+
+def test_every_scenarios_ms_bound_holds(payloads):
+    from puma_env.reproduction.tuning import ms_constraint
+
+    gains = np.stack([load_tuned("hardware"), puma_env.untuned_gains("hardware")])
+    each = [ms_constraint(e)(gains) for e in payloads]
+    np.testing.assert_array_equal(ms_constraint(payloads)(gains), np.maximum(*each))
+    assert np.any(each[1][0] > 0) and np.all(each[0][0] <= 0), "the shipped gains keep the bound at 0 kg only"
+
+
+def load_tuned(preset):
+    from puma_env.episodes.gains import tuned_gains
+
+    return tuned_gains(preset)
+
+
+def test_tune_over_a_scenario_set_records_it_and_scores_the_sum(capsys, tmp_path):
+    out = tmp_path / "set"
+    assert cli.main(["tune", "--method", "per-joint", "--preset", "hardware", "--duration", "0.3", "--scenario",
+                     "payload=0", "--scenario", "payload=2.5 friction_scale=1.2", "--max-evals", "12", "--out",
+                     str(out), "--quiet"]) == 0
+    recorded = json.loads((out / "gains.json").read_text())
+    assert recorded["scenario"]["scenarios"] == [{"payload": 0.0}, {"payload": 2.5, "friction_scale": 1.2}]
+    assert recorded["scenario"]["robust"] == "sum"
+    gains = np.array(recorded["gains"])
+    parts = [puma_env.evaluate(gains, "circle", preset="hardware", duration=0.3, **s).itse[0]
+             for s in ({"payload": 0.0}, {"payload": 2.5, "friction_scale": 1.2})]
+    assert recorded["itse"] == pytest.approx(sum(parts), rel=1e-12)
+    code, _, err = _run(capsys, "tune", "--method", "ga", "--scenario", "payload=-1")
+    assert code == 2 and "--scenario payload must be a finite number at least 0" in err
+    code, _, err = _run(capsys, "tune", "--method", "ga", "--scenario", "preset=hardware")
+    assert code == 2 and "--scenario: unknown key 'preset'; use --preset" in err

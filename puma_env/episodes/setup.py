@@ -40,6 +40,9 @@ from puma_env.model.load import load_model
 from puma_env.model.mujoco_log import log_mujoco_warnings
 from puma_env.model.options import ModelOptions
 
+ROBUST = ("sum", "worst")
+"""How a gain set's ITSE over several scenarios is combined into one objective (`tune(scenarios=...)`): their sum,
+or the largest."""
 DEFAULT_SETTLE_TIME = 0.5
 """Maximum errors are taken over t >= 0.5 s, after the opening step, s."""
 DEFAULT_MAX_SPEED = 1000.0

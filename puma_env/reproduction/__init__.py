@@ -4,7 +4,6 @@
 - `tuning`: the episode ITSE as the tuners' objective; `tune` and its run files.
 - `protocol`: a reproduction's budgets and robustness conditions, and its results (`Reproduction`).
 - `reproduce`: every method over seeds on the paper's scenarios, resumable.
-- `rundir`: one run per directory (refusal, move aside, lock) and atomic writes.
 - `report`: REPORT.md with its CSV tables, claims, budgets and robustness.
 - `figures`: convergence, tracking and bar plots (PNG).
 """

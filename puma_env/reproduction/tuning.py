@@ -20,7 +20,7 @@ import contextlib
 import dataclasses
 import json
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -31,7 +31,7 @@ from puma_env.episodes.controllers import gain_bounds, gain_names, untuned_gains
 from puma_env.episodes.engine import Episode
 from puma_env.episodes.metrics import EpisodeResult
 from puma_env.episodes.robustness import bound_margins, loop_plant
-from puma_env.episodes.setup import options_record
+from puma_env.episodes.setup import ROBUST, options_record
 from puma_env.reproduction.figures import convergence_plot
 from puma_env.reproduction.paper import GA_GENERATIONS, SCENARIOS
 from puma_env.rundir import run_directory, write_csv, write_text
@@ -79,7 +79,7 @@ ones, the nearer to feasible ranks first (Deb's feasibility rules)."""
 
 class ITSEObjective:
     """Batch objective: ITSE of each gain set (n, 18), or (n, 12) for computed torque, on one episode, here or
-    on a cluster.
+    on a cluster; or on several (`episodes` a sequence), combined by `robust`.
 
     A gain set that breaks the episode's Ms bound (hardware preset) has
     ITSE inf in its `EpisodeResult`; here it scores `VIOLATION_SCORE` plus
@@ -96,21 +96,53 @@ class ITSEObjective:
     here even with a cluster (its workers return scores, not residuals), and
     an infeasible or diverged gain set's residuals are inf (those methods keep
     to the feasible set, `ms_constraint`).
+
+    Over several scenarios (a real arm carries different tools, so one gain
+    set must serve them all) the objective is the sum of the scenarios' ITSE
+    or, `robust="worst"`, the largest; each batch runs on every scenario's
+    episode in turn. The structure stays: block scores are the sum of the
+    scenarios' per-joint ITSE, or the worst scenario's (so a row still sums
+    to the objective); residuals are the scenarios' side by side (their sum
+    of squares is the summed ITSE), or the worst scenario's, padded with
+    zeros to the longest episode.
     """
 
-    def __init__(self, episode: Episode, nthread: int | None = None, cluster: Cluster | None = None,
-                 per_joint: bool = False, residuals: bool = False):
-        self.episode = episode
+    def __init__(self, episode: Episode | Sequence[Episode], nthread: int | None = None,
+                 cluster: Cluster | None = None, per_joint: bool = False, residuals: bool = False,
+                 robust: str = "sum"):
+        if robust not in ROBUST:
+            raise ValueError(f"robust must be one of {', '.join(ROBUST)}, got {robust!r}")
+        self.episodes = [episode] if isinstance(episode, Episode) else list(episode)
+        if not self.episodes:
+            raise ValueError("an objective needs at least one episode")
+        self.episode = self.episodes[0]
         self.nthread = nthread
         self.cluster = cluster
         self.per_joint = per_joint
         self.residuals = residuals
+        self.robust = robust
 
     def __call__(self, gains: np.ndarray) -> np.ndarray:
+        if len(self.episodes) == 1:
+            return self._one(self.episode, gains)
+        parts = [self._one(episode, gains) for episode in self.episodes]
+        if self.robust == "sum":
+            return np.concatenate(parts, axis=1) if self.residuals else np.sum(parts, axis=0)
+        totals = np.stack([np.sum(np.square(p), axis=1) if self.residuals else p.sum(axis=1) if self.per_joint
+                           else p for p in parts])
+        worst = np.argmax(totals, axis=0)
+        if not (self.residuals or self.per_joint):
+            return totals[worst, np.arange(len(worst))]
+        out = np.zeros((len(worst), max(p.shape[1] for p in parts)))
+        for i, scenario in enumerate(worst):
+            out[i, : parts[scenario].shape[1]] = parts[scenario][i]
+        return out
+
+    def _one(self, episode: Episode, gains: np.ndarray) -> np.ndarray:
         if self.residuals:
-            weighted = self.episode.run(gains, nthread=self.nthread, residuals=True).residuals
+            weighted = episode.run(gains, nthread=self.nthread, residuals=True).residuals
             return weighted.reshape(len(weighted), -1)
-        result = self.episode.run(gains, nthread=self.nthread, cluster=self.cluster)
+        result = episode.run(gains, nthread=self.nthread, cluster=self.cluster)
         infeasible = VIOLATION_SCORE + result.violation
         if self.per_joint:
             joints = result.itse_per_joint.shape[1]
@@ -118,10 +150,14 @@ class ITSEObjective:
         return np.where(result.violated, infeasible, result.itse)
 
 
-def ms_constraint(episode: Episode) -> Callable[[np.ndarray], np.ndarray] | None:
+def ms_constraint(episode: Episode | Sequence[Episode]) -> Callable[[np.ndarray], np.ndarray] | None:
     """The episode's Ms bound as a constraint on gain sets (n, 18) -> (n, 6), feasible where <= 0 (None
     without a bound): `robustness.bound_margins` with the servo's timestep, delay and derivative filter, on the
-    loops of the scenario's arm (its payload, masses and friction)."""
+    loops of the scenario's arm (its payload, masses and friction). For several episodes, every one's bound:
+    per joint the largest margin."""
+    if not isinstance(episode, Episode):
+        constraints = [c for c in map(ms_constraint, episode) if c is not None]
+        return None if not constraints else lambda gains: np.max([c(gains) for c in constraints], axis=0)
     bound = episode.options.ms_bound
     if episode.servo is None or bound is None:
         return None
@@ -166,6 +202,8 @@ def tune(
     quiet: bool = False,
     nthread: int | None = None,
     cluster: Cluster | None = None,
+    scenarios: Sequence[dict] = (),
+    robust: str = "sum",
     **episode_options: object,
 ) -> TuningRun:
     """Tune a controller's gains (the PID's by default) with one method and, with `out`, write the run's files.
@@ -185,6 +223,11 @@ def tune(
         quiet: no progress lines (they are logged at INFO to the "tuners" logger).
         cluster: run the batches of episodes on this Dask cluster (`puma_env.distributed.connect`);
             the result is the same bit for bit, and the checkpoint stays in `out`.
+        scenarios: tune over several scenarios at once: each a dict of episode options (`trajectory`,
+            `disturbance` and any field of `EpisodeOptions` but the preset, controller and feedforward) laid over
+            the run's own (`[{"payload": 0.0}, {"payload": 2.5}]`), the objective their summed ITSE or, with
+            `robust="worst"`, the largest (`ITSEObjective`), under every scenario's Ms bound.
+        robust: "sum" or "worst", with `scenarios`.
         episode_options: any field of `EpisodeOptions`; `preset="hardware"` also selects that preset's
             search box and k0 (`puma_env.episodes.presets`), `controller="computed_torque"` that
             controller's gains, box and untuned start (`puma_env.episodes.controllers`).
@@ -205,23 +248,42 @@ def tune(
     check_integer("generations", generations, optional=True)
     episode = Episode(trajectory=trajectory, disturbance=disturbance, **episode_options)
     preset, controller = episode.options.preset, episode.options.controller
+    episodes = [episode] if not scenarios else _scenario_episodes(trajectory, disturbance, episode_options, scenarios)
     directory = contextlib.nullcontext() if out is None else run_directory(out, resume=resume, overwrite=overwrite)
     with directory as out_dir:
         result = minimize(
-            optimizer, ITSEObjective(episode, nthread, cluster, per_joint=optimizer.block_scores,
-                                     residuals=optimizer.residuals),
-            search_box(preset, controller), seed=seed, constraint=ms_constraint(episode),
+            optimizer, ITSEObjective(episodes, nthread, cluster, per_joint=optimizer.block_scores,
+                                     residuals=optimizer.residuals, robust=robust),
+            search_box(preset, controller), seed=seed, constraint=ms_constraint(episodes),
             x0=untuned_gains(controller, preset), max_evals=max_evals, max_iter=generations,
             checkpoint=None if out_dir is None else out_dir / CHECKPOINT_NAME, resume=resume, quiet=quiet,
             identity={"trajectory": options_record({"trajectory": trajectory})["trajectory"],
                       "disturbance": disturbance,
-                      "options": repr(sorted(_without_paper_preset(episode_options).items()))})
-        scenarios = evaluate_scenarios(result.x, nthread=nthread, cluster=cluster, **episode_options)
-        run = TuningRun(result, getattr(trajectory, "name", trajectory), disturbance, scenarios, controller, preset,
-                        episode.options.feedforward, options_record(_scenario_of(trajectory, episode_options)))
+                      "options": repr(sorted(_without_paper_preset(episode_options).items()))}
+            | ({"scenarios": [options_record(s) for s in scenarios], "robust": robust} if scenarios else {}))
+        scores = evaluate_scenarios(result.x, nthread=nthread, cluster=cluster, **episode_options)
+        scenario = options_record(_scenario_of(trajectory, episode_options))
+        if scenarios:
+            scenario |= {"scenarios": [options_record(s) for s in scenarios], "robust": robust}
+        run = TuningRun(result, getattr(trajectory, "name", trajectory), disturbance, scores, controller, preset,
+                        episode.options.feedforward, scenario)
         if out_dir is not None:
             write_run(run, out_dir)
     return run
+
+
+def _scenario_episodes(trajectory: object, disturbance: object, episode_options: dict,
+                       scenarios: Sequence[dict]) -> list[Episode]:
+    """One episode per scenario of a scenario set, each the run's options with the scenario's laid over them."""
+    episodes = []
+    for i, scenario in enumerate(scenarios):
+        fixed = {"preset", "controller", "feedforward"} & set(scenario)
+        if fixed:
+            raise ValueError(f"scenario {i + 1} sets {', '.join(sorted(fixed))}: a scenario set shares the run's "
+                             "preset, controller and feedforward")
+        own = {"trajectory": trajectory, "disturbance": disturbance} | episode_options | dict(scenario)
+        episodes.append(Episode(**own))
+    return episodes
 
 
 def _scenario_of(trajectory: object, episode_options: dict) -> dict:
