@@ -227,7 +227,23 @@ def _tune(args: argparse.Namespace) -> None:
     with_ff += f", {describe_scenario(scenario)}" if scenario else ""
     _print_scores(f"tuned gains on the paper's four scenarios ({args.preset} preset{with_ff}):", run.scenarios)
     if args.out:
-        print(f"wrote {args.out}/gains.json, history.csv, scenarios.csv, convergence.png")
+        _write_analysis(run.result.x, trajectory, args, scenario)
+        print(f"wrote {args.out}/gains.json, history.csv, scenarios.csv, convergence.png, analysis.json")
+
+
+def _write_analysis(gains: np.ndarray, trajectory: object, args: argparse.Namespace, scenario: dict) -> None:
+    """analysis.json beside a tuned run's gains.json: the tuned gains in control terms on the tuning scenario."""
+    from pathlib import Path
+
+    from puma_env.episodes.analysis import analyze
+    from puma_env.rundir import write_text
+
+    result = analyze(gains, trajectory, args.disturbance, preset=args.preset, **_controller(args),
+                     **_feedforward(args), **scenario)
+    write_text(Path(args.out) / "analysis.json", json.dumps(result.to_json(), indent=2) + "\n")
+    worst = ", ".join(f"{name} {value:.4g}" for name in ("ms", "phase_margin_deg", "peak_voltage")
+                      if (value := result.worst(name)) is not None)
+    print(f"the tuned loops' worst joint: {worst}")
 
 
 def _evaluate(args: argparse.Namespace) -> None:

@@ -68,6 +68,8 @@ def test_tune_on_a_csv_path_with_a_payload_records_its_scenario_and_evaluate_sco
     assert cli.main(["tune", "--method", "per-joint", "--preset", "hardware", "--payload", "2.5", "--trajectory",
                      str(paths["tool"]), "--max-evals", "12", "--out", str(out), "--quiet"]) == 0
     recorded = json.loads((out / "gains.json").read_text())
+    analysis = json.loads((out / "analysis.json").read_text())
+    assert analysis["scenario"]["payload"] == 2.5 and len(analysis["joints"]) == 6
     assert recorded["trajectory"] == "tool.csv"
     assert recorded["scenario"]["payload"] == 2.5
     assert recorded["scenario"]["trajectory"]["file"] == "tool.csv" and len(recorded["scenario"]["trajectory"]
