@@ -33,15 +33,16 @@ _TYPES = typing.get_type_hints(EpisodeOptions)
 _TRUE, _FALSE = ("true", "yes", "on", "1"), ("false", "no", "off", "0")
 
 
-def _number(flag: str, low: float, strict: bool):
+def _number(low: float, strict: bool, what: str = "must be"):
+    """A parser of a finite number >= low (> low if `strict`); `what` begins its messages."""
     def parse(text: str) -> float:
         try:
             value = float(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{flag} must be a number, got {text!r}") from None
+            raise argparse.ArgumentTypeError(f"{what} a number, got {text!r}") from None
         if not math.isfinite(value) or value < low or (strict and value == low):
             bound = f"above {low:g}" if strict else f"at least {low:g}"
-            raise argparse.ArgumentTypeError(f"{flag} must be a finite number {bound}, got {text!r}")
+            raise argparse.ArgumentTypeError(f"{what} a finite number {bound}, got {text!r}")
         return value
     return parse
 
@@ -49,7 +50,7 @@ def _number(flag: str, low: float, strict: bool):
 def _trajectory(text: str) -> str:
     if text in TRAJECTORIES or text.lower().endswith(".csv"):
         return text
-    raise argparse.ArgumentTypeError(f"--trajectory must be one of {', '.join(TRAJECTORIES)} or a CSV file "
+    raise argparse.ArgumentTypeError(f"must be one of {', '.join(TRAJECTORIES)} or a CSV file "
                                      f"(t,x,y,z or t,q1,...,q6), got {text!r}")
 
 
@@ -63,16 +64,16 @@ def add_scenario_arguments(group: argparse._ArgumentGroup, *, trajectory_default
                        help=f"the reference path: {names} or a CSV file with a header t,x,y,z (tool positions, m; "
                             "the tool orientation of --option rotation) or t,q1,...,q6 (joint angles, rad), "
                             "times in s from 0 (default: %(default)s)")
-    group.add_argument("--payload", type=_number("--payload", 0.0, False), metavar="KG",
+    group.add_argument("--payload", type=_number(0.0, False), metavar="KG",
                        help="a point mass at the tool, kg (the PUMA's rated payload is 2.5; default 0)")
-    group.add_argument("--mass-scale", type=_number("--mass-scale", 0.0, True), metavar="F",
+    group.add_argument("--mass-scale", type=_number(0.0, True), metavar="F",
                        help="factor on every link's mass and inertia (default 1)")
-    group.add_argument("--friction-scale", type=_number("--friction-scale", 0.0, True), metavar="F",
+    group.add_argument("--friction-scale", type=_number(0.0, True), metavar="F",
                        help="factor on every friction term (default 1)")
-    group.add_argument("--duration", type=_number("--duration", 0.0, True), metavar="S",
+    group.add_argument("--duration", type=_number(0.0, True), metavar="S",
                        help="episode length, s (default: the whole path; a CSV path's last time)")
     if plane_height:
-        group.add_argument("--height", type=_number("--height", -math.inf, False), metavar="M",
+        group.add_argument("--height", type=_number(-math.inf, False), metavar="M",
                            help="the named paths' plane above the floor, m (default 0.15)")
     group.add_argument("--option", action="append", default=[], metavar="KEY=VALUE", type=parse_option,
                        help=f"any other episode option: {', '.join(OPTION_KEYS)} (booleans true/false, "
@@ -84,12 +85,12 @@ def parse_option(text: str) -> tuple[str, object]:
     key, sep, raw = text.partition("=")
     key = key.strip().replace("-", "_")
     if not sep:
-        raise argparse.ArgumentTypeError(f"--option takes KEY=VALUE, got {text!r}")
+        raise argparse.ArgumentTypeError(f"takes KEY=VALUE, got {text!r}")
     if key not in OPTION_KEYS:
         own = {**FLAGS, "trajectory": "--trajectory", "disturbance": "--disturbance", "preset": "--preset",
                "feedforward": "--feedforward", "controller": "--controller"}.get(key)
         hint = f"use {own}" if own else f"allowed: {', '.join(OPTION_KEYS)}"
-        raise argparse.ArgumentTypeError(f"--option: unknown key {key!r}; {hint}")
+        raise argparse.ArgumentTypeError(f"unknown key {key!r}; {hint}")
     kind = _TYPES[key]
     choices = typing.get_args(kind) if isinstance(kind, types.UnionType) else (kind,)
     raw = raw.strip()
@@ -100,7 +101,7 @@ def parse_option(text: str) -> tuple[str, object]:
         if value is not None:
             return key, value
     allowed = " or ".join(_describe(c) for c in choices)
-    raise argparse.ArgumentTypeError(f"--option {key}={raw}: expected {allowed}")
+    raise argparse.ArgumentTypeError(f"{key}={raw}: expected {allowed}")
 
 
 def _read(raw: str, kind: object) -> object:
@@ -140,22 +141,19 @@ def parse_scenario(text: str) -> dict:
         key, sep, raw = item.partition("=")
         key = key.replace("-", "_")
         if not sep:
-            raise argparse.ArgumentTypeError(f"--scenario takes KEY=VALUE pairs, got {item!r}")
+            raise argparse.ArgumentTypeError(f"takes KEY=VALUE pairs, got {item!r}")
         if key in _NUMBERS:
-            scenario[key] = _number(f"--scenario {key}", *_NUMBERS[key])(raw)
+            scenario[key] = _number(*_NUMBERS[key], what=f"{key} must be")(raw)
         elif key == "trajectory":
             scenario[key] = _trajectory(raw)
         elif key == "disturbance":
             if raw.lower() not in (*_TRUE, *_FALSE):
-                raise argparse.ArgumentTypeError(f"--scenario disturbance={raw}: expected true or false")
+                raise argparse.ArgumentTypeError(f"disturbance={raw}: expected true or false")
             scenario[key] = raw.lower() in _TRUE
         else:
-            try:
-                scenario.update([parse_option(item)])
-            except argparse.ArgumentTypeError as err:
-                raise argparse.ArgumentTypeError(str(err).replace("--option", "--scenario", 1)) from None
+            scenario.update([parse_option(item)])
     if not scenario:
-        raise argparse.ArgumentTypeError("--scenario needs at least one KEY=VALUE")
+        raise argparse.ArgumentTypeError("needs at least one KEY=VALUE")
     return scenario
 
 

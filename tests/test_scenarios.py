@@ -127,17 +127,17 @@ def test_bad_path_files_are_refused_naming_the_row_and_column(tmp_path, capsys, 
 
 
 @pytest.mark.parametrize(("argv", "message"), [
-    (["--payload", "-1"], "--payload must be a finite number at least 0"),
-    (["--payload", "nan"], "--payload must be a finite number at least 0"),
-    (["--mass-scale", "0"], "--mass-scale must be a finite number above 0"),
-    (["--friction-scale", "x"], "--friction-scale must be a number"),
-    (["--duration", "-2"], "--duration must be a finite number above 0"),
-    (["--option", "voltage_limit"], "--option takes KEY=VALUE"),
-    (["--option", "colour=red"], "--option: unknown key 'colour'; allowed: friction"),
-    (["--option", "payload=2"], "--option: unknown key 'payload'; use --payload"),
-    (["--option", "coulomb=maybe"], "--option coulomb=maybe: expected true or false"),
-    (["--option", "voltage_limit=abc"], "--option voltage_limit=abc: expected a number or none"),
-    (["--trajectory", "square"], "--trajectory must be one of circle, butterfly or a CSV file"),
+    (["--payload", "-1"], "argument --payload: must be a finite number at least 0, got '-1'"),
+    (["--payload", "nan"], "argument --payload: must be a finite number at least 0"),
+    (["--mass-scale", "0"], "argument --mass-scale: must be a finite number above 0"),
+    (["--friction-scale", "x"], "argument --friction-scale: must be a number, got 'x'"),
+    (["--duration", "-2"], "argument --duration: must be a finite number above 0"),
+    (["--option", "voltage_limit"], "argument --option: takes KEY=VALUE"),
+    (["--option", "colour=red"], "argument --option: unknown key 'colour'; allowed: friction"),
+    (["--option", "payload=2"], "argument --option: unknown key 'payload'; use --payload"),
+    (["--option", "coulomb=maybe"], "argument --option: coulomb=maybe: expected true or false"),
+    (["--option", "voltage_limit=abc"], "argument --option: voltage_limit=abc: expected a number or none"),
+    (["--trajectory", "square"], "argument --trajectory: must be one of circle, butterfly or a CSV file"),
     (["--trajectory", "missing.csv"], "cannot read the path file"),
 ])
 def test_bad_scenario_flags_are_refused_in_one_line(capsys, argv, message):
@@ -213,6 +213,6 @@ def test_tune_over_a_scenario_set_records_it_and_scores_the_sum(capsys, tmp_path
              for s in ({"payload": 0.0}, {"payload": 2.5, "friction_scale": 1.2})]
     assert recorded["itse"] == pytest.approx(sum(parts), rel=1e-12)
     code, _, err = _run(capsys, "tune", "--method", "ga", "--scenario", "payload=-1")
-    assert code == 2 and "--scenario payload must be a finite number at least 0" in err
+    assert code == 2 and "argument --scenario: payload must be a finite number at least 0" in err
     code, _, err = _run(capsys, "tune", "--method", "ga", "--scenario", "preset=hardware")
-    assert code == 2 and "--scenario: unknown key 'preset'; use --preset" in err
+    assert code == 2 and "argument --scenario: unknown key 'preset'; use --preset" in err
