@@ -155,7 +155,8 @@ def analyze(gains: np.ndarray, trajectory: object = "circle", disturbance: objec
 
 def scenario_of(options: EpisodeOptions) -> dict:
     """The scenario options that define an analysis' episode, as JSON values (a callable path by its name)."""
-    trajectory = options.trajectory if isinstance(options.trajectory, str) else "custom"
+    trajectory = options.trajectory if isinstance(options.trajectory, str) else getattr(options.trajectory, "name",
+                                                                                        "custom")
     return {"trajectory": trajectory, "disturbance": bool(options.disturbance) if not callable(options.disturbance)
             else "custom", "duration": options.duration, "payload": options.payload,
             "mass_scale": options.mass_scale, "friction_scale": options.friction_scale, "height": options.height,
