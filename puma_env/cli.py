@@ -1,4 +1,4 @@
-"""The `puma560` command: info, tune, evaluate, render, train, reproduce.
+"""The `puma560` command: info, tune, evaluate, analyze, render, train, reproduce.
 
 Exit codes: 0 done; 1 a runtime error, printed as one line `puma560: error: <what> (<where>)`; 2 an
 argument error, with the usage (argparse's); 130 interrupted by SIGINT (Ctrl-C) and 143 by SIGTERM, after
@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import dataclasses
+import json
 import logging
 import re
 import signal
@@ -25,15 +26,24 @@ from puma_env.envs.train import ALGOS
 from puma_env.episodes.controllers import CONTROLLERS, load_gains
 from puma_env.episodes.feedforward import FEEDFORWARDS
 from puma_env.episodes.presets import PRESETS
+from puma_env.episodes.setup import ROBUST, options_record
 from puma_env.episodes.tracking import ACTION_MODES
 from puma_env.episodes.trajectories import NAMED as TRAJECTORIES
 from puma_env.model import kinematics, params
 from puma_env.model.load import load_model
 from puma_env.reproduction.paper import SCENARIOS
 from puma_env.rundir import run_kind
+from puma_env.scenario_args import (
+    add_scenario_arguments,
+    describe_scenario,
+    parse_scenario,
+    scenario_options,
+    scenario_set,
+)
 from tuners import METHODS
 
 PROG = "puma560"
+log = logging.getLogger(PROG)
 RUNTIME_ERRORS = (ValueError, RuntimeError, OSError)
 """What a command may raise for a person to act on: printed as one line, exit code 1."""
 DEFAULT_REPRODUCE_OUT = "results"
@@ -122,9 +132,9 @@ def _parent(title: str) -> tuple[argparse.ArgumentParser, argparse._ArgumentGrou
     return parser, parser.add_argument_group(title)
 
 
-def _scenario_options() -> argparse.ArgumentParser:
+def _scenario_options(plane_height: bool = True) -> argparse.ArgumentParser:
     parser, group = _parent("scenario")
-    group.add_argument("--trajectory", default="circle", choices=TRAJECTORIES, help="the reference path")
+    add_scenario_arguments(group, plane_height=plane_height)
     group.add_argument("--disturbance", action="store_true", help="with the paper's disturbance torque")
     return parser
 
@@ -268,11 +278,13 @@ def _tune(args: argparse.Namespace) -> None:
     if args.out is None and (args.resume or args.overwrite):
         raise ValueError(f"{'--resume' if args.resume else '--overwrite'} needs the run directory --out")
     _check_run_directory(args.out, "tune", args)
+    scenario = scenario_options(args)
+    trajectory = scenario.pop("trajectory")
     with cluster_for(args.scheduler) as cluster:
-        run = tune(args.method, args.trajectory, args.disturbance, seed=args.seed, max_evals=args.max_evals,
+        run = tune(args.method, trajectory, args.disturbance, seed=args.seed, max_evals=args.max_evals,
                    generations=args.generations, out=args.out, resume=args.resume, overwrite=args.overwrite,
                    quiet=args.quiet, nthread=args.nthread, cluster=cluster, preset=args.preset, **_feedforward(args),
-                   **_controller(args))
+                   **_controller(args), scenarios=scenario_set(args), robust=args.robust, **scenario)
     r = run.result
     print(f"{r.method}: best ITSE {r.fun:.6g} after {r.nfev} episodes, {r.nit} iterations, "
           f"{r.wall_time:.1f} s ({r.message})")
@@ -280,9 +292,26 @@ def _tune(args: argparse.Namespace) -> None:
     print(f"gains [{order}]:", np.array2string(r.x, precision=4, max_line_width=120))
     with_ff = "" if args.feedforward is None else f", {args.feedforward} feedforward"
     with_ff += "" if args.controller == "pid" else f", {args.controller}"
+    with_ff += f", {describe_scenario(scenario)}" if scenario else ""
     _print_scores(f"tuned gains on the paper's four scenarios ({args.preset} preset{with_ff}):", run.scenarios)
     if args.out:
-        print(f"wrote {args.out}/gains.json, history.csv, scenarios.csv, convergence.png")
+        _write_analysis(run.result.x, trajectory, args, scenario)
+        print(f"wrote {args.out}/gains.json, history.csv, scenarios.csv, convergence.png, analysis.json")
+
+
+def _write_analysis(gains: np.ndarray, trajectory: object, args: argparse.Namespace, scenario: dict) -> None:
+    """analysis.json beside a tuned run's gains.json: the tuned gains in control terms on the tuning scenario."""
+    from pathlib import Path
+
+    from puma_env.episodes.analysis import analyze
+    from puma_env.rundir import write_text
+
+    result = analyze(gains, trajectory, args.disturbance, preset=args.preset, **_controller(args),
+                     **_feedforward(args), **scenario)
+    write_text(Path(args.out) / "analysis.json", json.dumps(result.to_json(), indent=2) + "\n")
+    worst = ", ".join(f"{name} {value:.4g}" for name in ("ms", "phase_margin_deg", "peak_voltage")
+                      if (value := result.worst(name)) is not None)
+    print(f"the tuned loops' worst joint: {worst}")
 
 
 def _evaluate(args: argparse.Namespace) -> None:
@@ -295,23 +324,51 @@ def _evaluate(args: argparse.Namespace) -> None:
         raise ValueError("evaluate needs --gains (a gain set) or --policy (a policy directory of `train`)")
     _check_controller(args)
     args.preset = args.preset or "paper"
-    args.trajectory = args.trajectory or "all"
     gains = load_gains(args.gains, args.preset, args.controller)
-    scenarios = {name: (t, d) for name, (t, d) in SCENARIOS.items()
-                 if args.trajectory in (t, "all") and args.disturbance in (None, d)}
+    scenario = scenario_options(args)
+    _warn_if_tuned_otherwise(args, scenario)
+    trajectory = scenario.pop("trajectory", None) or "all"
+    if isinstance(trajectory, str):
+        scenarios = {name: (t, d) for name, (t, d) in SCENARIOS.items()
+                     if trajectory in (t, "all") and args.disturbance in (None, d)}
+    else:
+        scenarios = {f"{trajectory.name}{'+D' if d else ''}": (trajectory, d) for d in (False, True)
+                     if args.disturbance in (None, d)}
     with cluster_for(args.scheduler) as cluster:
         def scores(**options: object) -> dict:
-            return {name: Episode(trajectory=t, disturbance=d, preset=args.preset, **_controller(args), **options).run(
-                gains, cluster=cluster) for name, (t, d) in scenarios.items()}
+            return {name: Episode(trajectory=t, disturbance=d, preset=args.preset, **_controller(args), **scenario,
+                                  **options).run(gains, cluster=cluster) for name, (t, d) in scenarios.items()}
 
         plain = scores()
         with_ff = scores(**_feedforward(args)) if args.feedforward else None
+    where = f", {describe_scenario(scenario)}" if scenario else ""
     if with_ff is None:
         controller = "" if args.controller == "pid" else f", {args.controller}"
-        _print_scores(f"gains {args.gains}, {args.preset} preset{controller}:", plain)
+        _print_scores(f"gains {args.gains}, {args.preset} preset{controller}{where}:", plain)
     else:
-        _print_beside(f"gains {args.gains}, {args.preset} preset: the PID alone and with the {args.feedforward} "
+        _print_beside(f"gains {args.gains}, {args.preset} preset{where}: the PID alone and with the {args.feedforward} "
                       "feedforward (ratio: ITSE with / ITSE alone):", plain, with_ff)
+
+
+def _warn_if_tuned_otherwise(args: argparse.Namespace, scenario: dict) -> None:
+    """A warning for each way in which a run's gains.json says its gains were tuned otherwise than they are
+    scored here: another preset, controller, feedforward or scenario (payload, path, ...)."""
+    from puma_env.episodes.gains import recorded_tuning
+
+    recorded = recorded_tuning(args.gains)
+    if recorded is None:
+        return
+    asked = {"preset": args.preset, "controller": args.controller, "feedforward": args.feedforward}
+    for name, value in asked.items():
+        if name in recorded and recorded[name] != value:
+            log.warning("%s was tuned with %s %s, scored here with %s %s", args.gains, name, recorded[name], name,
+                        value)
+    tuned_on = recorded.get("scenario", {})
+    here = options_record(scenario)
+    for name in sorted(set(tuned_on) | set(here)):
+        if name != "trajectory" and tuned_on.get(name) != here.get(name):
+            log.warning("%s was tuned with %s %s, scored here with %s %s", args.gains, name,
+                        tuned_on.get(name, "(default)"), name, here.get(name, "(default)"))
 
 
 def _print_beside(label: str, plain: dict, with_ff: dict) -> None:
@@ -335,9 +392,10 @@ def _render(args: argparse.Namespace) -> None:
     controllers = dict(zip([controller_label(spec, args.preset) for spec in specs], gains, strict=True))
     if len(controllers) < len(specs):
         raise ValueError(f"--compare names a gain set twice: {args.compare}")
-    infos = render_episodes(args.out, controllers, args.trajectory, args.disturbance, width=args.width,
+    scenario = scenario_options(args)
+    infos = render_episodes(args.out, controllers, scenario.pop("trajectory"), args.disturbance, width=args.width,
                             height=args.height, fps=args.fps, camera=args.camera, preset=args.preset,
-                            **_feedforward(args))
+                            **_feedforward(args), **scenario)
     for label, info in infos.items():
         print(f"{label}: ITSE {info['itse']:.6g}, ISEX {info['isex']:.5g}, ISEY {info['isey']:.5g}")
     print(f"wrote {args.out}: {next(iter(infos.values()))['frames']} frames")
@@ -355,10 +413,11 @@ def _train(args: argparse.Namespace) -> None:
 
     _check_run_directory(args.out, "train", args)
     options = {} if args.voltage_scale is None else {"voltage_scale": args.voltage_scale}
-    summary = train(args.algo, args.action_mode, args.timesteps, trajectory=args.trajectory,
+    scenario = scenario_options(args)
+    summary = train(args.algo, args.action_mode, args.timesteps, trajectory=scenario.pop("trajectory"),
                     disturbance=args.disturbance, seed=args.seed, out=args.out, base_gains=args.base_gains,
                     resume=args.resume, overwrite=args.overwrite, eval_freq=args.eval_freq, nthread=args.nthread,
-                    quiet=args.quiet, preset=args.preset, **options, **_feedforward(args))
+                    quiet=args.quiet, preset=args.preset, **options, **_feedforward(args), **scenario)
     _print_policy_scores(summary["scores"])
     print(f"wrote {args.out}/policy.npz, obs_rms.npz, policy.json, base_gains.json, progress.csv and "
           f"evaluation.json")
@@ -368,11 +427,35 @@ def _evaluate_policy(args: argparse.Namespace) -> None:
     from puma_env.envs.saved_policy import load_policy
 
     policy = load_policy(args.policy)
+    if args.trajectory is not None and args.trajectory not in TRAJECTORIES:
+        raise ValueError(f"--trajectory with --policy must be one of {', '.join(TRAJECTORIES)} (a policy is "
+                         f"scored on a named path), got {args.trajectory!r}")
     overrides = {name: value for name, value in (("preset", args.preset), ("trajectory", args.trajectory),
                                                  ("disturbance", args.disturbance)) if value is not None}
     scores = policy.compare(**overrides)
     print(f"policy {args.policy} on {policy.scenario(**overrides)}:")
     _print_policy_scores(scores)
+
+
+def _analyze(args: argparse.Namespace) -> None:
+    from puma_env.episodes.analysis import analyze
+    from puma_env.reproduction.figures import loop_plots
+    from puma_env.rundir import write_text
+
+    _check_controller(args)
+    gains = load_gains(args.gains, args.preset, args.controller)
+    scenario = scenario_options(args)
+    result = analyze(gains, scenario.pop("trajectory"), args.disturbance, preset=args.preset, **_controller(args),
+                     **_feedforward(args), **scenario)
+    print(f"gains {args.gains} on {result.scenario['trajectory']}{'+D' if args.disturbance else ''}, "
+          f"{args.preset} preset{', ' + describe_scenario(scenario) if scenario else ''}: ITSE {result.itse:.6g}")
+    print(result.table())
+    if args.json:
+        write_text(args.json, json.dumps(result.to_json(), indent=2) + "\n")
+        print(f"wrote {args.json}")
+    if args.plots:
+        for path in loop_plots(result, args.plots):
+            print(f"wrote {path}")
 
 
 def _reproduce(args: argparse.Namespace) -> None:
@@ -397,6 +480,7 @@ def _reproduce(args: argparse.Namespace) -> None:
 def build_parser() -> argparse.ArgumentParser:
     """The `puma560` argument parser: commands built from the shared option groups."""
     scenario, seed, budget, preset = _scenario_options(), _seed_options(), _budget_options(), _preset_options()
+    framed_scenario = _scenario_options(plane_height=False)  # render and train: their --height is the frame's
     run, compute, cluster, messages = _run_options(), _compute_options(), _cluster_options(), _log_options()
     feedforward, controller = _feedforward_options(), _controller_options()
     parser = argparse.ArgumentParser(prog=PROG, description=__doc__,
@@ -414,6 +498,13 @@ def build_parser() -> argparse.ArgumentParser:
                    "default: the paper's GA protocol)", scenario, preset, controller, feedforward, seed, budget, run,
                    compute, cluster)
     tune.add_argument("--method", required=True, choices=list(METHODS))
+    several = tune.add_argument_group("several scenarios at once (a real arm carries different tools)")
+    several.add_argument("--scenario", action="append", default=[], type=parse_scenario, metavar='"KEY=VALUE ..."',
+                         help="a scenario to tune over, laid over the flags above (repeat it: --scenario payload=0 "
+                              "--scenario payload=2.5); keys: payload, mass_scale, friction_scale, duration, height, "
+                              "trajectory, disturbance and those of --option")
+    several.add_argument("--robust", choices=ROBUST, default="sum",
+                         help="the objective over the scenarios: the sum of their ITSE (default) or the worst")
 
     ev = command("evaluate", _evaluate, "print ITSE, ISEX, ISEY of a gain set (with --feedforward: beside the PID "
                  "alone), or of a policy beside its base PID", controller, feedforward, cluster)
@@ -424,13 +515,14 @@ def build_parser() -> argparse.ArgumentParser:
     what.add_argument("--policy", metavar="DIR",
                       help="a policy directory of `train` (policy.npz, obs_rms.npz, base_gains.json): scored "
                            "beside its base PID, on its own scenario unless --trajectory/--disturbance/--preset")
-    ev.add_argument("--trajectory", choices=[*TRAJECTORIES, "all"],
-                    help="default: all for --gains, the policy's own for --policy")
-    ev.add_argument("--disturbance", action=argparse.BooleanOptionalAction, default=None,
-                    help="only with (--disturbance) or without (--no-disturbance); default both")
+    ev_scenario = ev.add_argument_group("scenario (default: the paper's four for --gains, the policy's own for "
+                                        "--policy)")
+    add_scenario_arguments(ev_scenario, trajectory_default=None, extra_trajectories=("all",))
+    ev_scenario.add_argument("--disturbance", action=argparse.BooleanOptionalAction, default=None,
+                             help="only with (--disturbance) or without (--no-disturbance); default both")
 
     render = command("render", _render, "write an MP4 of an episode: the arm on the desired path, the path's plane "
-                     "in mm, time and running ITSE", scenario, preset, feedforward)
+                     "in mm, time and running ITSE", framed_scenario, preset, feedforward)
     gain_sets = render.add_mutually_exclusive_group()
     gain_sets.add_argument("--gains", help="'untuned' (default), 'table1' or a gains.json from `tune`")
     gain_sets.add_argument("--compare", metavar="GAINS,GAINS[,...]",
@@ -444,7 +536,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "whole arm) or 'free'")
 
     tr = command("train", _train, "train a Stable-Baselines3 policy on the batched simulation (needs the 'rl' "
-                 "extra; settings: puma_env/envs/hyperparams.json)", scenario, preset, feedforward, seed, compute)
+                 "extra; settings: puma_env/envs/hyperparams.json)", framed_scenario, preset, feedforward, seed,
+                 compute)
     tr.add_argument("--algo", default="ppo", choices=ALGOS)
     tr.add_argument("--action-mode", default="residual", choices=ACTION_MODES,
                     help="residual (default): voltages added to the PID at --base-gains; gains: gain scheduling; "
@@ -460,6 +553,14 @@ def build_parser() -> argparse.ArgumentParser:
     flags.add_argument("--resume", action="store_true", help="continue the run that --out holds")
     flags.add_argument("--overwrite", action="store_true",
                        help="start over: the run that --out holds is first moved aside to <out>.<timestamp>")
+
+    an = command("analyze", _analyze, "a gain set in control terms: per joint Ms, Mt, gain and phase margins, "
+                 "bandwidth, step response and noise gain of the linear loop, and the episode's voltage, current, "
+                 "saturation and energy (docs: analysing a controller)", scenario, preset, controller, feedforward)
+    an.add_argument("--gains", default="tuned", help="'untuned', 'tuned' (default), 'table1' or a gains.json")
+    an.add_argument("--json", metavar="FILE", help="write the figures as JSON")
+    an.add_argument("--plots", metavar="DIR", help="write per joint Bode plots of L, |S| and |T| and the step "
+                    "response as PNG")
 
     rp = command("reproduce", _reproduce,
                  f"the paper's tables and figures in this model, beside the paper's (--out default: "

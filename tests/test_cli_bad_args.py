@@ -77,6 +77,8 @@ def _write_files(root: Path) -> None:
         (root / kind).mkdir()
         (root / kind / marker).write_text("{}")
     (root / "empty-dir").mkdir()
+    for name, text in PATH_FILES.items():
+        (root / name).write_text(text)
     if HAS_SB3:
         _write_policies(root)
 
@@ -235,8 +237,15 @@ def _tune_cases() -> list[Case]:
         _case("extra", *base, "extra"),
         _case("--disturbance", *base, "--disturbance=yes"),
         _case("--max-evals", *base, "--max-evals"),
+        _case("--scenario", *base, "--scenario", "payload=-1"),
+        _case("--scenario", *base, "--scenario", "colour=red"),
+        _case("--scenario", *base, "--scenario", "payload"),
+        _case("--scenario", *base, "--scenario", ""),
+        _case("--scenario", *base, "--scenario", "disturbance=maybe"),
+        _case("--robust", *base, "--robust", "mean"),
+        _case("unreachable.csv", *base, "--scenario", "trajectory=unreachable.csv"),
     ]
-    return cases
+    return cases + _scenario_cases(base)
 
 
 def _evaluate_cases() -> list[Case]:
@@ -267,7 +276,7 @@ def _evaluate_cases() -> list[Case]:
     if HAS_SB3:
         cases += [Case(("evaluate", "--policy", f"policies/{name}"), names)
                   for name, (_, names) in POLICY_EDITS.items()]
-    return cases
+    return cases + _scenario_cases(("evaluate", "--gains", "untuned"))
 
 
 def _render_cases() -> list[Case]:
@@ -294,7 +303,7 @@ def _render_cases() -> list[Case]:
         _case("--bogus", *base, "--bogus"),
         _case("--scheduler", *base, "--scheduler", "local:2"),
     ]
-    return cases
+    return cases + _scenario_cases(base, tuple(f for f in SCENARIO_BAD if f != "--trajectory"))
 
 
 def _train_cases() -> list[Case]:
@@ -318,7 +327,7 @@ def _train_cases() -> list[Case]:
         _case("--bogus", *base, "--bogus"),
         _case("--scheduler", *base, "--scheduler", "local:2"),
     ]
-    return cases
+    return cases + _scenario_cases(base, tuple(f for f in SCENARIO_BAD if f != "--trajectory"))
 
 
 def _reproduce_cases() -> list[Case]:
@@ -345,6 +354,40 @@ def _reproduce_cases() -> list[Case]:
     return cases
 
 
+SCENARIO_BAD = {"--payload": ["-1", "nan", "inf", "abc", ""], "--mass-scale": ["0", "-2", "nan", "x"],
+                "--friction-scale": ["0", "-0.5", "inf"], "--duration": ["0", "-1", "nan", "1s"],
+                "--option": ["colour=red", "voltage_limit", "voltage_limit=abc", "coulomb=maybe", "payload=2",
+                             "initial_q=a,b", "=1", "preset=hardware"],
+                "--trajectory": ["square", "missing.csv", "bad-header.csv", "bad-cell.csv", "unreachable.csv",
+                                 "backwards.csv", "empty.csv", "a-directory.json"]}
+"""Bad values of the scenario options, which every command that runs episodes takes."""
+PATH_FILES = {"bad-header.csv": "t,x,y\n0,0.4,0.2\n", "bad-cell.csv": "t,x,y,z\n0,0.4,0.2,0.13\n0.01,a,0.2,0.13\n",
+              "unreachable.csv": "t,x,y,z\n0,0.4,0.2,0.13\n0.01,3,0.2,0.13\n",
+              "backwards.csv": "t,x,y,z\n0,0.4,0.2,0.13\n0.02,0.4,0.2,0.13\n0.01,0.4,0.2,0.13\n", "empty.csv": ""}
+
+
+def _scenario_cases(base: tuple[str, ...], flags: tuple[str, ...] = tuple(SCENARIO_BAD)) -> list[Case]:
+    cases = []
+    for flag in flags:
+        cases += [Case((*base, flag, value), value if value.endswith((".csv", ".json")) else flag)
+                  for value in SCENARIO_BAD[flag]]
+    return cases
+
+
+def _analyze_cases() -> list[Case]:
+    base = ("analyze", "--gains", "untuned", "--duration", "0.05")
+    cases = [Case(("analyze", "--gains", name, "--duration", "0.05"), name or "gains") for name in BAD_GAINS]
+    cases += _scenario_cases(base) + _values(base, "--preset", CHOICE_BAD) + _values(base, "--controller", CHOICE_BAD)
+    cases += [
+        _case("--feedforward", *base, "--controller", "computed_torque", "--feedforward", "inverse_dynamics"),
+        _case("--json", *base, "--json"),
+        _case("afile", *base, "--plots", "afile"),
+        _case("a-directory.json", *base, "--json", "a-directory.json"),
+        _case("--bogus", *base, "--bogus"),
+    ]
+    return cases
+
+
 def _info_cases() -> list[Case]:
     return [
         _case("--bogus", "info", "--bogus"),
@@ -362,7 +405,7 @@ def _info_cases() -> list[Case]:
 
 
 TABLE = {"info": _info_cases, "tune": _tune_cases, "evaluate": _evaluate_cases, "render": _render_cases,
-         "train": _train_cases, "reproduce": _reproduce_cases}
+         "train": _train_cases, "reproduce": _reproduce_cases, "analyze": _analyze_cases}
 
 
 def test_the_table_has_cases_for_every_command_of_the_parser():

@@ -151,14 +151,16 @@ class ServoEpisode:
         return _Group(self, gains, states)
 
     def violations(self, gains: np.ndarray) -> np.ndarray:
-        """(n,) how far each gain set's loops are from the Ms bound: > 0 where it breaks it (0 without a bound)."""
+        """(n,) how far each gain set's loops, on the scenario's arm, are from the Ms bound: > 0 where it breaks
+        it (0 without a bound)."""
         g = check_gains(gains)
         if self.options.ms_bound is None:
             return np.zeros(len(g))
-        from puma_env.episodes.robustness import bound_violation  # scipy.signal: only with a bound
+        from puma_env.episodes.robustness import bound_violation, loop_plant  # scipy.signal: only with a bound
 
-        s = self.settings
-        return bound_violation(g, self.options.ms_bound, s.timestep, s.delay, s.derivative_filter)
+        s, o = self.settings, self.options
+        return bound_violation(g, o.ms_bound, s.timestep, s.delay, s.derivative_filter,
+                               loop_plant(o.payload, o.mass_scale, o.friction_scale))
 
     def run(self, gains: np.ndarray, nthread: int, residuals: bool = False) -> EpisodeResult:
         """Score every gain set; those breaking the Ms bound are flagged and not simulated.
@@ -211,6 +213,30 @@ class ServoEpisode:
             if keep:
                 kept[:, first:last] = chunk[..., self._qpos]
         return metrics, kept
+
+
+    def trace(self, gains: np.ndarray, voltages: bool = True) -> tuple[np.ndarray, np.ndarray | None]:
+        """One gain set (1, 18) from the start, approach included: the full physics states (steps + 1, nstate)
+        and, with `voltages`, the armature voltages (steps, 6), V, held over each step.
+
+        The states are those of `simulate` (the same group, the same steps). The voltages come from the
+        servo law run again on them, sample by sample: the same compiled law on the same inputs, so the
+        same voltages the loop applied, without a trace in the loop itself.
+        """
+        steps = self.approach_steps + self.nsteps
+        states = np.empty((1, steps + 1, len(self.initial_state)))
+        states[0, 0] = self.initial_state
+        self.group(gains, states[:, 0].copy()).advance(0, steps, states[:, 1:])
+        states = states[0]
+        if not voltages:
+            return states, None
+        law = ServoLaw(self.settings, gains[:, :6], gains[:, 6:12], gains[:, 12:])
+        law.start(states[:1, self._qpos], states[:1, self._qvel])
+        voltage = np.empty((steps, params.NJOINTS))
+        for k in range(steps):
+            law.command(states[k: k + 1, self._qpos], states[k: k + 1, self._qvel], self.q_ref[k], self.qd_ref[k],
+                        self.feedforward[k: k + 1], out=voltage[k: k + 1])
+        return states, voltage + self.disturbance_voltage[:steps]
 
 
 class _Group:
