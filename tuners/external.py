@@ -37,11 +37,13 @@ PENALTY = 1e30
 """Stand-in for inf given to optimizers that need finite values."""
 
 
-def _finite(f: np.ndarray) -> np.ndarray:
+def finite_scores(f: np.ndarray) -> np.ndarray:
+    """The scores f with every non-finite one replaced by `PENALTY`, for optimizers that need finite values."""
     return np.where(np.isfinite(f), f, PENALTY)
 
 
-def _child_seed(rng: np.random.Generator) -> int:
+def child_seed(rng: np.random.Generator) -> int:
+    """A seed in [1, 2**31 - 1) drawn from rng, for a library's own generator (reproducible from rng's seed)."""
     return int(rng.integers(1, 2**31 - 1))
 
 
@@ -77,7 +79,7 @@ class CMAES:
         import cma
 
         d = problem.box.dim
-        opts = cma_options(np.random.RandomState(_child_seed(rng)).randn,
+        opts = cma_options(np.random.RandomState(child_seed(rng)).randn,
                            **({} if self.popsize is None else {"popsize": self.popsize}))
         es = cma.CMAEvolutionStrategy(np.full(d, 0.5) if x0 is None else np.asarray(x0), self.sigma0, opts)
         while True:
@@ -85,7 +87,7 @@ class CMAES:
             f = problem.evaluate(X)
             if len(f) < len(X):
                 problem.exhausted()
-            es.tell(list(X), list(_finite(f)))
+            es.tell(list(X), list(finite_scores(f)))
             problem.end_iteration()
             stop = es.stop()
             if stop:
@@ -117,7 +119,7 @@ class DifferentialEvolution:
             f = problem.evaluate(np.atleast_2d(X.T))
             if len(f) < X.shape[-1]:
                 problem.exhausted()
-            return _finite(f)
+            return finite_scores(f)
 
         def callback(intermediate_result: optimize.OptimizeResult) -> None:
             del intermediate_result
@@ -125,7 +127,7 @@ class DifferentialEvolution:
 
         result = optimize.differential_evolution(
             func, [(0.0, 1.0)] * d, strategy=self.strategy, maxiter=10**9, popsize=self.popsize,
-            mutation=self.mutation, recombination=self.recombination, rng=np.random.default_rng(_child_seed(rng)),
+            mutation=self.mutation, recombination=self.recombination, rng=np.random.default_rng(child_seed(rng)),
             callback=callback, polish=False, init="latinhypercube", updating="deferred", vectorized=True,
             x0=x0)
         problem.finish(f"differential evolution: {result.message}")
@@ -156,9 +158,9 @@ class DualAnnealing:
             count[0] += 1
             if count[0] % self.evals_per_iteration == 0:
                 problem.end_iteration()
-            return float(_finite(np.array([f]))[0])
+            return float(finite_scores(np.array([f]))[0])
 
         result = optimize.dual_annealing(func, [(0.0, 1.0)] * d, maxfun=10**12, maxiter=10**9,
                                          initial_temp=self.initial_temp,
-                                         rng=np.random.default_rng(_child_seed(rng)), x0=x0)
+                                         rng=np.random.default_rng(child_seed(rng)), x0=x0)
         problem.finish(f"dual annealing: {result.message}")

@@ -43,7 +43,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from tuners.external import _child_seed, _finite
+from tuners.external import child_seed, finite_scores
 from tuners.validation import check_choice, check_integer, check_positive
 
 if TYPE_CHECKING:
@@ -70,7 +70,7 @@ def _ask_tell(problem: Problem, batch: int, ask: Callable[[], tuple[Any, np.ndar
         f = problem.evaluate(U)
         if len(f) < len(U):
             problem.exhausted()
-        for (handle, _), value in zip(asked, _finite(f), strict=True):
+        for (handle, _), value in zip(asked, finite_scores(f), strict=True):
             tell(handle, float(value))
         problem.end_iteration()
 
@@ -116,7 +116,7 @@ class Optuna:
 
     def run(self, problem: Problem, rng: np.random.Generator, x0: np.ndarray | None = None) -> None:
         optuna = _require("optuna", self.name)
-        seed = _child_seed(rng)
+        seed = child_seed(rng)
         if self.sampler == "tpe":
             _optuna_loop(problem, self.batch, optuna.samplers.TPESampler(seed=seed), x0, optuna)
             return
@@ -159,7 +159,7 @@ class NGOpt:
             raise ValueError("ngopt chooses its algorithm from the evaluation budget: give max_evals")
         start = np.full(problem.box.dim, 0.5) if x0 is None else np.asarray(x0, dtype=float)
         parametrization = ng.p.Array(init=start).set_mutation(sigma=self.sigma0).set_bounds(0.0, 1.0)
-        parametrization.random_state = np.random.RandomState(_child_seed(rng))
+        parametrization.random_state = np.random.RandomState(child_seed(rng))
         optimizer = ng.optimizers.NGOpt(parametrization=parametrization, budget=problem.budget.max_evals,
                                         num_workers=self.batch)
         chosen = _innermost(optimizer)

@@ -52,7 +52,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from tuners.external import PENALTY, _child_seed, cma_options
+from tuners.external import PENALTY, child_seed, cma_options
 from tuners.validation import check_integer, check_positive, check_probability
 
 if TYPE_CHECKING:
@@ -131,8 +131,8 @@ class PerJoint:
         problem.end_iteration()
         groups = self.block_groups(d, start_blocks.shape[1])
         popsize = self.popsize or _default_popsize(max(len(g) for g in groups))
-        seeds = [_child_seed(rng) for _ in groups]
-        polish_seed = _child_seed(rng)
+        seeds = [child_seed(rng) for _ in groups]
+        polish_seed = child_seed(rng)
         # The block searches draw from one stream, started by the last of their seeds, as they did when cma
         # re-seeded numpy's global generator at each search it built: runs stay those of earlier versions.
         stage1 = np.random.RandomState(seeds[-1]).randn
