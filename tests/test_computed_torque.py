@@ -40,8 +40,8 @@ def _arms(episode, gains, rng):
     """A thread group of arms near the path's start, moving, and what each arm's law will see first."""
     servo = episode.servo
     states = np.tile(servo.initial_state, (len(gains), 1))
-    states[:, servo._qpos] = servo.q_ref[0] + rng.uniform(-0.05, 0.05, (len(gains), 6))
-    states[:, servo._qvel] = rng.uniform(-1.0, 1.0, (len(gains), 6))
+    states[:, servo.qpos] = servo.q_ref[0] + rng.uniform(-0.05, 0.05, (len(gains), 6))
+    states[:, servo.qvel] = rng.uniform(-1.0, 1.0, (len(gains), 6))
     return servo.group(gains, states)
 
 
@@ -59,7 +59,7 @@ def test_law_is_newton_euler_through_the_paper_motor(plant):
         before = group.state.copy()
         group.advance(k, k + 1, out)
         for i in range(len(gains)):
-            expected, last[i] = _plain_law(gains[i], before[i, servo._qpos], before[i, servo._qvel], servo.q_ref[k],
+            expected, last[i] = _plain_law(gains[i], before[i, servo.qpos], before[i, servo.qvel], servo.q_ref[k],
                                            servo.qd_ref[k], servo.qdd_ref[k], last[i], h)
             scale = np.abs(expected).max()
             np.testing.assert_allclose(group.controls[i, :6] / scale, expected / scale, rtol=0, atol=1e-11)
@@ -76,11 +76,11 @@ def test_law_sees_the_hardware_servos_measurement():
     gains = G0[None] * 1.5
     group = _arms(episode, gains, np.random.default_rng(2))
     out = np.empty((1, 1, len(servo.initial_state)))
-    last_y = servo_loop._measure(group.state[0, servo._qpos], True)
-    velocity = group.state[0, servo._qvel].copy()
+    last_y = servo_loop._measure(group.state[0, servo.qpos], True)
+    velocity = group.state[0, servo.qvel].copy()
     last = None
     for k in range(4):
-        q = group.state[0, servo._qpos].copy()
+        q = group.state[0, servo.qpos].copy()
         group.advance(k, k + 1, out)
         y = np.array(servo_loop._measure(q, True))
         velocity = (tf * velocity + y - last_y) / (tf + h)

@@ -8,7 +8,6 @@ from reference import dh_dynamics, paper_loop, servo_loop
 
 from puma_env.episodes.engine import Episode, EpisodeOptions
 from puma_env.episodes.gains import untuned_gains
-from puma_env.episodes.hardware import _Group
 from puma_env.episodes.presets import AMPLIFIER_CURRENT_LIMIT
 from puma_env.episodes.setup import EpisodeSetup
 from puma_env.model import params
@@ -153,7 +152,7 @@ def test_hardware_limits_hold_with_the_feedforward_on():
     episode = Episode(trajectory="butterfly", disturbance=True, duration=1.0, preset="hardware", feedforward=FF,
                       voltage_limit=voltage_limit, current_limit=current_limit)
     servo = episode.servo
-    group = _Group(servo, untuned_gains()[None] * 3, servo.initial_state[None].copy())
+    group = servo.group(untuned_gains()[None] * 3, servo.initial_state[None].copy())
     assert_limits_bind_and_hold(servo, group, voltage_limit, current_limit)
 
 

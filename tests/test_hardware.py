@@ -98,7 +98,7 @@ def test_compiled_stepping_is_rollouts_one_step_at_a_time():
     kept = servo.simulate(gains, nthread=2, keep=True)[1]
     law = ServoLaw(servo.settings, gains[:, :6], gains[:, 6:12], gains[:, 12:])
     state = np.tile(servo.initial_state, (len(gains), 1))
-    qpos, qvel = servo._qpos, servo._qvel
+    qpos, qvel = servo.qpos, servo.qvel
     law.start(state[:, qpos], state[:, qvel])
     controls = np.empty((len(gains), 1, 12))
     after = np.empty((len(gains), 1, state.shape[1]))

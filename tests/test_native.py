@@ -104,7 +104,7 @@ def test_the_law_reads_strided_views_as_their_values():
 
 def _loop_arguments(episode, k=3):
     servo = episode.servo
-    group = hardware._Group(servo, np.tile(untuned_gains(), (k, 1)), np.tile(servo.initial_state, (k, 1)))
+    group = servo.group(np.tile(untuned_gains(), (k, 1)), np.tile(servo.initial_state, (k, 1)))
     references = (servo.q_ref, servo.qd_ref, servo.joint_torque, servo.disturbance_voltage, False,
                   servo.feedforward)
     return servo, group, references

@@ -23,21 +23,23 @@ sample law knows no later sample; 0 at the first sample; no L term when the mode
 an exact model with an ideal motor, every joint's error then obeys ë + 2·ζ·ωn·ė + ωn²·e = 0, decoupled
 from the others.
 
-The model is the nominal one (no payload, mass or friction scale), as the feedforward's. The voltage goes
-through the same amplifier as the servo PID's: the ±`voltage_limit` clamp, the one-sample delay and the
-current band around the back-EMF, where the episode has them. The law has no integrator, so no anti-windup.
+The model is the nominal one (no payload, mass or friction scale), as the feedforward's. The law measures
+the arm with the servo PID's own measurement (`puma_env.episodes.servo.measure_arm`: the decoded encoder
+counts and the filtered difference, where the episode has them) and its voltage goes through the servo
+PID's own amplifier (`puma_env.episodes.servo.amplify`: the ±`voltage_limit` clamp, the one-sample delay and
+the current band around the back-EMF, where the episode has them). The law has no integrator, so no
+anti-windup.
 
-How: one compiled loop per group of arms (`numba`, MuJoCo's C functions through the `ctypes` handles of
-`puma_env.episodes.native`). Per arm and sample, on a nominal model's own `MjData`: `mj_kinematics`,
-`mj_comPos`, `mj_comVel`, then `mj_rne` with the acceleration a (the links' M·a + c + g); the joints'
-armature·a and damping·v and the Coulomb friction are added in closed form. Then the plant's `mj_step` as
-in the servo runner. The runner is the servo runner (`puma_env.episodes.hardware.ServoEpisode`) with this
-group in place of the PID's, on both presets (on the paper preset with no servo effect on).
+How: one compiled loop per group of arms (`numba`). Per arm and sample, on a nominal model's own `MjData`:
+its link torques (`puma_env.episodes.native.link_torques`: `mj_kinematics`, `mj_comPos`, `mj_comVel`, then
+`mj_rne` with the acceleration a, the links' M·a + c + g); the joints' armature·a and damping·v and the
+Coulomb friction are added in closed form. Then the plant's step as in the servo runner
+(`puma_env.episodes.native.step_arm`). The runner is the servo runner
+(`puma_env.episodes.hardware.ServoEpisode`) with this group in place of the PID's, on both presets (on the
+paper preset with no servo effect on).
 """
 
 from __future__ import annotations
-
-import ctypes
 
 import mujoco
 import numpy as np
@@ -46,36 +48,13 @@ from numba import njit
 from puma_env.episodes.controllers import check_gains
 from puma_env.episodes.feedforward import MOTOR_INVERSION, has_coulomb, nominal_model, reference_acceleration
 from puma_env.episodes.hardware import ServoEpisode
-from puma_env.episodes.native import (
-    _CONTROLS,
-    _FULLPHYSICS,
-    _POINTER,
-    _WARMSTART,
-    _function,
-    _mj_get_state,
-    _mj_set_state,
-    _mj_step,
-)
-from puma_env.episodes.servo import (
-    _CURRENT_LIMIT,
-    _DELAY,
-    _FILTERED,
-    _QUANTIZATION,
-    ServoLaw,
-    _clamp,
-    read_array,
-    written_array,
-)
+from puma_env.episodes.native import link_torques, step_arm
+from puma_env.episodes.servo import ServoLaw, amplify, measure_arm, read_array, written_array
 from puma_env.episodes.setup import CONTROL_SPEC, STATE_SPEC
 from puma_env.episodes.trajectories import JointReference
 from puma_env.model import params
 
 CONTROLLER = "computed_torque"
-
-_mj_kinematics = _function("mj_kinematics", _POINTER, _POINTER)
-_mj_com_pos = _function("mj_comPos", _POINTER, _POINTER)
-_mj_com_vel = _function("mj_comVel", _POINTER, _POINTER)
-_mj_rne = _function("mj_rne", _POINTER, _POINTER, ctypes.c_int, _POINTER)
 
 
 def stiffness_damping(gains: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -84,7 +63,7 @@ def stiffness_damping(gains: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return wn**2, 2.0 * zeta * wn
 
 
-@njit(nogil=True)  # not cached: the ctypes functions are addresses of this process
+@njit(nogil=True)  # not cached: the MuJoCo calls are addresses of this process
 def _steps(model, data, nominal, nominal_data, position, rate, acceleration, torque, armature, damping, states,
            controls, kept, keep, first, last, qpos, qvel, q_ref, qd_ref, qdd_ref, joint_torque, disturbance_voltage,
            at_armature, warmstart, kp, kd, velocity, last_measurement, pending, current, effects, constants,
@@ -92,68 +71,42 @@ def _steps(model, data, nominal, nominal_data, position, rate, acceleration, tor
     """Steps first..last-1 of every arm in `states` (k, nstate) under computed torque, advanced in place; with
     `keep`, the state after each step into kept (k, last - first, nstate).
 
-    position, rate, acceleration: the nominal `MjData`'s qpos, qvel, qacc; torque (6,): mj_rne's result.
+    position, rate, acceleration: the nominal `MjData`'s qpos, qvel, qacc; torque (6,): its link torques.
     velocity, last_measurement, pending: the servo's filter and delay state (`ServoLaw`); current (k, 6):
     the last commanded armature currents (NaN: none yet). effects, constants, per_joint: `ServoLaw`'s
-    settings; inversion (6, 6): `MOTOR_INVERSION`, its inductance and Coulomb rows zero where the model has
-    none.
+    settings, for the servo's measurement (`measure_arm`) and amplifier (`amplify`); inversion (6, 6):
+    `MOTOR_INVERSION`, its inductance and Coulomb rows zero where the model has none.
     """
-    hold, gain, timestep, voltage_limit, _, wrist_coupling = constants
-    counts_per_radian, back_emf, current_band = per_joint
+    timestep = constants[2]
     torque_per_amp, emf_per_speed, resistance, inductance, coulomb, coulomb_offset = inversion
     joints = kp.shape[1]
+    angles, speeds = states[:, qpos: qpos + joints], states[:, qvel: qvel + joints]
     y = np.empty(joints)
     v = np.empty(joints)
     for step in range(first, last):
         for i in range(states.shape[0]):
-            row = states[i]
+            measure_arm(angles, speeds, i, velocity, last_measurement, y, v, effects, constants, per_joint)
             for j in range(joints):
-                y[j] = row[qpos + j]
-            if effects & _QUANTIZATION:
-                y[5] = np.rint((row[qpos + 5] + wrist_coupling * row[qpos + 4]) * counts_per_radian[5]) \
-                    / counts_per_radian[5]
-                for j in range(5):
-                    y[j] = np.rint(row[qpos + j] * counts_per_radian[j]) / counts_per_radian[j]
-                y[5] -= wrist_coupling * y[4]
-            for j in range(joints):
-                if effects & _FILTERED:
-                    velocity[i, j] = velocity[i, j] * hold + gain * (y[j] - last_measurement[i, j])
-                    last_measurement[i, j] = y[j]
-                    v[j] = velocity[i, j]
-                else:
-                    v[j] = row[qvel + j]
                 position[j] = y[j]
                 rate[j] = v[j]
                 acceleration[j] = (qdd_ref[step, j] + kp[i, j] * (q_ref[step, j] - y[j])
                                    + kd[i, j] * (qd_ref[step, j] - v[j]))
-            _mj_kinematics(nominal, nominal_data)
-            _mj_com_pos(nominal, nominal_data)
-            _mj_com_vel(nominal, nominal_data)
-            _mj_rne(nominal, nominal_data, 1, torque.ctypes.data)
+            link_torques(nominal, nominal_data, torque)
             for j in range(joints):
                 tau = (torque[j] + armature[j] * acceleration[j] + damping[j] * v[j]
                        + coulomb[j] * np.sign(qd_ref[step, j]) + coulomb_offset[j])
                 amps = tau / torque_per_amp[j]
                 slope = 0.0 if current[i, j] != current[i, j] else (amps - current[i, j]) / timestep
                 current[i, j] = amps
-                voltage = emf_per_speed[j] * v[j] + resistance[j] * amps + inductance[j] * slope
-                voltage = _clamp(voltage, -voltage_limit, voltage_limit)
-                if effects & _DELAY:
-                    voltage, pending[i, j] = pending[i, j], voltage
-                if effects & _CURRENT_LIMIT:
-                    emf = back_emf[j] * row[qvel + j]
-                    voltage = _clamp(voltage, emf - current_band[j], emf + current_band[j])
+                wanted = emf_per_speed[j] * v[j] + resistance[j] * amps + inductance[j] * slope
+                voltage = amplify(wanted, i, j, speeds, pending, effects, constants, per_joint)[1]
                 if at_armature:
                     voltage += disturbance_voltage[step, j]
                 controls[i, j] = voltage
                 controls[i, joints + j] = joint_torque[step, j]
-            _mj_set_state(model, data, row.ctypes.data, _FULLPHYSICS)
-            _mj_set_state(model, data, warmstart.ctypes.data, _WARMSTART)
-            _mj_set_state(model, data, controls[i].ctypes.data, _CONTROLS)
-            _mj_step(model, data)
-            _mj_get_state(model, data, row.ctypes.data, _FULLPHYSICS)
+            step_arm(model, data, states[i], warmstart, controls[i])
             if keep:
-                kept[i, step - first] = row
+                kept[i, step - first] = states[i]
 
 
 class ComputedTorqueEpisode(ServoEpisode):
@@ -197,7 +150,7 @@ class _Group:
         zero = np.zeros_like(self.kp)
         # The servo's measurement and amplifier settings and state, without its PID.
         self.law = ServoLaw(e.settings, zero, zero, zero)
-        self.law.start(self.state[:, e._qpos], self.state[:, e._qvel])
+        self.law.start(self.state[:, e.qpos], self.state[:, e.qvel])
         self.current = np.full_like(self.kp, np.nan)
         self.controls = np.empty((len(gains), mujoco.mj_stateSize(e.model, CONTROL_SPEC)))
         self.data = mujoco.MjData(e.model)
@@ -223,6 +176,6 @@ class _Group:
         effects, constants, per_joint = law.compiled_arguments()[-3:]
         _steps(e.model._address, self.data._address, e.nominal._address, nd._address, nd.qpos, nd.qvel, nd.qacc,
                self.torque, e.nominal.dof_armature, e.nominal.dof_damping, self.state, self.controls, kept, keep,
-               start, stop, e._qpos.start, e._qvel.start, *rows, e.options.disturbance_entry == "armature_voltage",
+               start, stop, e.qpos.start, e.qvel.start, *rows, e.options.disturbance_entry == "armature_voltage",
                np.zeros(e.model.nv), self.kp, self.kd, law.velocity, law.last_measurement, law.pending, self.current,
                effects, constants, per_joint, e.inversion)

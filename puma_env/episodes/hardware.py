@@ -39,7 +39,7 @@ from puma_env.episodes.native import check_step_memory, servo_steps
 from puma_env.episodes.pid import check_gains
 from puma_env.episodes.presets import DISTURBANCE_ENTRIES
 from puma_env.episodes.servo import ServoLaw, ServoSettings
-from puma_env.episodes.setup import STATE_SPEC
+from puma_env.episodes.setup import STATE_SPEC, state_slices
 from puma_env.episodes.trajectories import JointReference
 from puma_env.model import params
 from puma_env.model.load import load_model
@@ -97,8 +97,8 @@ class ServoEpisode:
         data.qpos[:], data.qvel[:] = q0, qd0
         self.initial_state = np.empty(mujoco.mj_stateSize(self.model, STATE_SPEC))
         mujoco.mj_getState(self.model, data, self.initial_state, STATE_SPEC)
-        self._qpos = slice(1, 1 + self.model.nq)
-        self._qvel = slice(self._qpos.stop, self._qpos.stop + self.model.nv)
+        # Where the joint angles and velocities sit in a state vector.
+        self.qpos, self.qvel = state_slices(self.model)
         self._executor: ThreadPoolExecutor | None = None
         self._executor_threads = 0
 
@@ -195,7 +195,7 @@ class ServoEpisode:
         metrics = MetricsAccumulator(k, o.timestep, o.settle_time, o.max_speed, self.nsteps if residuals else 0)
         kept = np.empty((k, self.nsteps + 1, params.NJOINTS)) if keep else None
         if keep:
-            kept[:, 0] = states[:, self._qpos]
+            kept[:, 0] = states[:, self.qpos]
         na = self.approach_steps
         run(lambda group: group.advance(0, na, None), groups)
         ref = self.reference
@@ -206,10 +206,10 @@ class ServoEpisode:
             jobs = [(group, na + first - 1, na + last - 1, chunk[bounds[i]: bounds[i + 1]])
                     for i, group in enumerate(groups)]
             run(lambda job: job[0].advance(*job[1:]), jobs)
-            metrics.add(chunk[..., 0], chunk[..., self._qpos], chunk[..., self._qvel], ref.t[first:last],
+            metrics.add(chunk[..., 0], chunk[..., self.qpos], chunk[..., self.qvel], ref.t[first:last],
                         ref.q[first:last], ref.position[first:last])
             if keep:
-                kept[:, first:last] = chunk[..., self._qpos]
+                kept[:, first:last] = chunk[..., self.qpos]
         return metrics, kept
 
 
@@ -220,7 +220,7 @@ class _Group:
         self.episode = e = episode
         self.law = ServoLaw(e.settings, gains[:, :6], gains[:, 6:12], gains[:, 12:])
         self.state = np.ascontiguousarray(states)
-        self.law.start(self.state[:, e._qpos], self.state[:, e._qvel])
+        self.law.start(self.state[:, e.qpos], self.state[:, e.qvel])
         self.controls = np.empty((len(gains), 2 * params.NJOINTS))
         self.data = mujoco.MjData(e.model)
 

@@ -11,7 +11,9 @@ Each step of each arm does what `mujoco.rollout` does for one step (and what
 this loop replaced): load the arm's full physics state into the group's
 `MjData`, zero the solver's warm start, load the controls, `mj_step` on the
 arm's model, save the state. So an arm's trajectory does not depend on which
-arms share its group, and matches rollout's bit for bit. The whole-episode
+arms share its group, and matches rollout's bit for bit (`step_arm`, which
+computed torque's loop, `puma_env.episodes.computed_torque`, steps its arms
+with too, beside `link_torques` for its nominal model). The whole-episode
 runner steps arms of one model along one reference; the step-wise batch
 (`puma_env.episodes.tracking`) steps one control step of arms that may each
 have their own model (domain randomization), sample and disturbance, so the
@@ -40,7 +42,7 @@ one step per episode.
 from __future__ import annotations
 
 import ctypes
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import mujoco
@@ -65,7 +67,7 @@ def _library() -> ctypes.CDLL:
     raise ImportError(f"MuJoCo's shared library is not in {folder}")
 
 
-def _function(name: str, *argtypes: type, restype: type | None = None) -> ctypes._CFuncPtr:
+def _function(name: str, *argtypes: type, restype: type | None = None) -> Callable[..., object]:
     function = getattr(_LIBRARY, name)
     function.argtypes = argtypes
     function.restype = restype
@@ -83,7 +85,36 @@ _WARMSTART = int(mujoco.mjtState.mjSTATE_WARMSTART)
 _CONTROLS = int(CONTROL_SPEC)
 
 
+_mj_kinematics = _function("mj_kinematics", _POINTER, _POINTER)
+_mj_com_pos = _function("mj_comPos", _POINTER, _POINTER)
+_mj_com_vel = _function("mj_comVel", _POINTER, _POINTER)
+_mj_rne = _function("mj_rne", _POINTER, _POINTER, ctypes.c_int, _POINTER)
+
+
 @njit(nogil=True)  # not cached: the ctypes functions are addresses of this process
+def step_arm(model, data, state, warmstart, controls):
+    """One physics step of the arm whose full physics state is `state` (nstate,), advanced in place, as
+    `mujoco.rollout` steps it: the state loaded into `data`, the solver's warm start zeroed (`warmstart`, nv
+    zeros), the controls (nu + nv) loaded, `mj_step` on the model at address `model`, the state saved."""
+    _mj_set_state(model, data, state.ctypes.data, _FULLPHYSICS)
+    _mj_set_state(model, data, warmstart.ctypes.data, _WARMSTART)
+    _mj_set_state(model, data, controls.ctypes.data, _CONTROLS)
+    _mj_step(model, data)
+    _mj_get_state(model, data, state.ctypes.data, _FULLPHYSICS)
+
+
+@njit(nogil=True)  # not cached, as above
+def link_torques(model, data, torque):
+    """The joint torques (nv,) into `torque` that the links of the model at address `model` need for the
+    acceleration in its `data`'s qacc at its qpos and qvel (M·a + c + g of the links, without the joints'
+    armature, damping and friction): `mj_kinematics`, `mj_comPos`, `mj_comVel`, then `mj_rne`."""
+    _mj_kinematics(model, data)
+    _mj_com_pos(model, data)
+    _mj_com_vel(model, data)
+    _mj_rne(model, data, 1, torque.ctypes.data)
+
+
+@njit(nogil=True)  # not cached, as above
 def _steps(models, data, states, controls, kept, keep, first, last, qpos, qvel, q_ref, qd_ref, joint_torque,
            disturbance_voltage, at_armature, warmstart, kp, ki, kd, integral, velocity, last_measurement, pending,
            extra, effects, constants, per_joint):
@@ -103,14 +134,9 @@ def _steps(models, data, states, controls, kept, keep, first, last, qpos, qvel, 
                 if at_armature:
                     controls[i, j] += disturbance_voltage[step, r, j]
                 controls[i, joints + j] = joint_torque[step, r, j]
-            row = states[i]
-            _mj_set_state(models[i], data, row.ctypes.data, _FULLPHYSICS)
-            _mj_set_state(models[i], data, warmstart.ctypes.data, _WARMSTART)
-            _mj_set_state(models[i], data, controls[i].ctypes.data, _CONTROLS)
-            _mj_step(models[i], data)
-            _mj_get_state(models[i], data, row.ctypes.data, _FULLPHYSICS)
+            step_arm(models[i], data, states[i], warmstart, controls[i])
             if keep:
-                kept[i, step - first] = row
+                kept[i, step - first] = states[i]
 
 
 def servo_steps(model: mujoco.MjModel | Sequence[mujoco.MjModel], data: mujoco.MjData, law: ServoLaw,
@@ -154,7 +180,7 @@ def servo_steps(model: mujoco.MjModel | Sequence[mujoco.MjModel], data: mujoco.M
         raise ValueError(f"steps start={start!r}..stop={stop!r} must lie within the {steps} reference steps")
     # The extra rows take the place of the law's zero `extra`.
     kp, ki, kd, *law_state, _, effects, constants, per_joint = law.compiled_arguments()
-    for name, array in zip(ServoLaw._STATE, law_state, strict=True):
+    for name, array in zip(ServoLaw.STATE_FIELDS, law_state, strict=True):
         written_array(f"the law's {name}", array, (k, joints))
     kp, ki, kd = (read_array(f"the law's {name}", array, (k, joints)) for name, array in (("kp", kp), ("ki", ki),
                                                                                            ("kd", kd)))

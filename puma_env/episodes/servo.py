@@ -35,6 +35,10 @@ formulas above). The law runs once per 1 ms physics step, where numpy's
 thirty-odd array operations would cost more than the physics of a few arms:
 the episodes and the step-wise batch call it from their compiled stepping
 loop (`puma_env.episodes.native`), the tests through `ServoLaw.command`.
+Its measurement (`measure_arm`) and amplifier (`amplify`) are compiled
+functions of their own, which computed torque's loop
+(`puma_env.episodes.computed_torque`) calls too: every controller stepped
+outside the model sees the arm, and drives it, through this one code.
 """
 
 from __future__ import annotations
@@ -114,7 +118,59 @@ def _clamp(value: float, low: float, high: float) -> float:
 
 
 _QUANTIZATION, _FILTERED, _ANTI_WINDUP, _DELAY, _CURRENT_LIMIT = 1, 2, 4, 8, 16
-"""Bits of the compiled law's `effects` argument."""
+"""Bits of the compiled code's `effects` argument."""
+
+
+@njit(cache=True, nogil=True)
+def measure_arm(q, qvel, i, velocity, last_measurement, y, v, effects, constants, per_joint):
+    """What the controller measures of arm i at this sample: its joint angles into y (6,), rad, and velocities
+    into v (6,), rad/s.
+
+    q, qvel (n, 6): the arms' true joint angles and velocities. y: the angles decoded from the encoder counts
+    where `effects` has the quantization, else the true ones. v: where it has the derivative filter, the
+    filtered difference of y, whose state (velocity, last_measurement (n, 6)) advances in place; else the
+    true velocities. effects, constants, per_joint: as `sample_law`'s. This is the one measurement of every
+    controller stepped outside the model (the PID's `sample_law`, computed torque's loop), in the operations
+    and order of `encoder_counts` and `decoded_angles`.
+    """
+    hold, gain, wrist_coupling = constants[0], constants[1], constants[5]
+    counts_per_radian = per_joint[0]
+    joints = q.shape[1]
+    for j in range(joints):
+        y[j] = q[i, j]
+    if effects & _QUANTIZATION:
+        y[5] = np.rint((q[i, 5] + wrist_coupling * q[i, 4]) * counts_per_radian[5]) / counts_per_radian[5]
+        for j in range(5):
+            y[j] = np.rint(q[i, j] * counts_per_radian[j]) / counts_per_radian[j]
+        y[5] -= wrist_coupling * y[4]
+    for j in range(joints):
+        if effects & _FILTERED:
+            velocity[i, j] = velocity[i, j] * hold + gain * (y[j] - last_measurement[i, j])
+            last_measurement[i, j] = y[j]
+            v[j] = velocity[i, j]
+        else:
+            v[j] = qvel[i, j]
+
+
+@njit(cache=True, nogil=True)
+def amplify(wanted, i, j, qvel, pending, effects, constants, per_joint):
+    """The amplifier of joint j of arm i: (the command clamped to ±voltage_limit, the voltage applied during
+    this step), V, for the controller's command `wanted`, V.
+
+    With the delay in `effects`, the voltage applied is the one clamped at the previous sample, held in
+    pending (n, 6), which takes this one's; with the current limit, it is then held within the current band
+    around the back-EMF of the true velocity qvel[i, j]. The clamped command is what the anti-windup compares
+    with `wanted`. This is the one amplifier of every controller stepped outside the model.
+    """
+    voltage_limit = constants[3]
+    voltage = _clamp(wanted, -voltage_limit, voltage_limit)
+    applied = voltage
+    if effects & _DELAY:
+        applied, pending[i, j] = pending[i, j], voltage
+    if effects & _CURRENT_LIMIT:
+        emf = per_joint[1, j] * qvel[i, j]
+        applied = _clamp(applied, emf - per_joint[2, j], emf + per_joint[2, j])
+    return voltage, applied
 
 
 @njit(cache=True, nogil=True)
@@ -126,41 +182,25 @@ def sample_law(q, qvel, q_ref, qd_ref, extra, kp, ki, kd, integral, velocity, la
     q_ref, qd_ref, extra: one row for all arms or one per arm. `effects`: the bits above. `constants`: the
     filter's hold and gain, the timestep, the voltage and integral limits (inf: none) and the wrist
     coupling. `per_joint` (3, 6): encoder counts per radian, back-EMF V per rad/s, current band V.
+    The measurement is `measure_arm`'s, the amplifier `amplify`'s.
     """
-    hold, gain, timestep, voltage_limit, integral_limit, wrist_coupling = constants
-    counts_per_radian, back_emf, current_band = per_joint
+    timestep, integral_limit = constants[2], constants[4]
     joints = q.shape[1]
     y = np.empty(joints)
+    v = np.empty(joints)
     for i in range(q.shape[0]):
         r = i if q_ref.shape[0] > 1 else 0
         x = i if extra.shape[0] > 1 else 0
-        for j in range(joints):
-            y[j] = q[i, j]
-        if effects & _QUANTIZATION:
-            y[5] = np.rint((q[i, 5] + wrist_coupling * q[i, 4]) * counts_per_radian[5]) / counts_per_radian[5]
-            for j in range(5):
-                y[j] = np.rint(q[i, j] * counts_per_radian[j]) / counts_per_radian[j]
-            y[5] -= wrist_coupling * y[4]
+        measure_arm(q, qvel, i, velocity, last_measurement, y, v, effects, constants, per_joint)
         for j in range(joints):
             e = q_ref[r, j] - y[j]
-            if effects & _FILTERED:
-                velocity[i, j] = velocity[i, j] * hold + gain * (y[j] - last_measurement[i, j])
-                last_measurement[i, j] = y[j]
-                rate_error = qd_ref[r, j] - velocity[i, j]
-            else:
-                rate_error = qd_ref[r, j] - qvel[i, j]
+            rate_error = qd_ref[r, j] - v[j]
             wanted = kp[i, j] * e + ki[i, j] * integral[i, j] + rate_error * kd[i, j] + extra[x, j]
-            voltage = _clamp(wanted, -voltage_limit, voltage_limit)
+            voltage, out[i, j] = amplify(wanted, i, j, qvel, pending, effects, constants, per_joint)
             step = timestep * e
             if effects & _ANTI_WINDUP and e * (wanted - voltage) > 0:
                 step = 0.0
             integral[i, j] = _clamp(integral[i, j] + step, -integral_limit, integral_limit)
-            if effects & _DELAY:
-                voltage, pending[i, j] = pending[i, j], voltage
-            if effects & _CURRENT_LIMIT:
-                emf = back_emf[j] * qvel[i, j]
-                voltage = _clamp(voltage, emf - current_band[j], emf + current_band[j])
-            out[i, j] = voltage
 
 
 class ServoLaw:
@@ -190,7 +230,8 @@ class ServoLaw:
         band = _RESISTANCE * (np.inf if s.current_limit is None else s.current_limit)
         self._per_joint = np.stack([COUNTS_PER_RADIAN, _BACK_EMF, band])
 
-    _STATE = ("integral", "velocity", "last_measurement", "pending")
+    STATE_FIELDS = ("integral", "velocity", "last_measurement", "pending")
+    """The attributes (n, 6) that hold the law's state, in `compiled_arguments`' order."""
 
     def start(self, q: np.ndarray, qvel: np.ndarray | None = None, rows: np.ndarray | slice = slice(None)) -> None:
         """Arms `rows` start at q (k, 6) moving at qvel (default at rest): the filter starts from this
@@ -203,13 +244,13 @@ class ServoLaw:
     def select(self, rows: np.ndarray) -> ServoLaw:
         """A law over the arms `rows` only, with copies of their gains and state (see `store`)."""
         part = ServoLaw(self.settings, self.kp[rows], self.ki[rows], self.kd[rows])
-        for name in self._STATE:
+        for name in self.STATE_FIELDS:
             setattr(part, name, getattr(self, name)[rows])
         return part
 
     def store(self, rows: np.ndarray, part: ServoLaw) -> None:
         """Write the state of a law made by `select(rows)` back into these arms."""
-        for name in self._STATE:
+        for name in self.STATE_FIELDS:
             getattr(self, name)[rows] = getattr(part, name)
 
     def measure(self, q: np.ndarray) -> np.ndarray:
