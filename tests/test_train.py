@@ -117,11 +117,14 @@ def test_train_writes_a_policy_directory_that_loads_without_pickle_and_resumes(t
     policy = load_policy(out)
     assert policy.obs_rms["count"] > 4096, "the statistics of every observation seen in training"
     assert policy.score()["itse"] == first["scores"]["ppo policy (residual)"]["itse"]
+    # SB3's PPO counts an update per epoch: 10 epochs per rollout of 16 arms x 256 steps (hyperparams.json).
+    assert json.loads((out / "checkpoint" / "state.json").read_text())["n_updates"] == 10
 
     resumed = train("ppo", "residual", 8192, out=out, eval_freq=4096, quiet=True, resume=True, **SHORT)
     with (out / "progress.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     assert [int(r["env_steps"]) for r in rows] == [0, 4096, 8192]
+    assert json.loads((out / "checkpoint" / "state.json").read_text())["n_updates"] == 20, "counted on from 10"
     base = resumed["scores"]["base PID (tuned)"]["itse"]
     assert float(rows[0]["eval_itse"]) == pytest.approx(base, rel=1e-9), "step 0 is the base PID"
     with pytest.raises(RuntimeError, match="already holds a run"):

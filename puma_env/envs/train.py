@@ -104,6 +104,10 @@ def build_model(algo: str, venv: Any, seed: int, hp: dict[str, Any], residual: b
     algo_class = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}[algo]
     model = algo_class("MlpPolicy", venv, seed=seed, verbose=0, policy_kwargs=copy.deepcopy(hp["policy_kwargs"]),
                        device="cpu", **kwargs)
+    if algo == "td3" and not (model.gradient_steps > 0 and model.gradient_steps % model.policy_delay == 0):
+        raise ValueError(f"td3: gradient_steps must be a positive multiple of policy_delay ({model.policy_delay}), "
+                         f"got {model.gradient_steps}: then every update round ends on a delayed policy update, and "
+                         f"a resumed run's count of updates, from 0, keeps the same phase")
     if residual:
         zero_residual(model)
     return model
@@ -138,6 +142,10 @@ class PolicyRun:
         nominal = {k: v for k, v in env_options.items() if k not in ("randomize", "initial_noise")}
         self.eval_env = Puma560SB3VecEnv(1, nthread=1, **nominal)
         self.model = build_model(s["algo"], self.venv, s["seed"], hp, residual=env_options["action_mode"] == "residual")
+        self.updates = _update_counter()
+        self.model.set_logger(self.updates)
+        self.updates_before = 0
+        """Gradient updates of the run before this process resumed it (the model's own count starts at 0)."""
         self.wall_time = 0.0
 
     # -- evaluation ------------------------------------------------------------------------------
@@ -177,11 +185,16 @@ class PolicyRun:
         if getattr(self.model, "log_ent_coef", None) is not None:
             extra["log_ent_coef"] = float(self.model.log_ent_coef.detach().cpu().numpy()[0])
         write_text(ckpt / "state.json", json.dumps({"num_timesteps": num_timesteps,
-                                                     "n_updates": self.model._n_updates,
+                                                     "n_updates": self.updates_before + self.updates.n_updates,
                                                      "wall_time": self.wall_time, **extra}) + "\n")
 
     def load_checkpoint(self) -> int:
-        """Restore the last checkpoint into the freshly built model; return its env steps."""
+        """Restore the last checkpoint into the freshly built model; return its env steps.
+
+        SB3's own count of gradient updates has no public setter and restarts at 0: the run's count goes on
+        from the checkpoint's (`updates_before`), and TD3's delayed policy updates, the one use SB3 makes of
+        its count, keep their phase (`build_model`).
+        """
         import torch
 
         ckpt = self.out / "checkpoint"
@@ -197,13 +210,32 @@ class PolicyRun:
         if buffer is not None and (ckpt / "replay_buffer.npz").exists():
             _load_replay_buffer(ckpt / "replay_buffer.npz", buffer)
         self.model.num_timesteps = state["num_timesteps"]
-        self.model._n_updates = state["n_updates"]
+        self.updates_before = state["n_updates"]
         self.wall_time = state["wall_time"]
         return state["num_timesteps"]
 
     def close(self) -> None:
         self.venv.close()
         self.eval_env.close()
+
+
+def _update_counter() -> Any:
+    """A logger for the model (`set_logger`) that writes nothing, as SB3's own at verbose=0 without tensorboard,
+    and counts the gradient updates: `n_updates`, the last `train/n_updates` that the algorithm recorded (SB3
+    has no public attribute for it). Defined here: SB3 is optional."""
+    from stable_baselines3.common.logger import Logger
+
+    class UpdateCounter(Logger):
+        def __init__(self) -> None:
+            super().__init__(folder=None, output_formats=[])
+            self.n_updates = 0
+
+        def record(self, key: str, value: Any, exclude: str | tuple[str, ...] | None = None) -> None:
+            super().record(key, value, exclude)
+            if key == "train/n_updates":
+                self.n_updates = int(value)
+
+    return UpdateCounter()
 
 
 def _scaled_reward(venv: Any, scale: float) -> Any:
