@@ -83,6 +83,23 @@ def test_untrained_residual_policy_is_exactly_the_base_pid(algo, preset):
     assert total == pytest.approx(-float(reference.itse[0]), rel=1e-9)
 
 
+@needs_sb3
+def test_td3_refuses_update_rounds_that_end_between_delayed_policy_updates():
+    """A resumed run's SB3 counts its updates from 0: TD3's delayed policy updates keep their phase only if every
+    round of gradient steps is a whole number of delays."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from puma_env.envs.sb3 import Puma560SB3VecEnv
+    from puma_env.envs.train import build_model, hyperparameters
+
+    hp = hyperparameters("td3")
+    hp["hyperparameters"] = {**hp["hyperparameters"], "gradient_steps": 3}
+    venv = VecNormalize(Puma560SB3VecEnv(2, nthread=1, duration=0.05), norm_reward=False)
+    with pytest.raises(ValueError, match=r"gradient_steps must be a positive multiple of policy_delay \(2\), got 3"):
+        build_model("td3", venv, 0, hp, residual=True)
+    venv.close()
+
+
 def test_optimizer_state_round_trips_through_npz(tmp_path):
     torch = pytest.importorskip("torch")
     from puma_env.envs.policy_files import load_optimizers, save_optimizers
