@@ -15,9 +15,10 @@ cost against the PID's on both presets (`bench_computed_torque`).
 
 Then the footprint, each figure in a fresh interpreter: the time `import puma_env` takes and whether it
 loaded numba or scipy.signal; the peak RSS of a 60-episode butterfly batch with disturbance on the paper
-and on the hardware preset; and the digital servo's compiled loop, per arm and step (60 butterfly+D
-episodes, Ms bound off, one thread). With `--against DIR` (another checkout of the project, e.g. an older
-commit) the servo loop of DIR is timed beside this one's, alternately, and their ratio printed.
+and on the hardware preset; and the compiled loops of the digital servo's PID and of computed torque, per
+arm and step (60 butterfly+D hardware episodes, Ms bound off, one thread). With `--against DIR` (another
+checkout of the project, e.g. an older commit) the loops of DIR are timed beside this one's, alternately,
+and their ratios printed.
 
 Run: python benchmarks/bench_episode.py [--footprint-only] [--against DIR]
 """
@@ -88,24 +89,27 @@ def _peak_rss_mb(preset: str, pythonpath: Path = ROOT) -> float:
     return int(_fresh(code, pythonpath)) / 1024
 
 
-SERVO_LOOP = f"""
+SERVO_LOOP = """
 import time
 import numpy as np
+from puma_env.episodes.controllers import gain_bounds
 from puma_env.episodes.engine import Episode
-from puma_env.episodes.gains import gain_bounds
 
-lo, hi = gain_bounds()
-gains = np.exp(np.random.default_rng(0).uniform(np.log(lo), np.log(hi), size=({POPULATION}, 18)))
-episode = Episode(trajectory="butterfly", disturbance=True, preset="hardware", ms_bound=None)
+controller = {controller!r}
+lo, hi = gain_bounds(controller)
+gains = np.exp(np.random.default_rng(0).uniform(np.log(lo), np.log(hi), size=({population}, len(lo))))
+episode = Episode(trajectory="butterfly", disturbance=True, preset="hardware", ms_bound=None, controller=controller)
 episode.run(gains[:2], nthread=1)  # compiles the loop
 best = float("inf")
-for _ in range({REPEATS}):
+for _ in range({repeats}):
     start = time.perf_counter()
     episode.run(gains, nthread=1)
     best = min(best, time.perf_counter() - start)
-print(best / ({POPULATION} * episode.nsteps) * 1e6)
+print(best / ({population} * episode.nsteps) * 1e6)
 """
-"""The servo loop's cost per arm and step, us, with only the API every version of it has."""
+"""A compiled loop's cost per arm and step, us, for `controller` (the PID's servo or computed torque), with only
+the API every version of it has."""
+LOOPS = ("pid", "computed_torque")
 
 
 def _footprint(against: Path | None) -> None:
@@ -117,16 +121,18 @@ def _footprint(against: Path | None) -> None:
         for preset in ("paper", "hardware"):
             print(f"  {where.name}: peak RSS, {POPULATION} butterfly+D episodes, {preset} preset: "
                   f"{_peak_rss_mb(preset, where):.0f} MB")
-    here, there = [], []
-    for _ in range(REPEATS):  # alternately, so that both see the same load on a shared machine
-        here.append(float(_fresh(SERVO_LOOP)))
+    for controller in LOOPS:
+        code = SERVO_LOOP.format(controller=controller, population=POPULATION, repeats=REPEATS)
+        here, there = [], []
+        for _ in range(REPEATS):  # alternately, so that both see the same load on a shared machine
+            here.append(float(_fresh(code)))
+            if against is not None:
+                there.append(float(_fresh(code, against)))
+        print(f"  {ROOT.name}: {controller} loop, {POPULATION} butterfly+D hardware episodes (Ms bound off), "
+              f"1 thread: {min(here):.3f} us per arm and step (best of {REPEATS} runs of {REPEATS})")
         if against is not None:
-            there.append(float(_fresh(SERVO_LOOP, against)))
-    print(f"  {ROOT.name}: servo loop, {POPULATION} butterfly+D hardware episodes (Ms bound off), 1 thread: "
-          f"{min(here):.3f} us per arm and step (best of {REPEATS} runs of {REPEATS})")
-    if against is not None:
-        print(f"  {against.name}: the same, {min(there):.3f} us per arm and step; "
-              f"{ROOT.name} / {against.name}: {min(here) / min(there):.3f}")
+            print(f"  {against.name}: the same, {min(there):.3f} us per arm and step; "
+                  f"{ROOT.name} / {against.name}: {min(here) / min(there):.3f}")
 
 
 def _bench(trajectory: str, gains: np.ndarray) -> None:
@@ -245,7 +251,7 @@ def bench_computed_torque(trajectory: str = "butterfly") -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--footprint-only", action="store_true", help="only the import, memory and servo figures")
-    parser.add_argument("--against", type=Path, help="another checkout whose servo loop to time beside this one's")
+    parser.add_argument("--against", type=Path, help="another checkout whose compiled loops to time beside this one's")
     args = parser.parse_args()
     cores = os.cpu_count() or 1
     print(f"MuJoCo {mujoco.__version__}, {cores} cores, population {POPULATION}, best of {REPEATS}")
