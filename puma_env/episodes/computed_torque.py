@@ -48,7 +48,7 @@ from numba import njit
 from puma_env.episodes.controllers import check_gains
 from puma_env.episodes.feedforward import MOTOR_INVERSION, has_coulomb, nominal_model, reference_acceleration
 from puma_env.episodes.hardware import ServoEpisode
-from puma_env.episodes.native import link_torques, step_arm
+from puma_env.episodes.native import address, link_torques, step_arm
 from puma_env.episodes.servo import ServoLaw, amplify, measure_arm, read_array, written_array
 from puma_env.episodes.setup import CONTROL_SPEC, STATE_SPEC
 from puma_env.episodes.trajectories import JointReference
@@ -63,7 +63,7 @@ def stiffness_damping(gains: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return wn**2, 2.0 * zeta * wn
 
 
-@njit(nogil=True)  # not cached: the MuJoCo calls are addresses of this process
+@njit(nogil=True)  # not cached: native's MuJoCo calls are addresses of this process
 def _steps(model, data, nominal, nominal_data, position, rate, acceleration, torque, armature, damping, states,
            controls, kept, keep, first, last, qpos, qvel, q_ref, qd_ref, qdd_ref, joint_torque, disturbance_voltage,
            at_armature, warmstart, kp, kd, velocity, last_measurement, pending, current, effects, constants,
@@ -174,7 +174,7 @@ class _Group:
         keep = out is not None
         kept = written_array("kept", out, (k, stop - start, nstate)) if keep else np.empty((0, 0, nstate))
         effects, constants, per_joint = law.compiled_arguments()[-3:]
-        _steps(e.model._address, self.data._address, e.nominal._address, nd._address, nd.qpos, nd.qvel, nd.qacc,
+        _steps(address(e.model), address(self.data), address(e.nominal), address(nd), nd.qpos, nd.qvel, nd.qacc,
                self.torque, e.nominal.dof_armature, e.nominal.dof_damping, self.state, self.controls, kept, keep,
                start, stop, e.qpos.start, e.qvel.start, *rows, e.options.disturbance_entry == "armature_voltage",
                np.zeros(e.model.nv), self.kp, self.kd, law.velocity, law.last_measurement, law.pending, self.current,

@@ -85,6 +85,12 @@ _WARMSTART = int(mujoco.mjtState.mjSTATE_WARMSTART)
 _CONTROLS = int(CONTROL_SPEC)
 
 
+def address(struct: mujoco.MjModel | mujoco.MjData) -> int:
+    """The pointer to the C struct of a model or its data, for the compiled calls here: the bindings' private
+    `_address`, which this module checks on import (see the module docstring)."""
+    return struct._address
+
+
 _mj_kinematics = _function("mj_kinematics", _POINTER, _POINTER)
 _mj_com_pos = _function("mj_comPos", _POINTER, _POINTER)
 _mj_com_vel = _function("mj_comVel", _POINTER, _POINTER)
@@ -190,8 +196,8 @@ def servo_steps(model: mujoco.MjModel | Sequence[mujoco.MjModel], data: mujoco.M
     kept = written_array("kept", kept, (k, stop - start, nstate)) if keep else np.empty((0, 0, nstate))
     qpos, qvel = state_slices(models[0])
     *per_step, extra = per_step
-    addresses = np.array([m._address for m in models], dtype=np.uintp)
-    _steps(addresses, data._address, states, controls, kept, keep, int(start), int(stop), qpos.start, qvel.start,
+    addresses = np.array([address(m) for m in models], dtype=np.uintp)
+    _steps(addresses, address(data), states, controls, kept, keep, int(start), int(stop), qpos.start, qvel.start,
            *per_step, bool(at_armature), np.zeros(models[0].nv), kp, ki, kd, *law_state, extra, effects, constants,
            per_joint)
 
