@@ -231,10 +231,10 @@ class ServoEpisode:
         if not voltages:
             return states, None
         law = ServoLaw(self.settings, gains[:, :6], gains[:, 6:12], gains[:, 12:])
-        law.start(states[:1, self._qpos], states[:1, self._qvel])
+        law.start(states[:1, self.qpos], states[:1, self.qvel])
         voltage = np.empty((steps, params.NJOINTS))
         for k in range(steps):
-            law.command(states[k: k + 1, self._qpos], states[k: k + 1, self._qvel], self.q_ref[k], self.qd_ref[k],
+            law.command(states[k: k + 1, self.qpos], states[k: k + 1, self.qvel], self.q_ref[k], self.qd_ref[k],
                         self.feedforward[k: k + 1], out=voltage[k: k + 1])
         return states, voltage + self.disturbance_voltage[:steps]
 
