@@ -239,6 +239,11 @@ def test_a_mismatched_worker_joining_later_is_left_out_and_the_run_goes_on(clust
         gains = _random_gains(6, seed=2)
         # A chunk sent to the fake project's worker would fail: it has no puma_env.distributed.
         _assert_same_result(episode.run(gains, cluster=cluster), episode.run(gains))
+        # The batch did not wait for the new worker's check; the client takes the answer in when it looks.
+        deadline = time.time() + 60
+        while "0.0.0-other here" not in caplog.text and time.time() < deadline:
+            cluster.workers()
+            time.sleep(0.05)
         assert "0.0.0-other here" in caplog.text, "the client logs the refusal"
         assert len(cluster.workers()) == 2 and len(cluster.client.nthreads()) == 3
     finally:
@@ -469,3 +474,112 @@ def test_reproduce_on_the_cluster_runs_concurrently_to_the_local_results(cluster
         tune(tiny.method(method), "circle", seed=int(seed), out=tmp_path / "local" / run, quiet=True,
              **tiny.budget(method))
         assert _run_files(tmp_path / "cluster" / "runs" / run) == _run_files(tmp_path / "local" / run)
+
+
+def _occupy(client, worker, released):
+    """Keep `worker` busy with a task of `client` (another client's) until the file `released` exists."""
+    def hold(path):
+        while not os.path.exists(path):
+            time.sleep(0.05)
+
+    held = client.submit(hold, str(released), workers=[worker], allow_other_workers=False, pure=False)
+    deadline = time.time() + 60
+    while not client.processing(workers=[worker]).get(worker) and time.time() < deadline:
+        time.sleep(0.01)
+    return held
+
+
+def _checks_on(client, worker):
+    """The version checks queued or running on `worker` (the client's `check` tasks)."""
+    return [key for key in client.processing(workers=[worker])[worker] if str(key).startswith("check-")]
+
+
+def test_a_batch_never_waits_for_the_version_check_of_a_worker_busy_with_another_client(local_cluster, tmp_path):
+    wait_timeout = 30.0
+    released = tmp_path / "released"
+    episode = Episode(trajectory="circle", **SHORT)
+    with distributed.Client(local_cluster[0], set_as_default=False) as other:
+        other.wait_for_workers(2, timeout=60)
+        free, busy = sorted(other.nthreads())
+        held = _occupy(other, busy, released)
+        try:
+            start = time.monotonic()
+            with connect(local_cluster[0].scheduler_address, wait_timeout=wait_timeout) as cluster:
+                # Not a timing: a client that waited for the busy worker's check would take wait_timeout here.
+                assert time.monotonic() - start < wait_timeout / 2
+                assert list(cluster.workers()) == [free]
+                for seed in range(3):
+                    time.sleep(THREADS_REFRESH)   # so that each batch asks the scheduler again for its workers
+                    gains = _random_gains(4, seed=seed)
+                    start = time.monotonic()
+                    there = episode.run(gains, cluster=cluster)
+                    assert time.monotonic() - start < wait_timeout / 2, "the batch waited for the pending check"
+                    _assert_same_result(there, episode.run(gains))
+                    assert list(cluster.workers()) == [free]
+                assert len(_checks_on(cluster.client, busy)) == 1, "a pending check is never sent again"
+                released.touch()
+                held.result(timeout=60)
+                deadline = time.time() + 60
+                while busy not in cluster.workers() and time.time() < deadline:
+                    time.sleep(0.05)
+                assert sorted(cluster.workers()) == [free, busy], "the check answered once the worker was free"
+                gains = _random_gains(4, seed=9)
+                _assert_same_result(episode.run(gains, cluster=cluster), episode.run(gains))
+        finally:
+            released.touch()
+
+
+@pytest.mark.parametrize("joins", [True, False])
+def test_a_batch_whose_workers_all_left_goes_to_a_worker_that_joined_since_or_fails_in_one_line(tmp_path, joins):
+    scheduler = distributed.LocalCluster(n_workers=0, host=LOOPBACK, dashboard_address=NO_OPEN_PORT)
+    started = []
+    episode = Episode(trajectory="circle")
+    gains = _random_gains(24, seed=7)   # some seconds of episodes on one worker
+    try:
+        started.append(_start_worker(scheduler.scheduler_address, os.pathsep.join(sys.path), tmp_path))
+        with distributed.Client(scheduler, set_as_default=False) as watcher:
+            watcher.wait_for_workers(1, timeout=60)
+            with connect(scheduler.scheduler_address, wait_timeout=60 if joins else 3) as cluster:
+                deadline = time.time() + 60
+                while not cluster.workers() and time.time() < deadline:   # a fresh worker's first answer
+                    time.sleep(0.05)
+                (first,) = cluster.workers()
+                outcome = {}
+
+                def run():
+                    try:
+                        outcome["result"] = episode.run(gains, cluster=cluster)
+                    except BaseException as err:  # examined below
+                        outcome["error"] = err
+
+                runner = threading.Thread(target=run)
+                runner.start()
+                try:
+                    deadline = time.time() + 60
+                    while not watcher.processing(workers=[first]).get(first) and time.time() < deadline:
+                        time.sleep(0.01)
+                    assert runner.is_alive(), "the batch ended before its worker could leave"
+                    started[0].kill()
+                    if joins:
+                        started.append(_start_worker(scheduler.scheduler_address, os.pathsep.join(sys.path),
+                                                     tmp_path))
+                finally:
+                    runner.join(timeout=300)
+                assert not runner.is_alive()
+                if joins:
+                    assert "error" not in outcome, outcome.get("error")
+                    _assert_same_result(outcome["result"], episode.run(gains))
+                    assert first not in cluster.workers() and len(cluster.workers()) == 1
+                else:
+                    error = outcome.get("error")
+                    assert isinstance(error, ClusterError), error
+                    message = str(error)
+                    assert "\n" not in message
+                    assert f"left the cluster at {cluster.address} ({first})" in message
+                    assert "no worker joined within 3 s" in message
+    finally:
+        scheduler.close()
+        for worker in started:
+            worker.kill()
+            worker.wait()
+
