@@ -583,3 +583,75 @@ def test_a_batch_whose_workers_all_left_goes_to_a_worker_that_joined_since_or_fa
             worker.kill()
             worker.wait()
 
+
+def _locked(path):
+    """Whether a process (this one included) holds the flock of the lock file `path`."""
+    import fcntl
+
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except FileNotFoundError:   # the holder removes it when it lets go
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)   # flock locks belong to the open file: closing this one leaves the holder's
+    return False
+
+
+@pytest.mark.parametrize("ending", ["a run fails", "Ctrl-C"])
+def test_reproduce_on_the_cluster_stops_its_tuning_runs_before_it_unlocks_its_directory(cluster, tmp_path,
+                                                                                         monkeypatch, ending):
+    from puma_env.reproduction import reproduce as reproduction
+    from puma_env.reproduction.tuning import TuningStopped
+    from puma_env.rundir import LOCK_NAME
+
+    out = tmp_path / "reproduction"
+    # Two CMA-ES runs of 8 iterations beside a GPS run that ends the reproduction once they are under way.
+    protocol = reproduction.Protocol("short", seeds=2, ga_generations=1, hybrid_generations=1, evals=96,
+                                     video_size=(160, 120), video_fps=4)
+    real_tune = reproduction.tune
+    ended = {}
+
+    def tune_or_end(method, *args, out, stop, **kwargs):
+        if out.name.startswith("gps"):
+            deadline = time.time() + 120
+            while time.time() < deadline and not all(
+                    (out.parent / f"cma-seed{s}" / "checkpoint.jsonl").exists()
+                    and read_checkpoint(out.parent / f"cma-seed{s}" / "checkpoint.jsonl").iterations
+                    for s in range(2)):
+                time.sleep(0.01)
+            if ending == "a run fails":
+                raise RuntimeError("the GPS run fails")
+            signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
+            stop.wait(60)
+            raise TuningStopped("stopped")
+        try:
+            return real_tune(method, *args, out=out, stop=stop, **kwargs)
+        except BaseException as err:
+            ended[out.name] = type(err)
+            raise
+        finally:
+            ended[out.name, "locked"] = _locked(out.parent.parent / LOCK_NAME)
+
+    monkeypatch.setattr(reproduction, "tune", tune_or_end)
+    with pytest.raises(RuntimeError if ending == "a run fails" else KeyboardInterrupt) as raised:
+        reproduction.reproduce(out, protocol=protocol, methods=("gps", "cma"), robustness=False, videos=False,
+                               quiet=True, cluster=cluster)
+    assert ending == "Ctrl-C" or str(raised.value) == "the GPS run fails"
+    assert [t.name for t in threading.enumerate() if t.name.startswith("tuning-run")] == []
+    assert ended == {"cma-seed0": TuningStopped, "cma-seed1": TuningStopped,
+                     ("cma-seed0", "locked"): True, ("cma-seed1", "locked"): True}, \
+        "each run ends, stopped before it finished, while the reproduction still holds its lock"
+    assert not _locked(out / LOCK_NAME)
+    for seed in range(2):
+        run_dir = out / "runs" / f"cma-seed{seed}"
+        assert 1 <= len(read_checkpoint(run_dir / "checkpoint.jsonl").iterations) < 8
+        assert not (run_dir / "gains.json").exists()
+    if ending == "a run fails":
+        run_dir = out / "runs" / "cma-seed1"
+        tune(protocol.method("cma"), "circle", seed=1, out=run_dir, resume=True, quiet=True, **protocol.budget("cma"))
+        tune(protocol.method("cma"), "circle", seed=1, out=tmp_path / "whole", quiet=True, **protocol.budget("cma"))
+        assert _run_files(run_dir) == _run_files(tmp_path / "whole")

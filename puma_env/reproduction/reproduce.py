@@ -15,8 +15,10 @@ from __future__ import annotations
 import dataclasses
 import logging
 import os
+import threading
 import time
-from concurrent.futures import ThreadPoolExecutor
+from collections.abc import Callable
+from concurrent.futures import FIRST_EXCEPTION, ThreadPoolExecutor, wait
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -126,7 +128,7 @@ def _run(out: Path, rep: Reproduction, resume: bool, quiet: bool, nthread: int |
     start = time.perf_counter()
     jobs = tuning_jobs(protocol, methods)
 
-    def run_or_load(job: tuple[str, int]) -> Result:
+    def run_or_load(job: tuple[str, int], stop: threading.Event | None = None) -> Result:
         name, seed = job
         run_dir = run_path(out, name, seed)
         result = read_run(run_dir) if resume else None
@@ -136,8 +138,8 @@ def _run(out: Path, rep: Reproduction, resume: bool, quiet: bool, nthread: int |
             log.info(f"-- {name}, seed {seed}")
         # Concurrent runs would interleave their progress lines: on a cluster each says when it ends instead.
         result = tune(protocol.method(name), *rep.tune_on, seed=seed, out=run_dir, resume=resume,
-                      quiet=quiet or cluster is not None, nthread=nthread, cluster=cluster, preset=preset, **ff,
-                      **protocol.budget(name)).result
+                      quiet=quiet or cluster is not None, nthread=nthread, cluster=cluster, preset=preset,
+                      stop=stop, **ff, **protocol.budget(name)).result
         if not quiet and cluster is not None:
             log.info(f"-- {name}, seed {seed} done: best ITSE {result.fun:.6g} after {result.nfev} episodes")
         return result
@@ -146,11 +148,7 @@ def _run(out: Path, rep: Reproduction, resume: bool, quiet: bool, nthread: int |
         finished = {job: run_or_load(job) for job in jobs}
     else:
         # Concurrent runs, one thread each: every method draws only from its own generators.
-        pool = ThreadPoolExecutor(max_workers=len(jobs), thread_name_prefix="tuning-run")
-        try:
-            finished = dict(zip(jobs, pool.map(run_or_load, jobs), strict=True))
-        finally:
-            pool.shutdown(wait=False, cancel_futures=True)
+        finished = _tune_concurrently(jobs, run_or_load)
     rep.tuning_time = time.perf_counter() - start
     for name in methods:
         results = [finished[job] for job in jobs if job[0] == name]
@@ -178,6 +176,43 @@ def _run(out: Path, rep: Reproduction, resume: bool, quiet: bool, nthread: int |
     rep.total_time = time.perf_counter() - start
     rep.concurrent = cluster is not None
     return rep
+
+
+def _tune_concurrently(jobs: list[tuple[str, int]], run_or_load: Callable[[tuple[str, int], threading.Event], Result]
+                       ) -> dict[tuple[str, int], Result]:
+    """Every job's result, the jobs run at once, one thread each (`run_or_load(job, stop)`).
+
+    When a run fails, or this thread is interrupted (Ctrl-C), the other runs are stopped before their next
+    batch of episodes (their `tune(stop=...)` raises `TuningStopped`) and every thread has ended before
+    this raises, so the caller's run directory is never unlocked while a run still writes its checkpoint.
+    A run's checkpoint then holds its finished iterations; `resume` continues it. The error raised is the
+    first failed run's (in the jobs' order), or the interrupt.
+    """
+    stop = threading.Event()
+    pool = ThreadPoolExecutor(max_workers=len(jobs), thread_name_prefix="tuning-run")
+    futures = [pool.submit(run_or_load, job, stop) for job in jobs]
+    try:
+        wait(futures, return_when=FIRST_EXCEPTION)
+        for future in futures:
+            if future.done() and future.exception() is not None:
+                future.result()
+        return {job: future.result() for job, future in zip(jobs, futures, strict=True)}
+    finally:
+        stop.set()
+        running = sum(not future.done() for future in futures)
+        if running:
+            log.warning(f"stopping the {running} tuning runs still going, each after its current batch of episodes")
+        _join(pool)
+
+
+def _join(pool: ThreadPoolExecutor) -> None:
+    """Wait for every thread of `pool` to end, through further interrupts (each thread ends within one batch)."""
+    while True:
+        try:
+            pool.shutdown(wait=True, cancel_futures=True)
+            return
+        except KeyboardInterrupt:
+            log.warning("still waiting for the tuning runs to end their current batch of episodes")
 
 
 def _projection_line(rep: Reproduction, methods: tuple[str, ...], nthread: int | None, cluster: Cluster | None) -> str:

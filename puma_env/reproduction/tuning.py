@@ -76,6 +76,11 @@ ITSE of any episode that satisfies it, so that every feasible gain set ranks fir
 ones, the nearer to feasible ranks first (Deb's feasibility rules)."""
 
 
+class TuningStopped(RuntimeError):
+    """A run ended before one of its batches of episodes because its `stop` event was set; its checkpoint
+    (the iterations before that batch) resumes."""
+
+
 class ITSEObjective:
     """Batch objective: ITSE of each gain set (n, 18), or (n, 12) for computed torque, on one episode, here or
     on a cluster.
@@ -95,17 +100,24 @@ class ITSEObjective:
     here even with a cluster (its workers return scores, not residuals), and
     an infeasible or diverged gain set's residuals are inf (those methods keep
     to the feasible set, `ms_constraint`).
+
+    With `stop`, a batch asked for once the event is set raises `TuningStopped` instead of running: a run
+    in another thread ends within one batch, before its checkpoint gets the unfinished iteration.
     """
 
     def __init__(self, episode: Episode, nthread: int | None = None, cluster: Cluster | None = None,
-                 per_joint: bool = False, residuals: bool = False):
+                 per_joint: bool = False, residuals: bool = False, stop: threading.Event | None = None):
         self.episode = episode
         self.nthread = nthread
         self.cluster = cluster
         self.per_joint = per_joint
         self.residuals = residuals
+        self.stop = stop
 
     def __call__(self, gains: np.ndarray) -> np.ndarray:
+        if self.stop is not None and self.stop.is_set():
+            raise TuningStopped(f"the tuning run on {self.episode.options.trajectory} was stopped before a batch "
+                                f"of {len(gains)} episodes; its checkpoint resumes")
         if self.residuals:
             weighted = self.episode.run(gains, nthread=self.nthread, residuals=True).residuals
             return weighted.reshape(len(weighted), -1)
@@ -161,6 +173,7 @@ def tune(
     quiet: bool = False,
     nthread: int | None = None,
     cluster: Cluster | None = None,
+    stop: threading.Event | None = None,
     **episode_options: object,
 ) -> TuningRun:
     """Tune a controller's gains (the PID's by default) with one method and, with `out`, write the run's files.
@@ -180,6 +193,8 @@ def tune(
         quiet: no progress lines (they are logged at INFO to the "tuners" logger).
         cluster: run the batches of episodes on this Dask cluster (`puma_env.distributed.connect`);
             the result is the same bit for bit, and the checkpoint stays in `out`.
+        stop: an event that, once set, ends the run before its next batch of episodes with `TuningStopped`
+            (for a run in a thread of its own: `reproduce` on a cluster); its checkpoint resumes.
         episode_options: any field of `EpisodeOptions`; `preset="hardware"` also selects that preset's
             search box and k0 (`puma_env.episodes.presets`), `controller="computed_torque"` that
             controller's gains, box and untuned start (`puma_env.episodes.controllers`).
@@ -187,6 +202,7 @@ def tune(
     Raises:
         puma_env.rundir.RunDirectoryError: `out` holds a run or another process runs in it.
         tuners.CheckpointMismatch: `resume` on a checkpoint of another run.
+        TuningStopped: `stop` was set.
     """
     optimizer = make_method(method) if isinstance(method, str) else method
     if max_evals is None and generations is None:
@@ -204,7 +220,7 @@ def tune(
     with directory as out_dir:
         result = minimize(
             optimizer, ITSEObjective(episode, nthread, cluster, per_joint=optimizer.block_scores,
-                                     residuals=optimizer.residuals),
+                                     residuals=optimizer.residuals, stop=stop),
             search_box(preset, controller), seed=seed, constraint=ms_constraint(episode),
             x0=untuned_gains(controller, preset), max_evals=max_evals, max_iter=generations,
             checkpoint=None if out_dir is None else out_dir / CHECKPOINT_NAME, resume=resume, quiet=quiet,
