@@ -11,7 +11,13 @@ On a `local:2` cluster (2 worker processes, 1 thread each, on 127.0.0.1):
    episode on every worker;
 3. a projection of the paper's full protocol (every run of
    docs/results/budgets.csv, concurrently, as `reproduce` runs them on a
-   cluster) at 8, 32 and 128 workers, from the measured costs.
+   cluster) at 8, 32 and 128 workers, from the measured costs;
+4. a shared cluster: batches of 4 short episodes, 1.5 s apart (so that each
+   asks the scheduler again for its workers), from a client that connects
+   while both workers are free, and from one that connects while another
+   client keeps one worker busy (its version check then waits behind that
+   work; the batches must not: target busy / free <= 2, the busy batches
+   having one worker instead of two).
 
 Run: python benchmarks/bench_distributed.py
 """
@@ -21,12 +27,16 @@ from __future__ import annotations
 import csv
 import math
 import os
+import statistics
+import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
 from timing import best_of
 
 from puma_env.distributed import connect
+from puma_env.distributed.cluster import THREADS_REFRESH
 from puma_env.distributed.tasks import run_chunk
 from puma_env.episodes.engine import Episode
 from puma_env.episodes.gains import gain_bounds
@@ -41,6 +51,12 @@ NETWORK_ROUND_TRIP = 0.5e-3
 WORKERS = (8, 32, 128)
 REPEATS = 4
 """Timed repeats of the 60-episode batch, here and on the cluster alternately."""
+SHARED_BATCHES = 6
+"""Timed batches of 4 short episodes per client on the shared cluster (section 4)."""
+SHARED_ROUNDS = 3
+"""Rounds of free then busy clients (section 4), so that a change in the machine's other load falls on both."""
+SHARED_SPACING = THREADS_REFRESH + 0.5
+"""Seconds between those batches: longer than the client's refresh, so every batch looks at the workers anew."""
 
 
 def _gains(n: int, seed: int = 0) -> np.ndarray:
@@ -67,6 +83,52 @@ def task_costs(cluster) -> tuple[float, float, float]:
 
     per_task = best_of(flood, 3) / FLOOD
     return round_trip, per_task, episode_cost
+
+
+def shared_cluster_batches() -> tuple[tuple[float, float], tuple[float, float]]:
+    """((connect, median batch) with both workers free, the same with one busy with another client's task), s:
+    the round with the lower median of each, free and busy alternately (the first connect includes the
+    workers' first import of the project)."""
+    from distributed import Client, LocalCluster
+
+    episode = Episode(trajectory="circle", duration=0.5)
+    gains = _gains(4, seed=3)
+
+    def timed(address: str) -> tuple[float, float]:
+        start = time.perf_counter()
+        with connect(address) as cluster:
+            connected = time.perf_counter() - start
+            episode.run(gains, cluster=cluster)   # builds the episode on the workers
+            batches = []
+            for _ in range(SHARED_BATCHES):
+                time.sleep(SHARED_SPACING)
+                start = time.perf_counter()
+                episode.run(gains, cluster=cluster)
+                batches.append(time.perf_counter() - start)
+        return connected, statistics.median(batches)
+
+    def hold(path: str) -> None:
+        while not os.path.exists(path):
+            time.sleep(0.05)
+
+    free = busy = (float("inf"), float("inf"))
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address="127.0.0.1:0", worker_dashboard_address=None) as local, \
+            Client(local, set_as_default=False) as other, tempfile.TemporaryDirectory() as scratch:
+        other.wait_for_workers(2)
+        busy_worker = sorted(other.nthreads())[1]
+        for repeat in range(SHARED_ROUNDS):
+            free = min(free, timed(local.scheduler_address), key=lambda t: t[1])
+            released = os.path.join(scratch, f"released-{repeat}")
+            held = other.submit(hold, released, workers=[busy_worker], allow_other_workers=False, pure=False)
+            try:
+                while not other.processing(workers=[busy_worker]).get(busy_worker):
+                    time.sleep(0.01)
+                busy = min(busy, timed(local.scheduler_address), key=lambda t: t[1])
+            finally:
+                Path(released).touch()
+                held.result()
+    return free, busy
 
 
 def protocol_runs() -> list[tuple[str, float, float]]:
@@ -152,6 +214,14 @@ def main() -> None:
         bounds = [*projection(workers, episode, task, latency, central),
                   *projection(workers, episode, task, latency, central, min_chunk=m)]
         print(f"   {workers:8d} " + " ".join(f"{b / 60:12.1f} min" for b in bounds))
+
+    (free_connect, free), (busy_connect, busy) = shared_cluster_batches()
+    print(f"\n4. a shared local:2 cluster, batches of 4 half-second circle episodes {SHARED_SPACING:g} s apart "
+          f"(median of {SHARED_BATCHES}, best of {SHARED_ROUNDS} rounds)")
+    print(f"   both workers free:                        connect {free_connect:.2f} s, batch {free * 1e3:.0f} ms")
+    print(f"   one worker busy with another client's task: connect {busy_connect:.2f} s, batch {busy * 1e3:.0f} ms")
+    print(f"   busy / free = {busy / free:.2f} (target <= 2: the busy batches run on one worker, "
+          "and never wait for its version check)")
 
 
 if __name__ == "__main__":
