@@ -84,7 +84,9 @@ def reproduce(
 
     With `cluster` (`puma_env.distributed.connect`), every episode runs on its
     workers and the tuning runs go concurrently, so that the workers stay busy
-    even when one run's batches are small; the results equal a local run's.
+    even when one run's batches are small; the results equal a local run's. When one run fails, or
+    the call is interrupted, the others stop before their next batch of episodes, and all have ended
+    before it raises and unlocks `out`; `resume` continues them from their checkpoints.
 
     `preset` ("paper" or "hardware", `puma_env.episodes.presets`) is the episode every run is tuned
     (in that preset's box, from its k0) and every gain set scored under; the report names it. `feedforward`
