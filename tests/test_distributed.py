@@ -239,6 +239,11 @@ def test_a_mismatched_worker_joining_later_is_left_out_and_the_run_goes_on(clust
         gains = _random_gains(6, seed=2)
         # A chunk sent to the fake project's worker would fail: it has no puma_env.distributed.
         _assert_same_result(episode.run(gains, cluster=cluster), episode.run(gains))
+        # The batch did not wait for the new worker's check; the client takes the answer in when it looks.
+        deadline = time.time() + 60
+        while "0.0.0-other here" not in caplog.text and time.time() < deadline:
+            cluster.workers()
+            time.sleep(0.05)
         assert "0.0.0-other here" in caplog.text, "the client logs the refusal"
         assert len(cluster.workers()) == 2 and len(cluster.client.nthreads()) == 3
     finally:
@@ -469,3 +474,184 @@ def test_reproduce_on_the_cluster_runs_concurrently_to_the_local_results(cluster
         tune(tiny.method(method), "circle", seed=int(seed), out=tmp_path / "local" / run, quiet=True,
              **tiny.budget(method))
         assert _run_files(tmp_path / "cluster" / "runs" / run) == _run_files(tmp_path / "local" / run)
+
+
+def _occupy(client, worker, released):
+    """Keep `worker` busy with a task of `client` (another client's) until the file `released` exists."""
+    def hold(path):
+        while not os.path.exists(path):
+            time.sleep(0.05)
+
+    held = client.submit(hold, str(released), workers=[worker], allow_other_workers=False, pure=False)
+    deadline = time.time() + 60
+    while not client.processing(workers=[worker]).get(worker) and time.time() < deadline:
+        time.sleep(0.01)
+    return held
+
+
+def _checks_on(client, worker):
+    """The version checks queued or running on `worker` (the client's `check` tasks)."""
+    return [key for key in client.processing(workers=[worker])[worker] if str(key).startswith("check-")]
+
+
+def test_a_batch_never_waits_for_the_version_check_of_a_worker_busy_with_another_client(local_cluster, tmp_path):
+    wait_timeout = 30.0
+    released = tmp_path / "released"
+    episode = Episode(trajectory="circle", **SHORT)
+    with distributed.Client(local_cluster[0], set_as_default=False) as other:
+        other.wait_for_workers(2, timeout=60)
+        free, busy = sorted(other.nthreads())
+        held = _occupy(other, busy, released)
+        try:
+            start = time.monotonic()
+            with connect(local_cluster[0].scheduler_address, wait_timeout=wait_timeout) as cluster:
+                # Not a timing: a client that waited for the busy worker's check would take wait_timeout here.
+                assert time.monotonic() - start < wait_timeout / 2
+                assert list(cluster.workers()) == [free]
+                for seed in range(3):
+                    time.sleep(THREADS_REFRESH)   # so that each batch asks the scheduler again for its workers
+                    gains = _random_gains(4, seed=seed)
+                    start = time.monotonic()
+                    there = episode.run(gains, cluster=cluster)
+                    assert time.monotonic() - start < wait_timeout / 2, "the batch waited for the pending check"
+                    _assert_same_result(there, episode.run(gains))
+                    assert list(cluster.workers()) == [free]
+                assert len(_checks_on(cluster.client, busy)) == 1, "a pending check is never sent again"
+                released.touch()
+                held.result(timeout=60)
+                deadline = time.time() + 60
+                while busy not in cluster.workers() and time.time() < deadline:
+                    time.sleep(0.05)
+                assert sorted(cluster.workers()) == [free, busy], "the check answered once the worker was free"
+                gains = _random_gains(4, seed=9)
+                _assert_same_result(episode.run(gains, cluster=cluster), episode.run(gains))
+        finally:
+            released.touch()
+
+
+@pytest.mark.parametrize("joins", [True, False])
+def test_a_batch_whose_workers_all_left_goes_to_a_worker_that_joined_since_or_fails_in_one_line(tmp_path, joins):
+    scheduler = distributed.LocalCluster(n_workers=0, host=LOOPBACK, dashboard_address=NO_OPEN_PORT)
+    started = []
+    episode = Episode(trajectory="circle")
+    gains = _random_gains(24, seed=7)   # some seconds of episodes on one worker
+    try:
+        started.append(_start_worker(scheduler.scheduler_address, os.pathsep.join(sys.path), tmp_path))
+        with distributed.Client(scheduler, set_as_default=False) as watcher:
+            watcher.wait_for_workers(1, timeout=60)
+            with connect(scheduler.scheduler_address, wait_timeout=60 if joins else 3) as cluster:
+                deadline = time.time() + 60
+                while not cluster.workers() and time.time() < deadline:   # a fresh worker's first answer
+                    time.sleep(0.05)
+                (first,) = cluster.workers()
+                outcome = {}
+
+                def run():
+                    try:
+                        outcome["result"] = episode.run(gains, cluster=cluster)
+                    except BaseException as err:  # examined below
+                        outcome["error"] = err
+
+                runner = threading.Thread(target=run)
+                runner.start()
+                try:
+                    deadline = time.time() + 60
+                    while not watcher.processing(workers=[first]).get(first) and time.time() < deadline:
+                        time.sleep(0.01)
+                    assert runner.is_alive(), "the batch ended before its worker could leave"
+                    started[0].kill()
+                    if joins:
+                        started.append(_start_worker(scheduler.scheduler_address, os.pathsep.join(sys.path),
+                                                     tmp_path))
+                finally:
+                    runner.join(timeout=300)
+                assert not runner.is_alive()
+                if joins:
+                    assert "error" not in outcome, outcome.get("error")
+                    _assert_same_result(outcome["result"], episode.run(gains))
+                    assert first not in cluster.workers() and len(cluster.workers()) == 1
+                else:
+                    error = outcome.get("error")
+                    assert isinstance(error, ClusterError), error
+                    message = str(error)
+                    assert "\n" not in message
+                    assert f"left the cluster at {cluster.address} ({first})" in message
+                    assert "no worker joined within 3 s" in message
+    finally:
+        scheduler.close()
+        for worker in started:
+            worker.kill()
+            worker.wait()
+
+
+def _locked(path):
+    """Whether a process (this one included) holds the flock of the lock file `path`."""
+    import fcntl
+
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except FileNotFoundError:   # the holder removes it when it lets go
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)   # flock locks belong to the open file: closing this one leaves the holder's
+    return False
+
+
+@pytest.mark.parametrize("ending", ["a run fails", "Ctrl-C"])
+def test_reproduce_on_the_cluster_stops_its_tuning_runs_before_it_unlocks_its_directory(cluster, tmp_path,
+                                                                                         monkeypatch, ending):
+    from puma_env.reproduction import reproduce as reproduction
+    from puma_env.reproduction.tuning import TuningStopped
+    from puma_env.rundir import LOCK_NAME
+
+    out = tmp_path / "reproduction"
+    # Two CMA-ES runs of 8 iterations beside a GPS run that ends the reproduction once they are under way.
+    protocol = reproduction.Protocol("short", seeds=2, ga_generations=1, hybrid_generations=1, evals=96,
+                                     video_size=(160, 120), video_fps=4)
+    real_tune = reproduction.tune
+    ended = {}
+
+    def tune_or_end(method, *args, out, stop, **kwargs):
+        if out.name.startswith("gps"):
+            deadline = time.time() + 120
+            while time.time() < deadline and not all(
+                    (out.parent / f"cma-seed{s}" / "checkpoint.jsonl").exists()
+                    and read_checkpoint(out.parent / f"cma-seed{s}" / "checkpoint.jsonl").iterations
+                    for s in range(2)):
+                time.sleep(0.01)
+            if ending == "a run fails":
+                raise RuntimeError("the GPS run fails")
+            signal.pthread_kill(threading.main_thread().ident, signal.SIGINT)
+            stop.wait(60)
+            raise TuningStopped("stopped")
+        try:
+            return real_tune(method, *args, out=out, stop=stop, **kwargs)
+        except BaseException as err:
+            ended[out.name] = type(err)
+            raise
+        finally:
+            ended[out.name, "locked"] = _locked(out.parent.parent / LOCK_NAME)
+
+    monkeypatch.setattr(reproduction, "tune", tune_or_end)
+    with pytest.raises(RuntimeError if ending == "a run fails" else KeyboardInterrupt) as raised:
+        reproduction.reproduce(out, protocol=protocol, methods=("gps", "cma"), robustness=False, videos=False,
+                               quiet=True, cluster=cluster)
+    assert ending == "Ctrl-C" or str(raised.value) == "the GPS run fails"
+    assert [t.name for t in threading.enumerate() if t.name.startswith("tuning-run")] == []
+    assert ended == {"cma-seed0": TuningStopped, "cma-seed1": TuningStopped,
+                     ("cma-seed0", "locked"): True, ("cma-seed1", "locked"): True}, \
+        "each run ends, stopped before it finished, while the reproduction still holds its lock"
+    assert not _locked(out / LOCK_NAME)
+    for seed in range(2):
+        run_dir = out / "runs" / f"cma-seed{seed}"
+        assert 1 <= len(read_checkpoint(run_dir / "checkpoint.jsonl").iterations) < 8
+        assert not (run_dir / "gains.json").exists()
+    if ending == "a run fails":
+        run_dir = out / "runs" / "cma-seed1"
+        tune(protocol.method("cma"), "circle", seed=1, out=run_dir, resume=True, quiet=True, **protocol.budget("cma"))
+        tune(protocol.method("cma"), "circle", seed=1, out=tmp_path / "whole", quiet=True, **protocol.budget("cma"))
+        assert _run_files(run_dir) == _run_files(tmp_path / "whole")

@@ -77,6 +77,11 @@ ITSE of any episode that satisfies it, so that every feasible gain set ranks fir
 ones, the nearer to feasible ranks first (Deb's feasibility rules)."""
 
 
+class TuningStopped(RuntimeError):
+    """A run ended before one of its batches of episodes because its `stop` event was set; its checkpoint
+    (the iterations before that batch) resumes."""
+
+
 class ITSEObjective:
     """Batch objective: ITSE of each gain set (n, 18), or (n, 12) for computed torque, on one episode, here or
     on a cluster; or on several (`episodes` a sequence), combined by `robust`.
@@ -105,11 +110,14 @@ class ITSEObjective:
     to the objective); residuals are the scenarios' side by side (their sum
     of squares is the summed ITSE), or the worst scenario's, padded with
     zeros to the longest episode.
+
+    With `stop`, a batch asked for once the event is set raises `TuningStopped` instead of running: a run
+    in another thread ends within one batch, before its checkpoint gets the unfinished iteration.
     """
 
     def __init__(self, episode: Episode | Sequence[Episode], nthread: int | None = None,
                  cluster: Cluster | None = None, per_joint: bool = False, residuals: bool = False,
-                 robust: str = "sum"):
+                 robust: str = "sum", stop: threading.Event | None = None):
         if robust not in ROBUST:
             raise ValueError(f"robust must be one of {', '.join(ROBUST)}, got {robust!r}")
         self.episodes = [episode] if isinstance(episode, Episode) else list(episode)
@@ -121,8 +129,13 @@ class ITSEObjective:
         self.per_joint = per_joint
         self.residuals = residuals
         self.robust = robust
+        self.stop = stop
 
     def __call__(self, gains: np.ndarray) -> np.ndarray:
+        if self.stop is not None and self.stop.is_set():
+            path = self.episode.options.trajectory
+            raise TuningStopped(f"the tuning run on {getattr(path, 'name', path)} was stopped before a batch of "
+                                f"{len(gains)} episodes; its checkpoint resumes")
         if len(self.episodes) == 1:
             return self._one(self.episode, gains)
         parts = [self._one(episode, gains) for episode in self.episodes]
@@ -207,6 +220,7 @@ def tune(
     cluster: Cluster | None = None,
     scenarios: Sequence[dict] = (),
     robust: str = "sum",
+    stop: threading.Event | None = None,
     **episode_options: object,
 ) -> TuningRun:
     """Tune a controller's gains (the PID's by default) with one method and, with `out`, write the run's files.
@@ -231,6 +245,8 @@ def tune(
             the run's own (`[{"payload": 0.0}, {"payload": 2.5}]`), the objective their summed ITSE or, with
             `robust="worst"`, the largest (`ITSEObjective`), under every scenario's Ms bound.
         robust: "sum" or "worst", with `scenarios`.
+        stop: an event that, once set, ends the run before its next batch of episodes with `TuningStopped`
+            (for a run in a thread of its own: `reproduce` on a cluster); its checkpoint resumes.
         episode_options: any field of `EpisodeOptions`; `preset="hardware"` also selects that preset's
             search box and k0 (`puma_env.episodes.presets`), `controller="computed_torque"` that
             controller's gains, box and untuned start (`puma_env.episodes.controllers`).
@@ -238,6 +254,7 @@ def tune(
     Raises:
         puma_env.rundir.RunDirectoryError: `out` holds a run or another process runs in it.
         tuners.CheckpointMismatch: `resume` on a checkpoint of another run.
+        TuningStopped: `stop` was set.
     """
     optimizer = make_method(method) if isinstance(method, str) else method
     if max_evals is None and generations is None:
@@ -256,7 +273,7 @@ def tune(
     with directory as out_dir:
         result = minimize(
             optimizer, ITSEObjective(episodes, nthread, cluster, per_joint=optimizer.block_scores,
-                                     residuals=optimizer.residuals, robust=robust),
+                                     residuals=optimizer.residuals, robust=robust, stop=stop),
             search_box(preset, controller), seed=seed, constraint=ms_constraint(episodes),
             x0=untuned_gains(controller, preset), max_evals=max_evals, max_iter=generations,
             checkpoint=None if out_dir is None else out_dir / CHECKPOINT_NAME, resume=resume, quiet=quiet,
