@@ -153,7 +153,7 @@ CASES = [
     # actions through the env
     Bad("nan-action", _env_step(np.full(18, np.nan, dtype=np.float32)), ValueError, r"actions must be finite"),
     Bad("wrong-shape-action", _env_step(np.zeros(5, dtype=np.float32)), ValueError,
-        r"actions must have shape \(1, 18\) for action_mode 'gains', got \(1, 5\)"),
+        r"action must have shape \(18,\) for action_mode 'gains', got \(5,\)"),
     # the command line: argument errors exit 2 with argparse's usage
     Bad("cli-unknown-method", _fixed(["tune", "--method", "newton"]), 2, r"invalid choice: 'newton'"),
     Bad("cli-unknown-trajectory", _fixed(["tune", "--method", "ga", "--trajectory", "square"]), 2,

@@ -138,7 +138,7 @@ def test_bad_actions_raise_and_out_of_range_actions_are_clipped():
     env.reset(seed=0)
     with pytest.raises(ValueError, match="finite"):
         env.step(np.full(18, np.nan))
-    with pytest.raises(ValueError, match=r"shape \(1, 18\)"):
+    with pytest.raises(ValueError, match=r"action must have shape \(18,\) for action_mode .gains., got \(6,\)"):
         env.step(np.zeros(6))
     clipped = gym.make("Puma560Track-v0", duration=0.1)
     clipped.reset(seed=0)

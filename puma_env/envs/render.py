@@ -26,6 +26,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from puma_env.model.checks import check_count
+
 PATH_RGBA = np.array([0.1, 0.45, 0.95, 0.9], dtype=np.float32)
 """Desired path: blue."""
 TRACE_RGBA = np.array([0.95, 0.3, 0.1, 1.0], dtype=np.float32)
@@ -80,8 +82,21 @@ def gl_context(width: int, height: int) -> Any:
 
 def check_frame_size(width: int, height: int) -> None:
     """Frames must fit the model's off-screen buffer."""
+    check_count("width", width)
+    check_count("height", height)
     if not (0 < width <= MAX_WIDTH and 0 < height <= MAX_HEIGHT):
         raise ValueError(f"width and height must lie in 1..{MAX_WIDTH} and 1..{MAX_HEIGHT}, got {width}x{height}")
+
+
+def check_camera(model: mujoco.MjModel, camera: str) -> int:
+    """The id of the model's camera called `camera`, or -1 for "path" and "free" (which are not the model's)."""
+    if not isinstance(camera, str):
+        raise TypeError(f"camera must be a camera's name, got {camera!r}")
+    camera_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
+    if camera_id < 0 and camera not in ("path", "free"):
+        names = [model.camera(i).name for i in range(model.ncam)]
+        raise ValueError(f"unknown camera {camera!r}; the model has {', '.join(names)} (or 'path', 'free')")
+    return camera_id
 
 
 class SceneRenderer:
@@ -91,10 +106,7 @@ class SceneRenderer:
                  path: np.ndarray | None = None):
         """`path` (n, 3), m, is what the "path" camera frames; the other cameras ignore it."""
         check_frame_size(width, height)
-        camera_id = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, camera)
-        if camera_id < 0 and camera not in ("path", "free"):
-            names = [model.camera(i).name for i in range(model.ncam)]
-            raise ValueError(f"unknown camera {camera!r}; the model has {', '.join(names)} (or 'path', 'free')")
+        camera_id = check_camera(model, camera)
         self.model = model
         self.data = mujoco.MjData(model)
         self.camera = mujoco.MjvCamera()

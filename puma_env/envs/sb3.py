@@ -80,7 +80,7 @@ class Puma560SB3VecEnv(VecEnv):
         return self.batch.observations()
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions).reshape(self.num_envs, -1)
+        self._actions = self.batch.check_actions(actions)
 
     def step_wait(self) -> VecEnvStepReturn:
         if self._actions is None:

@@ -8,8 +8,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from puma_env.envs.render import check_frame_size, has_display
+from puma_env.envs.render import check_camera, check_frame_size, has_display
 from puma_env.episodes.tracking import DIVERGENCE_PENALTY, OBS_SIZE, TrackingBatch
+from puma_env.model.checks import real_array
 
 HUMAN_MODES = ["human"] if has_display() else []
 """"human" rendering opens MuJoCo's viewer window, so it is offered only where a display exists."""
@@ -131,7 +132,8 @@ class Puma560TrackEnv(gym.Env):
         label: str | None = None,
         **options: Any,
     ):
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+        if render_mode is not None and (not isinstance(render_mode, str)
+                                        or render_mode not in self.metadata["render_modes"]):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, "
                              f"got {render_mode!r}")
         self.batch = TrackingBatch(1, nthread=1, **options)
@@ -143,8 +145,11 @@ class Puma560TrackEnv(gym.Env):
         self._viewer = None
         self._size = (width, height)
         self._camera = camera
+        if label is not None and not isinstance(label, str):
+            raise TypeError(f"label must be a string or None, got {label!r}")
         self._label = label or f"{self.batch.action_mode} actions, {self.batch.options.preset} preset"
         check_frame_size(width, height)
+        check_camera(self.batch.model, camera)
         self._trace: list[np.ndarray] = []
         self._done = True
 
@@ -161,7 +166,11 @@ class Puma560TrackEnv(gym.Env):
         if self._done:
             raise RuntimeError("the episode has ended: call reset() before step()")
         b = self.batch
-        reward, diverged, finished = b.step(np.asarray(action, dtype=float).reshape(1, -1), np.ones(1, bool))
+        a = real_array("action", action)
+        if a.shape != (b.action_size,):
+            raise ValueError(f"action must have shape ({b.action_size},) for action_mode {b.action_mode!r}, "
+                             f"got {a.shape}")
+        reward, diverged, finished = b.step(a[None], np.ones(1, bool))
         terminated = bool(diverged[0])
         truncated = bool(finished[0]) and not terminated
         self._done = terminated or truncated

@@ -15,8 +15,7 @@ PID, on both presets.
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
+import os
 
 import numpy as np
 
@@ -24,6 +23,7 @@ from puma_env.episodes import gains as pid_gains
 from puma_env.episodes import pid
 from puma_env.episodes.presets import check_preset
 from puma_env.model import params
+from puma_env.model.checks import real_array
 
 CONTROLLERS = ("pid", "computed_torque")
 """Values of the episode option `controller`."""
@@ -36,7 +36,7 @@ COMPUTED_TORQUE_BOX_FACTOR = 3.0
 
 
 def check_controller(controller: str) -> str:
-    if controller not in CONTROLLERS:
+    if not isinstance(controller, str) or controller not in CONTROLLERS:
         raise ValueError(f"controller must be one of {', '.join(map(repr, CONTROLLERS))}, got {controller!r}")
     return controller
 
@@ -65,12 +65,13 @@ def check_gains(gains: np.ndarray, controller: str = "pid") -> np.ndarray:
     """Validate a controller's gains; return them as an (n, ngains) float array.
 
     Raises:
+        TypeError: values that are not real numbers (strings, None, complex, bools).
         ValueError: wrong shape, NaN, inf, or a gain that is not positive (named with its value).
     """
     if check_controller(controller) == "pid":
         return pid.check_gains(gains)
     names = COMPUTED_TORQUE_GAIN_NAMES
-    g = np.asarray(gains, dtype=float)
+    g = real_array("computed-torque gains", gains)
     if g.ndim not in (1, 2) or g.shape[-1] != len(names) or g.size == 0:
         raise ValueError(f"computed-torque gains must have shape ({len(names)},) or (n, {len(names)}), n >= 1, "
                          f"in the order [wn1..wn6, zeta1..zeta6], got {g.shape}")
@@ -82,14 +83,10 @@ def check_gains(gains: np.ndarray, controller: str = "pid") -> np.ndarray:
     return g
 
 
-def load_gains(spec: str, preset: str = "paper", controller: str = "pid") -> np.ndarray:
+def load_gains(spec: str | os.PathLike, preset: str = "paper", controller: str = "pid") -> np.ndarray:
     """The controller's gains from 'untuned', a gains.json file written by `tune`, or (PID) 'table1'."""
     if check_controller(controller) == "pid":
         return pid_gains.load_gains(spec, preset)
-    if spec == "untuned":
+    if pid_gains.check_gains_spec(spec, "'untuned'") == "untuned":
         return untuned_gains(controller, preset)
-    path = Path(spec)
-    if not path.exists():
-        raise ValueError(f"computed-torque gains must be 'untuned' or an existing gains.json file, got {spec!r}")
-    data = json.loads(path.read_text())
-    return check_gains(np.asarray(data["gains"], dtype=float), controller)[0]
+    return check_gains(pid_gains.gains_file_values(spec, "'untuned'", len(COMPUTED_TORQUE_GAIN_NAMES)), controller)[0]

@@ -15,10 +15,12 @@ each selected joint) or (n, 6) (one column per joint, `joints` ignored).
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from numbers import Integral
 
 import numpy as np
 
 from puma_env.model import params
+from puma_env.model.checks import real_array, shown
 
 DEFAULT_JOINTS = tuple(range(params.NJOINTS))
 """0-based indices of the joints the disturbance acts on by default: all six."""
@@ -44,6 +46,17 @@ def load_step_and_chirp(t: np.ndarray) -> np.ndarray:
     return 6.0 * (t >= 1.0) + 3.0 * np.sin(phase)
 
 
+def check_joints(joints: Sequence[int]) -> tuple[int, ...]:
+    """Distinct 0-based joint indices, at least one, as a tuple."""
+    if (isinstance(joints, str | bytes) or not (isinstance(joints, Sequence) or np.ndim(joints) == 1)
+            or not all(isinstance(j, Integral) and not isinstance(j, bool | np.bool_) for j in joints)):
+        raise TypeError(f"disturbance_joints must be a sequence of joint indices in 0..5, got {shown(joints)}")
+    joints = tuple(int(j) for j in joints)
+    if not joints or any(not (0 <= j < params.NJOINTS) for j in joints) or len(set(joints)) != len(joints):
+        raise ValueError(f"disturbance_joints must be distinct indices in 0..5, at least one, got {list(joints)}")
+    return joints
+
+
 def joint_torques(disturbance: Disturbance, t: np.ndarray, joints: Sequence[int] = DEFAULT_JOINTS) -> np.ndarray:
     """Disturbance torques (n, 6), N·m, at times t (n,).
 
@@ -56,13 +69,15 @@ def joint_torques(disturbance: Disturbance, t: np.ndarray, joints: Sequence[int]
     out = np.zeros((len(t), params.NJOINTS))
     if disturbance is None or disturbance is False:
         return out
-    joints = list(joints)
-    if not joints or any(not (0 <= j < params.NJOINTS) for j in joints) or len(set(joints)) != len(joints):
-        raise ValueError(f"disturbance joints must be distinct indices in 0..5, got {joints}")
+    joints = check_joints(joints)
     if disturbance is True:
         values = paper_disturbance(t)
     elif callable(disturbance):
-        values = np.asarray(disturbance(t), dtype=float)
+        try:
+            returned = disturbance(t)
+        except Exception as err:
+            raise ValueError(f"the disturbance callable failed: {type(err).__name__}: {err}") from err
+        values = real_array("the disturbance callable's torques", returned)
     else:
         raise ValueError(f"disturbance must be True, False, None or a callable of time, got {disturbance!r}")
     if values.shape == (len(t), params.NJOINTS):

@@ -38,6 +38,7 @@ from puma_env.episodes.metrics import EpisodeResult, MetricsAccumulator
 from puma_env.episodes.pid import controller_settings, set_model_gains
 from puma_env.episodes.setup import CONTROL_SPEC, EpisodeOptions, EpisodeSetup, state_slices, uses_servo
 from puma_env.episodes.trajectories import JointReference
+from puma_env.model.checks import check_count, shown
 from puma_env.model.kinematics import tool_position
 
 if TYPE_CHECKING:
@@ -69,6 +70,8 @@ class Episode:
         if options is None:
             # Built from the keywords, so that a `preset` sets the options not given.
             self.options = EpisodeOptions(**overrides)
+        elif not isinstance(options, EpisodeOptions):
+            raise TypeError(f"options must be an EpisodeOptions (or give its fields as keywords), got {shown(options)}")
         else:
             self.options = replace(options, **overrides) if overrides else options
         self.setup = EpisodeSetup(self.options, inputs="pid")
@@ -151,9 +154,8 @@ class Episode:
             return cluster.run(self.options, gains)
         o = self.options
         n = len(check_gains(gains, o.controller))
-        nthread = min(os.cpu_count() or 1, n) if nthread is None else int(nthread)
-        if nthread < 1:
-            raise ValueError(f"nthread must be at least 1, got {nthread}")
+        # More threads than episodes would idle: at most one per episode.
+        nthread = min(os.cpu_count() or 1 if nthread is None else check_count("nthread", nthread), n)
         if self.servo is not None:
             return self.servo.run(gains, nthread, residuals)
         models = self.candidate_models(gains)

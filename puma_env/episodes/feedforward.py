@@ -55,7 +55,7 @@ compiled code (`puma_env.episodes.computed_torque`) with the same operations."""
 
 
 def check_feedforward(feedforward: str | None) -> str | None:
-    if feedforward is not None and feedforward not in FEEDFORWARDS:
+    if feedforward is not None and (not isinstance(feedforward, str) or feedforward not in FEEDFORWARDS):
         raise ValueError(f"feedforward must be None or one of {', '.join(map(repr, FEEDFORWARDS))}, "
                          f"got {feedforward!r}")
     return feedforward

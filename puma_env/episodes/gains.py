@@ -24,6 +24,7 @@ than 30 rad/s.
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import mujoco
@@ -32,6 +33,7 @@ import numpy as np
 from puma_env.episodes.pid import check_gains
 from puma_env.episodes.presets import BOX_FACTORS, GAIN_TYPES, check_preset
 from puma_env.model import params
+from puma_env.model.checks import real_array, shown
 from puma_env.model.mjcf import build_mjcf
 
 UNTUNED_BANDWIDTH = np.array([30.0, 50.0, 55.0, 60.0, 60.0, 60.0])
@@ -99,16 +101,50 @@ def tuned_gains(preset: str = "paper") -> np.ndarray:
     return check_gains(np.asarray(json.loads((TUNED_GAINS_DIR / f"{preset}.json").read_text())["gains"]))[0]
 
 
-def load_gains(spec: str, preset: str = "paper") -> np.ndarray:
+def check_gains_spec(spec: object, allowed: str) -> str | os.PathLike:
+    """A gains spec is a name or a path; `allowed` lists the names the caller takes besides a file."""
+    if not isinstance(spec, str | os.PathLike):
+        raise TypeError(f"gains must be {allowed} or an existing gains.json file, got {shown(spec)}")
+    return spec
+
+
+def gains_file_values(spec: str | os.PathLike, allowed: str, ngains: int) -> np.ndarray:
+    """The "gains" list of a gains.json file written by `tune`, as floats (not yet checked as gains).
+
+    `allowed` lists the specs the caller takes besides a file, for the message when `spec` names none;
+    `ngains` is the length the caller's controller wants, for the message when the file has no list.
+
+    Raises:
+        TypeError: `spec` is not a string or path.
+        ValueError: no such file, an unreadable file, not JSON, or no "gains" list in it.
+    """
+    path = Path(check_gains_spec(spec, allowed))
+    try:
+        exists = path.exists()
+    except (OSError, ValueError):  # a NUL byte or an over-long name: no file of that name can exist
+        exists = False
+    if not exists:
+        raise ValueError(f"gains must be {allowed} or an existing gains.json file, got {str(spec)!r}")
+    try:
+        data = json.loads(path.read_text())
+    except json.JSONDecodeError as err:
+        raise ValueError(f"the gains file is not valid JSON: {err.msg} at line {err.lineno} column "
+                         f"{err.colno}") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise ValueError(f"cannot read the gains file: {getattr(err, 'strerror', None) or err}") from None
+    values = data.get("gains") if isinstance(data, dict) else None
+    if not isinstance(values, list):
+        raise ValueError(f'the gains file has no list of {ngains} gains under the key "gains"')
+    return real_array("gains", values)
+
+
+def load_gains(spec: str | os.PathLike, preset: str = "paper") -> np.ndarray:
     """Gains from 'untuned' (the preset's k0), 'tuned' (`tuned_gains`), 'table1' or a gains.json file of `tune`."""
-    if spec == "untuned":
+    allowed = "'untuned', 'tuned', 'table1'"
+    if check_gains_spec(spec, allowed) == "untuned":
         return untuned_gains(preset)
     if spec == "tuned":
         return tuned_gains(preset)
     if spec == "table1":
         return TABLE1_GAINS.copy()
-    path = Path(spec)
-    if not path.exists():
-        raise ValueError(f"gains must be 'untuned', 'tuned', 'table1' or an existing gains.json file, got {spec!r}")
-    data = json.loads(path.read_text())
-    return check_gains(np.asarray(data["gains"], dtype=float))[0]
+    return check_gains(gains_file_values(spec, allowed, len(TABLE1_GAINS)))[0]

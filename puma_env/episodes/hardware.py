@@ -40,7 +40,7 @@ from puma_env.episodes.pid import check_gains
 from puma_env.episodes.presets import DISTURBANCE_ENTRIES
 from puma_env.episodes.servo import ServoLaw, ServoSettings
 from puma_env.episodes.setup import STATE_SPEC
-from puma_env.episodes.trajectories import JointReference
+from puma_env.episodes.trajectories import MAX_STEPS, JointReference
 from puma_env.model import params
 from puma_env.model.load import load_model
 
@@ -74,9 +74,9 @@ class ServoEpisode:
         if o.ms_bound is not None and not (np.isfinite(o.ms_bound) and o.ms_bound > 1):
             raise ValueError(f"ms_bound must be None or a number above 1, got {o.ms_bound!r}")
         steps = o.approach_time / o.timestep if np.isfinite(o.approach_time) else -1.0
-        if steps < 0 or abs(steps - round(steps)) > 1e-9:
+        if steps < 0 or steps > MAX_STEPS or abs(steps - round(steps)) > 1e-9:
             raise ValueError(f"approach_time must be a non-negative multiple of the timestep {o.timestep} s, "
-                             f"got {o.approach_time!r}")
+                             f"at most {MAX_STEPS:.0e} of them, got {o.approach_time!r}")
         self.approach_steps = na = round(steps)
         self.q_ref = np.concatenate([np.tile(reference.q[0], (na, 1)), reference.q[:-1]])
         self.qd_ref = np.concatenate([np.zeros((na, params.NJOINTS)), reference.qd[:-1]])

@@ -34,6 +34,7 @@ import mujoco
 import numpy as np
 
 from puma_env.model import params
+from puma_env.model.checks import real_array
 from puma_env.model.motor import dcmotor_settings
 
 NGAINS = 3 * params.NJOINTS
@@ -54,9 +55,10 @@ def check_gains(gains: np.ndarray) -> np.ndarray:
     """Validate gains; return them as an (n, 18) float array.
 
     Raises:
+        TypeError: values that are not real numbers (strings, None, complex, bools).
         ValueError: wrong shape, NaN, inf, or a gain that is not positive.
     """
-    g = np.asarray(gains, dtype=float)
+    g = real_array("gains", gains)
     if g.ndim not in (1, 2) or g.shape[-1] != NGAINS:
         raise ValueError(f"gains must have shape (18,) or (n, 18) in the order "
                          f"[kp1..kp6, ki1..ki6, kd1..kd6], got {g.shape}")

@@ -88,7 +88,7 @@ the per-joint and least-squares optima keep every gain at u >= 0.67. docs/hardwa
 
 
 def check_preset(preset: str) -> str:
-    if preset not in PRESET_OPTIONS:
+    if not isinstance(preset, str) or preset not in PRESET_OPTIONS:
         raise ValueError(f"preset must be one of {', '.join(PRESETS)}, got {preset!r}")
     return preset
 

@@ -25,6 +25,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from puma_env.model.checks import real_array
+
 MODEL_PARAMETERS = ("payload", "mass_scale", "friction_scale")
 """Randomized parameters that change the compiled model (it is rebuilt for the arm at its reset)."""
 DISTURBANCE_PARAMETERS = ("disturbance_scale", "disturbance_phase")
@@ -43,14 +45,14 @@ class Randomization:
         """Validate a `randomize` option: names from `PARAMETERS`, finite ranges with low <= high."""
         if not isinstance(spec, Mapping):
             raise ValueError(f"randomize must be a mapping of parameter names to (low, high), got {spec!r}")
-        unknown = sorted(set(spec) - set(PARAMETERS))
+        unknown = sorted(map(str, set(spec) - set(PARAMETERS)))
         if unknown:
             raise ValueError(f"randomize: unknown parameters {', '.join(unknown)}; allowed: {', '.join(PARAMETERS)}")
         ranges = {}
         for name in PARAMETERS:
             if name not in spec:
                 continue
-            bounds = np.asarray(spec[name], dtype=float)
+            bounds = real_array(f"randomize[{name!r}]", spec[name])
             if bounds.shape != (2,) or not np.all(np.isfinite(bounds)) or bounds[0] > bounds[1]:
                 raise ValueError(f"randomize[{name!r}] must be a finite (low, high) with low <= high, "
                                  f"got {spec[name]!r}")

@@ -23,19 +23,22 @@ import mujoco
 import numpy as np
 
 from puma_env.episodes.controllers import check_controller
-from puma_env.episodes.disturbance import DEFAULT_JOINTS, Disturbance, joint_torques
+from puma_env.episodes.disturbance import DEFAULT_JOINTS, Disturbance, check_joints, joint_torques
 from puma_env.episodes.feedforward import check_feedforward, feedforward_voltage
 from puma_env.episodes.gains import untuned_gains
 from puma_env.episodes.pid import check_gains, controller_settings, setpoint_controls
-from puma_env.episodes.presets import PRESET_OPTIONS, check_preset
+from puma_env.episodes.presets import DISTURBANCE_ENTRIES, PRESET_OPTIONS, check_preset
 from puma_env.episodes.trajectories import (
     DEFAULT_CONFIG,
     DEFAULT_HEIGHT,
     DEFAULT_ROTATION,
     JointReference,
+    check_config,
+    check_rotation,
     joint_reference,
 )
 from puma_env.model import params
+from puma_env.model.checks import check_flag, check_real, is_number, real_array, shown
 from puma_env.model.load import load_model
 from puma_env.model.mujoco_log import log_mujoco_warnings
 from puma_env.model.options import ModelOptions
@@ -137,7 +140,8 @@ class EpisodeOptions(ModelOptions):
             if getattr(self, name) is PRESET_DEFAULT:
                 object.__setattr__(self, name, value)
         object.__setattr__(self, "_resolved_preset", self.preset)
-        initial_q = _read_only(self.initial_q)
+        self._check_kinds()
+        initial_q = _read_only(real_array("initial_q", self.initial_q))
         if initial_q.shape != (params.NJOINTS,) or not np.all(np.isfinite(initial_q)):
             raise ValueError(f"initial_q must be 6 finite joint angles, got {self.initial_q!r}")
         object.__setattr__(self, "initial_q", initial_q)
@@ -145,10 +149,54 @@ class EpisodeOptions(ModelOptions):
         if check_controller(self.controller) != "pid" and self.feedforward is not None:
             raise ValueError(f"feedforward is the PID's: controller {self.controller!r} computes its own model "
                              f"torques, so feedforward must be None, got {self.feedforward!r}")
-        if isinstance(self.rotation, np.ndarray | list | tuple):
-            object.__setattr__(self, "rotation", _read_only(self.rotation))
+        object.__setattr__(self, "rotation", _read_only(check_rotation(self.rotation)))
+        object.__setattr__(self, "config", check_config(self.config))
         if self.current_limit is not None and np.ndim(self.current_limit):
             object.__setattr__(self, "current_limit", _read_only(self.current_limit))
+
+    def _check_kinds(self) -> None:
+        """Each option is of its kind (a flag, a number, a name); what values are allowed is checked where
+        they are used, the servo's options in `puma_env.episodes.servo` and `puma_env.episodes.hardware`."""
+        for name in _FLAGS:
+            check_flag(name, getattr(self, name))
+        for name, (allowed, optional) in _NUMBERS.items():
+            value = getattr(self, name)
+            if not (optional and value is None):
+                check_real(name, value, allowed)
+        if not (np.isfinite(self.settle_time) and self.settle_time >= 0):
+            raise ValueError(f"settle_time must be {_NUMBERS['settle_time'][0]}, got {self.settle_time!r}")
+        if not self.max_speed > 0:
+            raise ValueError(f"max_speed must be {_NUMBERS['max_speed'][0]}, got {self.max_speed!r}")
+        if not isinstance(self.disturbance_entry, str):
+            raise TypeError(f"disturbance_entry must be one of {', '.join(DISTURBANCE_ENTRIES)}, "
+                            f"got {shown(self.disturbance_entry)}")
+        if self.current_limit is not None:
+            allowed = "positive amperes (one or six) or None"
+            if is_number(self.current_limit):
+                check_real("current_limit", self.current_limit, allowed)
+            else:
+                real_array("current_limit", self.current_limit)
+        if isinstance(self.disturbance, np.bool_):
+            object.__setattr__(self, "disturbance", bool(self.disturbance))
+        if not (self.disturbance is None or isinstance(self.disturbance, bool) or callable(self.disturbance)):
+            raise TypeError(f"disturbance must be True, False, None or a callable of time, got "
+                            f"{shown(self.disturbance)}")
+        object.__setattr__(self, "disturbance_joints", check_joints(self.disturbance_joints))
+
+
+_FLAGS = ("control_delay", "encoder_quantization", "anti_windup", "start_on_path")
+"""The options that are True or False (`ModelOptions` checks the model's own)."""
+_NUMBERS = {
+    "duration": ("a number of seconds or None", True),
+    "voltage_limit": ("a positive number of volts or None", True),
+    "integral_limit": ("a positive number of rad·s or None", True),
+    "settle_time": ("a non-negative number of seconds", False),
+    "max_speed": ("a positive speed in rad/s (inf: no run is flagged for speed)", False),
+    "derivative_filter": ("a time constant >= 0 s or None", True),
+    "approach_time": ("a non-negative multiple of the timestep", False),
+    "ms_bound": ("a number above 1 or None", True),
+}
+"""The options that are numbers: what each allows, and whether it may be None. `height` is checked with the path."""
 
 
 def _read_only(values: object) -> np.ndarray:

@@ -59,6 +59,7 @@ from puma_env.episodes.setup import (
     uses_servo,
 )
 from puma_env.model import params
+from puma_env.model.checks import check_count, check_real, real_array
 from puma_env.model.kinematics import tool_position
 from puma_env.model.load import load_model
 
@@ -107,7 +108,10 @@ class TrackingOptions:
     randomize: Mapping[str, tuple[float, float]] | None = None
 
     def __post_init__(self) -> None:
-        if self.action_mode not in ACTION_MODES:
+        check_real("control_dt", self.control_dt, "a positive multiple of the timestep, s")
+        check_real("voltage_scale", self.voltage_scale, "a positive number of volts")
+        check_real("initial_noise", self.initial_noise, "a non-negative angle in rad")
+        if not isinstance(self.action_mode, str) or self.action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {', '.join(ACTION_MODES)}, got {self.action_mode!r}")
         if not (np.isfinite(self.voltage_scale) and self.voltage_scale > 0):
             raise ValueError(f"voltage_scale must be a positive number of volts, got {self.voltage_scale!r}")
@@ -131,8 +135,9 @@ class TrackingBatch:
     """
 
     def __init__(self, num: int, *, nthread: int | None = None, **options: Any):
-        if int(num) != num or num < 1:
-            raise ValueError(f"the number of environments must be a positive integer, got {num!r}")
+        check_count("the number of environments (num_envs)", num)
+        if nthread is not None:
+            check_count("nthread", nthread)
         self._arguments = {"num": num, "nthread": nthread, **options}
         self.tracking, self.options = tracking_options(**options)
         o, t = self.options, self.tracking
@@ -178,7 +183,8 @@ class TrackingBatch:
         self.models = [copy.copy(self.model) for _ in range(self.num)]
         if self.randomization is not None and self.randomization.changes_model:
             self._apply_variation(np.arange(self.num))
-        self.nthread = min(os.cpu_count() or 1, self.num) if nthread is None else int(nthread)
+        # More threads than arms would idle: at most one per arm.
+        self.nthread = min(os.cpu_count() or 1 if nthread is None else int(nthread), self.num)
         self._pool = rollout.Rollout(nthread=self.nthread if self.nthread > 1 else 0)
         self._datas = [mujoco.MjData(self.models[0]) for _ in range(self.nthread)]
         self.nstate = len(self._start_state())
@@ -280,7 +286,7 @@ class TrackingBatch:
             self.servo_law.start(states[:, self._qpos], states[:, self._qvel], rows=which)
 
     def check_actions(self, actions: np.ndarray) -> np.ndarray:
-        a = np.asarray(actions, dtype=float)
+        a = real_array("actions", actions)
         if a.shape != (self.num, self.action_size):
             raise ValueError(f"actions must have shape {(self.num, self.action_size)} for action_mode "
                              f"{self.action_mode!r}, got {a.shape}")

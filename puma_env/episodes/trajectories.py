@@ -42,6 +42,7 @@ from functools import lru_cache
 import numpy as np
 
 from puma_env.model import params
+from puma_env.model.checks import check_real, real_array, shown
 from puma_env.model.kinematics import IKError, ikine
 
 CIRCLE_DURATION = np.pi
@@ -74,6 +75,8 @@ MAX_JOINT_STEP = 0.05
 """Largest joint change between two 1 ms samples of a feasible reference, rad
 (50 rad/s): anything larger is a branch change or a singularity on the path."""
 _VELOCITY_DELTA = 1e-6
+MAX_STEPS = 10**8
+"""The most samples an episode's reference may have: 28 hours at 1 ms, 5 GB of joint angles alone."""
 
 NAMED = ("circle", "butterfly")
 
@@ -176,17 +179,42 @@ def joint_reference(
         ValueError: unknown name, bad arguments, or an infeasible path (naming
             the time of the first bad point and why).
     """
+    height = check_real("height", height, "a finite height in m")
+    if not np.isfinite(height):
+        raise ValueError(f"height must be a finite height in m, got {height!r}")
+    timestep = check_real("timestep", timestep, "a positive number of seconds")
+    if duration is not None:
+        duration = check_real("duration", duration, "a number of seconds or None")
+    rotation = check_rotation(rotation)
+    config = check_config(config)
     if isinstance(trajectory, str):
         if trajectory not in _PATHS:
             raise ValueError(f"unknown trajectory {trajectory!r}; valid names: {', '.join(NAMED)}")
-        return _named_reference(trajectory, duration, float(height), np.asarray(rotation, dtype=float).tobytes(),
-                                tuple(config), float(timestep))
-    rotation = np.asarray(rotation, dtype=float)
+        return _named_reference(trajectory, duration, height, rotation.tobytes(), config, timestep)
     if callable(trajectory):
         if duration is None:
             raise ValueError("duration is required for a trajectory given as a callable")
         return _from_callable("custom", trajectory, duration, rotation, config, timestep)
-    return _from_samples(np.asarray(trajectory, dtype=float), rotation, config, timestep)
+    return _from_samples(real_array("trajectory", trajectory), rotation, config, timestep)
+
+
+def check_rotation(rotation: object) -> np.ndarray:
+    """A rotation matrix (3, 3): orthonormal, determinant +1, to within 1e-6."""
+    R = real_array("rotation", rotation)
+    if R.shape != (3, 3):
+        raise ValueError(f"rotation must be a rotation matrix (3, 3), got shape {R.shape}")
+    if not (np.all(np.isfinite(R)) and np.allclose(R.T @ R, np.eye(3), atol=1e-6)
+            and np.isclose(np.linalg.det(R), 1.0, atol=1e-6)):
+        raise ValueError(f"rotation must be a rotation matrix (orthonormal, determinant +1), got {shown(R)}")
+    return R
+
+
+def check_config(config: object) -> tuple[int, int, int]:
+    """An arm configuration (k1, k2, k3), each +1 or -1."""
+    values = tuple(config) if isinstance(config, tuple | list) or np.ndim(config) == 1 else None
+    if values is None or len(values) != 3 or any(isinstance(k, bool | np.bool_) or k not in (1, -1) for k in values):
+        raise ValueError(f"config must be three signs (k1, k2, k3), each +1 or -1, got {shown(config)}")
+    return tuple(int(k) for k in values)
 
 
 @lru_cache(maxsize=32)
@@ -202,29 +230,53 @@ def _named_reference(name: str, duration: float | None, height: float, rotation:
 
 
 def _check_time(duration: float, timestep: float) -> int:
+    timestep = check_real("timestep", timestep, "a positive number of seconds")
     if not (np.isfinite(timestep) and timestep > 0):
         raise ValueError(f"timestep must be a positive number of seconds, got {timestep!r}")
+    duration = check_real("duration", duration, f"a number of seconds, at least one timestep ({timestep} s)")
     if not (np.isfinite(duration) and duration >= timestep):
         raise ValueError(f"duration must be at least one timestep ({timestep} s), got {duration!r}")
-    return round(duration / timestep)
+    nsteps = duration / timestep
+    if nsteps > MAX_STEPS:
+        raise ValueError(f"duration {duration!r} s at the timestep {timestep!r} s is {nsteps:.3g} steps, more than "
+                         f"an episode holds ({MAX_STEPS:.0e})")
+    return round(nsteps)
 
 
 def _from_callable(name: str, position: Callable[[np.ndarray], np.ndarray], duration: float,
                    rotation: np.ndarray, config: tuple[int, int, int], timestep: float) -> JointReference:
     nsteps = _check_time(duration, timestep)
     t = np.arange(nsteps + 1) * timestep
-    p = np.asarray(position(t), dtype=float)
-    if p.shape != (len(t), 3):
-        raise ValueError(f"a trajectory callable must map times (n,) to positions (n, 3), got shape {p.shape}")
+    p = _positions(position, t)
     q = _unwrap_into_limits(_solve(_poses(p, rotation), t, config))
     _check_continuity(q, t)
-    ahead = np.asarray(position(t + _VELOCITY_DELTA), dtype=float)
-    behind = np.asarray(position(t - _VELOCITY_DELTA), dtype=float)
+    ahead = _positions(position, t + _VELOCITY_DELTA)
+    behind = _positions(position, t - _VELOCITY_DELTA)
     q_ahead = ikine(_poses(ahead, rotation), *config, check_limits=False)
     q_behind = ikine(_poses(behind, rotation), *config, check_limits=False)
     step = np.angle(np.exp(1j * (q_ahead - q_behind)))
     qd = step / (2 * _VELOCITY_DELTA)
     return JointReference(name, timestep, t, q, qd, p)
+
+
+def _positions(position: Callable[[np.ndarray], np.ndarray], t: np.ndarray) -> np.ndarray:
+    """A path callable's positions (n, 3), m, at times t (n,): whatever goes wrong in it names the trajectory."""
+    try:
+        returned = position(t)
+    except Exception as err:
+        raise ValueError(f"the trajectory callable failed at times {shown(t)}: {type(err).__name__}: {err}") from err
+    p = real_array("the trajectory callable's positions", returned)
+    if p.shape != (len(t), 3):
+        raise ValueError(f"a trajectory callable must map times (n,) to positions (n, 3), got shape {p.shape}")
+    _check_finite(p, t, "the trajectory callable returned")
+    return p
+
+
+def _check_finite(values: np.ndarray, t: np.ndarray, what: str) -> None:
+    bad = ~np.isfinite(values.reshape(len(values), -1)).all(axis=1)
+    if np.any(bad):
+        k = int(np.argmax(bad))
+        raise ValueError(f"trajectory positions must be finite: {what} {shown(values[k])} at t = {t[k]:.3f} s")
 
 
 def _from_samples(samples: np.ndarray, rotation: np.ndarray, config: tuple[int, int, int],
@@ -234,12 +286,14 @@ def _from_samples(samples: np.ndarray, rotation: np.ndarray, config: tuple[int, 
     elif samples.ndim == 3 and samples.shape[1:] == (4, 4):
         poses = samples
     else:
-        raise ValueError(f"sampled trajectories are positions (n, 3) or poses (n, 4, 4), got shape {samples.shape}")
+        raise ValueError(f"a sampled trajectory must be positions (n, 3) or poses (n, 4, 4), got shape "
+                         f"{samples.shape}")
     if len(poses) < 3:
         raise ValueError(f"a sampled trajectory needs at least 3 samples, got {len(poses)}")
     nsteps = len(poses) - 1
     _check_time(nsteps * timestep, timestep)
     t = np.arange(nsteps + 1) * timestep
+    _check_finite(samples, t, "the sampled trajectory holds")
     q = _unwrap_into_limits(_solve(poses, t, config))
     _check_continuity(q, t)
     qd = np.gradient(q, timestep, axis=0, edge_order=2)

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from puma_env.model import params
+from puma_env.model.checks import check_flag, check_real
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -43,6 +44,12 @@ class ModelOptions:
     friction_scale: float = 1.0
 
     def __post_init__(self) -> None:
+        for name in ("friction", "coulomb", "inductance"):
+            check_flag(name, getattr(self, name))
+        check_real("timestep", self.timestep, "a positive number of seconds")
+        check_real("payload", self.payload, "a non-negative mass in kg")
+        for name in ("mass_scale", "friction_scale"):
+            check_real(name, getattr(self, name), "a positive factor")
         if not (np.isfinite(self.timestep) and self.timestep > 0):
             raise ValueError(f"timestep must be a positive number of seconds, got {self.timestep!r}")
         if not (np.isfinite(self.payload) and self.payload >= 0):
