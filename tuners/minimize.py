@@ -20,6 +20,7 @@ from tuners.per_joint import PerJoint
 from tuners.problem import BatchObjective, Budget, IterationRecord, Problem, Result, Stop
 from tuners.sa import SA
 from tuners.space import Box
+from tuners.validation import check_integer, real_points
 
 METHODS: dict[str, Callable[[], Method]] = {
     "ga": GA,
@@ -41,7 +42,7 @@ METHODS: dict[str, Callable[[], Method]] = {
 
 def make_method(name: str) -> Method:
     """The method called `name` with default settings."""
-    if name not in METHODS:
+    if not isinstance(name, str) or name not in METHODS:
         raise ValueError(f"unknown method {name!r}; valid methods: {', '.join(METHODS)}")
     return METHODS[name]()
 
@@ -92,12 +93,20 @@ def minimize(
     elif not isinstance(method, Method):
         raise TypeError(f"method must be a name ({', '.join(METHODS)}) or an object with name, deterministic, "
                         f"block_scores, residuals and run (tuners.Method), got {method!r}")
+    if not callable(objective):
+        raise TypeError(f"objective must be a callable of points (n, d), got {objective!r}")
+    if not isinstance(box, Box):
+        raise TypeError(f"box must be a tuners.Box, got {box!r}")
+    check_integer("seed", seed, minimum=0)
+    for name, function in (("callback", callback), ("constraint", constraint)):
+        if function is not None and not callable(function):
+            raise TypeError(f"{name} must be a callable or None, got {function!r}")
     budget = Budget(max_evals=max_evals, max_iter=max_iter, target=target)
     x0_unit = None
     if x0 is not None:
-        x0 = np.asarray(x0, dtype=float)
-        if x0.shape != (box.dim,) or np.any(x0 < box.lower) or np.any(x0 > box.upper):
-            raise ValueError(f"x0 must be a point of shape ({box.dim},) inside the box")
+        x0 = real_points("x0", x0)
+        if x0.shape != (box.dim,) or not np.all((x0 >= box.lower) & (x0 <= box.upper)):
+            raise ValueError(f"x0 must be a point of shape ({box.dim},) inside the box, got {x0!r}")
         x0_unit = box.to_unit(x0)
     settings = {"config": method_settings(method), "budget": dataclasses.asdict(budget),
                 "x0": None if x0 is None else x0.tolist()}

@@ -54,7 +54,7 @@ from tuners.checkpoint import (
     read_checkpoint,
 )
 from tuners.space import Box
-from tuners.validation import check_integer, check_number
+from tuners.validation import check_integer, check_number, real_points
 
 log = logging.getLogger("tuners")
 
@@ -78,7 +78,7 @@ def values_and_gram(returned: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarra
     A row with a non-finite residual has the value inf and an inf row and
     column in the Gram matrix.
     """
-    residuals = np.asarray(returned, dtype=float)
+    residuals = real_points("the residual objective's residuals", returned)
     if residuals.ndim != 2 or residuals.shape[0] != n or residuals.shape[1] < 1:
         raise ValueError(f"a residual objective must return residuals (n, m) for {n} points, "
                          f"got shape {residuals.shape}")
@@ -96,7 +96,7 @@ def values_and_blocks(returned: np.ndarray, n: int) -> tuple[np.ndarray, np.ndar
     NaN and -inf become inf, in values and in blocks alike; a row with a
     non-finite block has the value inf.
     """
-    out = np.asarray(returned, dtype=float)
+    out = real_points("the objective's values", returned)
     failed = np.isnan(out) | (out == -np.inf)
     if out.ndim == 2 and out.shape[0] == n and out.shape[1] >= 1:
         blocks = np.where(failed, np.inf, out)

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from tuners.validation import check_flag, real_points
+
 SCALE = 100.0
 """Scaled coordinates s = SCALE·u: 100 is the width of the box along any coordinate."""
 
@@ -31,8 +33,9 @@ class Box:
     log: bool = False
 
     def __post_init__(self) -> None:
-        lo = np.asarray(self.lower, dtype=float)
-        hi = np.asarray(self.upper, dtype=float)
+        lo = real_points("lower", self.lower)
+        hi = real_points("upper", self.upper)
+        check_flag("log", self.log)
         if lo.ndim != 1 or lo.shape != hi.shape or lo.size == 0:
             raise ValueError(f"bounds must be two 1-D arrays of one length, got shapes {lo.shape} and {hi.shape}")
         if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from numbers import Real
+from numbers import Integral, Real
 
 import numpy as np
 
@@ -11,7 +11,7 @@ def check_integer(name: str, value: object, minimum: int = 1, optional: bool = F
     """An integral number >= minimum (None too, if optional); 3.0 counts as 3, True does not."""
     if optional and value is None:
         return
-    if not (_real(value) and float(value).is_integer() and value >= minimum):
+    if not (_real(value) and (isinstance(value, Integral) or float(value).is_integer()) and value >= minimum):
         allowed = "a positive integer" if minimum == 1 else f"an integer >= {minimum}"
         raise ValueError(f"{name} must be {allowed}{' or None' if optional else ''}, got {value!r}")
 
@@ -20,7 +20,8 @@ def check_number(name: str, value: object, minimum: float | None = None, optiona
     """A number, not NaN, >= minimum if one is given (None too, if optional)."""
     if optional and value is None:
         return
-    if not (_real(value) and not np.isnan(value) and (minimum is None or value >= minimum)):
+    if not (_real(value) and not (isinstance(value, float | np.floating) and np.isnan(value))
+            and (minimum is None or value >= minimum)):
         allowed = "a number" if minimum is None else f"a number >= {minimum:g}"
         raise ValueError(f"{name} must be {allowed}{' or None' if optional else ''}, got {value!r}")
 
@@ -43,6 +44,12 @@ def check_open_unit(name: str, value: object) -> None:
         raise ValueError(f"{name} must lie in (0, 1), got {value!r}")
 
 
+def check_flag(name: str, value: object) -> None:
+    """True or False (numpy's too)."""
+    if not isinstance(value, bool | np.bool_):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+
+
 def check_choice(name: str, value: object, allowed: tuple[str, ...]) -> None:
     """One of the allowed strings."""
     if value not in allowed:
@@ -51,3 +58,14 @@ def check_choice(name: str, value: object, allowed: tuple[str, ...]) -> None:
 
 def _real(value: object) -> bool:
     return isinstance(value, Real) and not isinstance(value, (bool, np.bool_))
+
+
+def real_points(name: str, values: object) -> np.ndarray:
+    """An array of real numbers (ints or floats; not bools, strings or complex numbers) as floats."""
+    try:
+        array = np.asarray(values)
+    except ValueError:
+        raise ValueError(f"{name} must be an array of numbers, got a ragged sequence") from None
+    if array.dtype.kind not in "iuf":
+        raise TypeError(f"{name} must be real numbers (ints or floats), got {array.dtype} values")
+    return array.astype(float)
