@@ -87,7 +87,8 @@ make valid episodes of any length)."""
 
 
 def wrong_arrays(valid_shapes: tuple[tuple[int, ...], ...]) -> st.SearchStrategy[np.ndarray]:
-    """Arrays of any shape but `valid_shapes`, of numeric or odd dtypes."""
+    """Float arrays of any shape but `valid_shapes`, and arrays of a valid shape in an odd dtype (bool, complex,
+    str, object)."""
     shapes = hnp.array_shapes(min_dims=0, max_dims=3, min_side=0, max_side=20).filter(lambda s: s not in valid_shapes)
     numeric = shapes.flatmap(lambda s: hnp.arrays(np.float64, s, elements=st.floats(0.1, 10.0)))
     odd = st.tuples(ODD_DTYPES, st.sampled_from(valid_shapes)).map(lambda d: np.ones(d[1], dtype=d[0]))

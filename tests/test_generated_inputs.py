@@ -144,20 +144,20 @@ def test_untuned_gains_and_gain_bounds_take_known_names_only(controller, preset)
 
 
 @st.composite
-def _gains_files(draw: st.DrawFn) -> tuple[str, int | None]:
-    """(file content, its number of gains if it is a valid gains.json for the PID or None)."""
+def _gains_files(draw: st.DrawFn) -> str:
+    """The content of a gains file: a valid one, bad values under "gains" or another key, other JSON, or text."""
     kind = draw(st.sampled_from(["valid", "values", "json", "text"]))
     if kind == "valid":
-        return json.dumps({"gains": (untuned_gains() * 2.0 ** draw(st.floats(-1, 1))).tolist()}), 18
+        return json.dumps({"gains": (untuned_gains() * 2.0 ** draw(st.floats(-1, 1))).tolist()})
     if kind == "values":
         values = draw(st.one_of(st.lists(st.one_of(st.floats(allow_nan=False), st.text(max_size=2), st.none(),
                                                    st.booleans()), max_size=20),
                                 st.floats(allow_nan=False), st.text(max_size=3), st.none()))
         document = {"gains": values} if draw(st.booleans()) else {"x": values}
-        return json.dumps(document), None
+        return json.dumps(document)
     if kind == "json":
-        return json.dumps(draw(JUNK.filter(lambda v: isinstance(v, (list, dict, str, int, float)) or v is None))), None
-    return draw(st.text(max_size=30)), None
+        return json.dumps(draw(JUNK.filter(lambda v: isinstance(v, (list, dict, str, int, float)) or v is None)))
+    return draw(st.text(max_size=30))
 
 
 def _valid_file_gains(content: str) -> bool:
@@ -171,11 +171,10 @@ def _valid_file_gains(content: str) -> bool:
     return _expected_sets(values, 18) == 1 and np.shape(values) == (18,)
 
 
-@given(content=_gains_files(), spec=st.one_of(st.sampled_from(["untuned", "tuned", "table1", "file", "missing",
+@given(text=_gains_files(), spec=st.one_of(st.sampled_from(["untuned", "tuned", "table1", "file", "missing",
                                                                 "directory"]), JUNK))
 @counted
-def test_load_gains_reads_names_and_files_or_names_the_problem(tmp_path_factory, content, spec):
-    text, _ = content
+def test_load_gains_reads_names_and_files_or_names_the_problem(tmp_path_factory, text, spec):
     folder = tmp_path_factory.mktemp("gains")
     (folder / "gains.json").write_text(text)
     paths = {"file": str(folder / "gains.json"), "missing": str(folder / "none.json"), "directory": str(folder)}
