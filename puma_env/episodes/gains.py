@@ -24,6 +24,7 @@ than 30 rad/s.
 from __future__ import annotations
 
 import json
+import os
 from collections.abc import Callable
 from functools import cache
 from pathlib import Path
@@ -34,6 +35,7 @@ import numpy as np
 from puma_env.episodes.pid import GAIN_NAMES, check_gains
 from puma_env.episodes.presets import BOX_FACTORS, GAIN_TYPES, check_preset
 from puma_env.model import params
+from puma_env.model.checks import shown
 from puma_env.model.mjcf import build_mjcf
 
 UNTUNED_BANDWIDTH = np.array([30.0, 50.0, 55.0, 60.0, 60.0, 60.0])
@@ -110,18 +112,36 @@ def tuned_gains(preset: str = "paper") -> np.ndarray:
     return check_gains(np.asarray(json.loads((TUNED_GAINS_DIR / f"{preset}.json").read_text())["gains"]))[0]
 
 
-def load_gains(spec: str, preset: str = "paper") -> np.ndarray:
+def check_gains_spec(spec: object, allowed: str) -> str | os.PathLike:
+    """A gains spec is a name or a path; `allowed` lists the names the caller takes besides a file."""
+    if not isinstance(spec, str | os.PathLike):
+        raise TypeError(f"gains must be {allowed} or an existing gains.json file, got {shown(spec)}")
+    return spec
+
+
+def load_gains(spec: str | os.PathLike, preset: str = "paper") -> np.ndarray:
     """Gains from 'untuned' (the preset's k0), 'tuned' (`tuned_gains`), 'table1' or a gains.json file of `tune`."""
-    if spec == "untuned":
+    allowed = "'untuned', 'tuned', 'table1'"
+    if check_gains_spec(spec, allowed) == "untuned":
         return untuned_gains(preset)
     if spec == "tuned":
         return tuned_gains(preset)
     if spec == "table1":
         return TABLE1_GAINS.copy()
-    path = Path(spec)
-    if not spec or not path.exists():
-        raise ValueError(f"gains must be 'untuned', 'tuned', 'table1' or an existing gains.json file, got {spec!r}")
-    return read_gains_file(path, len(GAIN_NAMES), check_gains)
+    return read_gains_file(existing_gains_file(spec, allowed), len(GAIN_NAMES), check_gains)
+
+
+def existing_gains_file(spec: str | os.PathLike, allowed: str) -> Path:
+    """The file a gains spec names; `allowed` lists the names the caller takes besides a file, for the
+    message when `spec` names neither."""
+    path = Path(check_gains_spec(spec, allowed))
+    try:
+        exists = bool(str(spec)) and path.exists()
+    except (OSError, ValueError):  # a NUL byte or an over-long name: no file of that name can exist
+        exists = False
+    if not exists:
+        raise ValueError(f"gains must be {allowed} or an existing gains.json file, got {str(spec)!r}")
+    return path
 
 
 def read_gains_file(path: str | Path, count: int, check: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
