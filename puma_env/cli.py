@@ -212,6 +212,9 @@ def _tune(args: argparse.Namespace) -> None:
           f"{r.wall_time:.1f} s ({r.message})")
     order = "kp1..kp6, ki1..ki6, kd1..kd6" if args.controller == "pid" else "wn1..wn6, zeta1..zeta6"
     print(f"gains [{order}]:", np.array2string(r.x, precision=4, max_line_width=120))
+    if "ms" in r.extra:
+        print(f"Ms per joint loop (bound {r.extra['ms_bound']:g}):", np.array2string(np.array(r.extra["ms"]),
+                                                                                     precision=4))
     with_ff = "" if args.feedforward is None else f", {args.feedforward} feedforward"
     with_ff += "" if args.controller == "pid" else f", {args.controller}"
     _print_scores(f"tuned gains on the paper's four scenarios ({args.preset} preset{with_ff}):", run.scenarios)

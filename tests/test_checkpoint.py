@@ -31,6 +31,7 @@ class FixedBatch:
     deterministic = True
     block_scores = False
     residuals = False
+    ends_itself = True
 
     def __init__(self, rows):
         self.rows = rows

@@ -64,7 +64,7 @@ def _rows(path):
 def test_table2_parses_and_carries_the_papers_itse(report_dir):
     rows = _rows(report_dir / "table2.csv")
     assert {r["method"] for r in rows} == {"untuned", "ga", "sa", "gps", "ga-sa", "ga-gps", "cma", "per-joint",
-                                          "least-squares", "table1"}
+                                          "least-squares", "migo", "table1"}
     paper_itse = {(r["method"], r["scenario"]): float(r["paper_itse"]) for r in rows}
     for key, published in PAPER_ITSE.items():
         assert paper_itse[key] == published, key
@@ -92,7 +92,7 @@ def test_report_tables_show_the_papers_numbers(report_dir):
         assert 0 <= float(r["isey_settled_median"]) <= float(r["isey_median"])
     assert any(float(r["isex_settled_median"]) < float(r["isex_median"]) for r in finite)
     assert len(_rows(report_dir / "table1.csv")) == 6
-    assert len(_rows(report_dir / "robustness.csv")) == 10 * 8  # untuned, 8 tuning methods, table1; 8 conditions
+    assert len(_rows(report_dir / "robustness.csv")) == 11 * 8  # untuned, 9 tuning methods, table1; 8 conditions
 
 
 def test_the_paper_preset_flags_no_bound(report_dir):
@@ -150,7 +150,7 @@ def test_the_hardware_report_names_its_preset_and_shows_ert_and_ecdf(hardware_di
     assert "| claim | hardware preset | paper preset |" in text
     rows = _rows(hardware_dir / "ert_hardware.csv")
     assert {r["method"] for r in rows} == {"ga", "sa", "gps", "ga-sa", "ga-gps", "cma", "per-joint",
-                                          "least-squares"}
+                                          "least-squares", "migo"}
     # f_best is the best ITSE of any run, so at ε = 1 (twice f_best) the best run's method has a finite ERT.
     assert min(float(r["ERT ε=1"]) for r in rows) < np.inf
     # Tuned from the hardware preset's k0 and scored under it: untuned is k0 of that preset on its episode.

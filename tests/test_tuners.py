@@ -164,11 +164,13 @@ def test_unknown_method_and_bad_budgets():
 def test_every_method_follows_the_protocol_and_says_whether_it_draws_random_numbers():
     methods = {name: make() for name, make in METHODS.items()}
     assert all(isinstance(m, Method) for m in methods.values())
-    assert {name for name, m in methods.items() if m.deterministic} == {"gps"}
+    assert {name for name, m in methods.items() if m.deterministic} == {"gps", "migo"}
     assert Hybrid(GPS(), GPS(poll="N+1")).deterministic
     assert {name for name, m in methods.items() if m.block_scores} == {"per-joint"}
     assert {name for name, m in methods.items() if m.residuals} == {"least-squares"}
-    protocol_members = "name, deterministic, block_scores, residuals and run"
+    assert {name for name, m in methods.items() if getattr(m, "ends_itself", False)} == {
+        "gps", "ga-gps", "cma", "per-joint", "migo"}
+    protocol_members = r"name, deterministic, block_scores and run \(tuners.Method; residuals and ends_itself"
     with pytest.raises(TypeError, match=rf"method must be a name .* or an object with {protocol_members}"):
         minimize(object(), sphere, _box(1.0), max_evals=10)
 

@@ -17,6 +17,7 @@ from tuners.gps import GPS
 from tuners.hybrid import Hybrid
 from tuners.least_squares import LeastSquares
 from tuners.method import Method
+from tuners.migo import MIGO, Loops
 from tuners.minimize import METHODS, make_method, minimize
 from tuners.peers import NGOpt, Optuna
 from tuners.per_joint import PerJoint
@@ -29,6 +30,7 @@ __all__ = [
     "GA",
     "GPS",
     "METHODS",
+    "MIGO",
     "SA",
     "SCALE",
     "Box",
@@ -40,6 +42,7 @@ __all__ = [
     "InvalidCheckpoint",
     "IterationRecord",
     "LeastSquares",
+    "Loops",
     "Method",
     "NGOpt",
     "Optuna",

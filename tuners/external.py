@@ -68,6 +68,8 @@ class CMAES:
     deterministic = False
     block_scores = False
     residuals = False
+    ends_itself = True
+    """cma's stopping rules (tolx, tolfun, ...) end a run."""
 
     def __post_init__(self) -> None:
         check_positive("sigma0", self.sigma0, "step in unit-cube coordinates")

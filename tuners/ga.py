@@ -58,6 +58,11 @@ class GA:
     block_scores = False
     residuals = False
 
+    @property
+    def ends_itself(self) -> bool:
+        """The stall rule, when set, ends a run."""
+        return self.stall_generations is not None
+
     def __post_init__(self) -> None:
         check_integer("population", self.population, minimum=2)
         for field in ("crossover_fraction", "mutation_rate", "elite_fraction"):

@@ -56,6 +56,8 @@ class GPS:
     block_scores = False
     residuals = False
     """GPS draws no random numbers: every seed gives the same run."""
+    ends_itself = True
+    """The mesh tolerance ends a run."""
 
     def __post_init__(self) -> None:
         for field in ("initial_mesh", "max_mesh", "mesh_tolerance"):

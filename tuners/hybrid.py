@@ -41,6 +41,10 @@ class Hybrid:
     def deterministic(self) -> bool:
         return self.first.deterministic and self.then.deterministic
 
+    @property
+    def ends_itself(self) -> bool:
+        return bool(getattr(self.then, "ends_itself", False))
+
     block_scores = False
 
     residuals = False

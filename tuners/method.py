@@ -7,6 +7,15 @@ for evaluations (`evaluate`, `evaluate_blocks`) and closes each iteration
 raising, so a method holds no budget logic. Everything random comes from
 the generator `run` is given, so a method is deterministic given its seed,
 which is what makes checkpoint replay exact.
+
+Two attributes are optional, read with a default, so a method written
+before they existed still runs:
+
+* `residuals` (default False): True if the method asks for residuals
+  (`Problem.evaluate_residuals`): its objective must return them;
+* `ends_itself` (default False): True if the method's own stopping rule
+  always ends it (GPS's mesh tolerance), so `minimize` runs it without
+  an evaluation or iteration budget.
 """
 
 from __future__ import annotations
@@ -34,10 +43,6 @@ class Method(Protocol):
     @property
     def block_scores(self) -> bool:
         """True if the method asks for block scores (`Problem.evaluate_blocks`): its objective must return them."""
-
-    @property
-    def residuals(self) -> bool:
-        """True if the method asks for residuals (`Problem.evaluate_residuals`): its objective must return them."""
 
     def run(self, problem: Problem, rng: np.random.Generator, x0: np.ndarray | None = None) -> None:
         """Optimize until `problem` stops the run by raising `tuners.problem.Stop`.

@@ -15,6 +15,7 @@ from tuners.gps import GPS
 from tuners.hybrid import Hybrid
 from tuners.least_squares import LeastSquares
 from tuners.method import Method
+from tuners.migo import MIGO, Loops
 from tuners.peers import NGOpt, Optuna
 from tuners.per_joint import PerJoint
 from tuners.problem import BatchObjective, Budget, IterationRecord, Problem, Result, Stop
@@ -32,6 +33,7 @@ METHODS: dict[str, Callable[[], Method]] = {
     "dual-annealing": DualAnnealing,
     "per-joint": PerJoint,
     "least-squares": LeastSquares,
+    "migo": MIGO,
     "optuna-tpe": lambda: Optuna("tpe"),
     "optuna-cma": lambda: Optuna("cma"),
     "ngopt": NGOpt,
@@ -63,6 +65,7 @@ def minimize(
     quiet: bool = True,
     identity: dict | None = None,
     constraint: Callable[[np.ndarray], np.ndarray] | None = None,
+    loops: Loops | None = None,
 ) -> Result:
     """Minimize a batch objective over a box.
 
@@ -74,8 +77,9 @@ def minimize(
         seed: seeds the run's `numpy.random.Generator`; same seed, same result.
         x0: starting point (box units) for the methods that take one, and the
             first individual of a GA's population.
-        max_evals, max_iter, target: budgets; at least one of the first two,
-            or a method with its own end (GPS's mesh tolerance), must stop the run.
+        max_evals, max_iter, target: budgets; at least one of the first two must be given, unless the
+            method ends on its own (its `ends_itself` is True: GPS's mesh tolerance, CMA-ES's stopping
+            rules, MIGO's one evaluation); a target alone may never be reached (ValueError).
         checkpoint: file written after every iteration; with `resume`, a run
             continues from it (see `tuners.problem`); with `overwrite`, an existing one
             is replaced; with neither, an existing checkpoint is refused (FileExistsError).
@@ -86,13 +90,19 @@ def minimize(
         constraint: maps points (n, d) in the box's units to (n, c), feasible where every entry is <= 0;
             cheap (no evaluation). Methods that handle constraints (`least-squares`) never evaluate a point
             that breaks it; the others do not see it (the objective must then score such points itself).
+        loops: a model of the loops the point's gains close (`tuners.migo.Loops`), for model-based methods
+            (`migo`); the others do not see it.
     """
     if isinstance(method, str):
         method = make_method(method)
     elif not isinstance(method, Method):
         raise TypeError(f"method must be a name ({', '.join(METHODS)}) or an object with name, deterministic, "
-                        f"block_scores, residuals and run (tuners.Method), got {method!r}")
+                        f"block_scores and run (tuners.Method; residuals and ends_itself are optional), "
+                        f"got {method!r}")
     budget = Budget(max_evals=max_evals, max_iter=max_iter, target=target)
+    if max_evals is None and max_iter is None and not getattr(method, "ends_itself", False):
+        raise ValueError(f"{method.name} runs until a budget stops it: give max_evals or max_iter "
+                         f"(got neither{'' if target is None else ', and a target may never be reached'})")
     x0_unit = None
     if x0 is not None:
         x0 = np.asarray(x0, dtype=float)
@@ -103,7 +113,8 @@ def minimize(
                 "x0": None if x0 is None else x0.tolist()}
     problem = Problem(objective, box, budget, method=method.name, seed=seed, checkpoint=checkpoint,
                       resume=resume, overwrite=overwrite, callback=callback, quiet=quiet, settings=settings,
-                      identity=identity, residuals=method.residuals, constraint=constraint)
+                      identity=identity, residuals=getattr(method, "residuals", False), constraint=constraint,
+                      loops=loops)
     extra: dict[str, Any] = {}
     try:
         method.run(problem, np.random.default_rng(seed), x0_unit)
@@ -113,6 +124,7 @@ def minimize(
         problem.close()
     if problem.switch_iteration is not None:
         extra["switch_iteration"] = problem.switch_iteration
+    extra |= problem.extra
     return problem.result(extra)
 
 

@@ -96,6 +96,8 @@ class PerJoint:
     block_scores = True
     residuals = False
     """The objective must return block scores (n, b) (`tuners.problem.BatchObjective`)."""
+    ends_itself = True
+    """Stage 1 has at most `stage1_iterations` batches, and the polish's CMA-ES its stopping rules."""
 
     def __post_init__(self) -> None:
         check_positive("sigma0", self.sigma0, "step in unit-cube coordinates")

@@ -41,6 +41,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -55,6 +56,9 @@ from tuners.checkpoint import (
 )
 from tuners.space import Box
 from tuners.validation import check_integer, check_number
+
+if TYPE_CHECKING:
+    from tuners.migo import Loops
 
 log = logging.getLogger("tuners")
 
@@ -211,14 +215,17 @@ class Problem:
         identity: object = None,
         residuals: bool = False,
         constraint: Callable[[np.ndarray], np.ndarray] | None = None,
+        loops: Loops | None = None,
     ):
         """`checkpoint` is continued with `resume`, replaced with `overwrite`, and otherwise must not exist yet
         (FileExistsError): a new run never silently destroys an earlier run's record.
 
         `residuals`: the objective returns residuals (n, m), its value their sum of squares (a method's
         `residuals` flag); `constraint`: points (n, d) in the user's units to (n, c), feasible where every
-        entry is <= 0, computed without an evaluation (see `constraints`)."""
+        entry is <= 0, computed without an evaluation (see `constraints`); `loops`: a model of the loops the
+        point's gains close, for model-based methods (`tuners.migo`)."""
         self.objective = objective
+        self.loops = loops
         self.residuals = residuals
         self.constraint = constraint
         self.box = box
@@ -251,6 +258,10 @@ class Problem:
         """The iteration at which the current stage of a hybrid ends (`StageEnd`), or None."""
         self.switch_iteration: int | None = None
         """The iteration after which a hybrid moved to its second stage, or None."""
+        self.extra: dict = {}
+        self._kept: tuple[np.ndarray, np.ndarray] | None = None
+        """The last residual batch's points and residuals, for `evaluate_residuals(..., against=...)`."""
+        """What a method reports beside the result (JSON-safe), merged into `Result.extra`."""
         self._parts = "gram" if residuals else "blocks"
         self._writer = (None if self.checkpoint is None
                         else CheckpointWriter(self.checkpoint, self.header, parts=self._parts))
@@ -277,7 +288,7 @@ class Problem:
                              f"{'residuals (n, m)' if self.residuals else 'values (n,)'}")
         return values, blocks
 
-    def evaluate_residuals(self, U: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def evaluate_residuals(self, U: np.ndarray, against: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Values (n,) and the Gram matrix (n, n) of the residuals of unit-cube points U (n, d).
 
         For residual objectives (`residuals=True`): gram[i, k] = r_i·r_k, the
@@ -286,11 +297,19 @@ class Problem:
         rᵀr are linear combinations of these inner products), and the
         checkpoint keeps n² numbers instead of n·m residuals, which replay
         returns bit for bit. Counted, recorded and checkpointed as `evaluate`.
+
+        `against`: a point (d,) of the previous residual batch; the Gram
+        matrix then has a first column more (n, n + 1), the inner products
+        r_i·r_against, so a point evaluated once serves as the base of the
+        next batch's differences without being evaluated again. The problem
+        keeps the previous batch's residuals for that, in memory; a resumed
+        run, whose replayed batches have none, recomputes the one it is asked
+        against once, without counting it (it was counted when first evaluated).
         """
         if not self.residuals:
             raise ValueError("evaluate_residuals needs a residual objective (a method with residuals = True), "
                              "whose points return residuals (n, m)")
-        return self._evaluate(U)
+        return self._evaluate(U, against=None if against is None else np.asarray(against, dtype=float))
 
     def constraints(self, U: np.ndarray) -> np.ndarray:
         """The constraint's values (n, c) at unit-cube points U (n, d), feasible where all are <= 0; (n, 0)
@@ -301,7 +320,7 @@ class Problem:
         values = np.asarray(self.constraint(self.box.from_unit(U)), dtype=float).reshape(len(U), -1)
         return np.where(np.isnan(values), np.inf, values)
 
-    def _evaluate(self, U: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    def _evaluate(self, U: np.ndarray, against: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
         U = np.atleast_2d(np.asarray(U, dtype=float))
         if U.shape[1] != self.box.dim:
             raise ValueError(f"points must have {self.box.dim} coordinates, got shape {U.shape}")
@@ -317,9 +336,14 @@ class Problem:
                 raise CheckpointMismatch(
                     f"this run does not retrace its checkpoint {self.checkpoint} at evaluation {self.nfev + 1} "
                     f"(another version of the method or the objective?); start it afresh without resume")
+        elif self.residuals:
+            residuals = _finite_rows(self.objective(self.box.from_unit(U)), len(U))
+            f, blocks = values_and_gram(residuals, len(U))
+            if against is not None:
+                blocks = np.hstack([_inner_products(residuals, self._kept_residuals(against))[:, None], blocks])
+            self._kept = (U.copy(), residuals)
         else:
-            parts = values_and_gram if self.residuals else values_and_blocks
-            f, blocks = parts(self.objective(self.box.from_unit(U)), len(U))
+            f, blocks = values_and_blocks(self.objective(self.box.from_unit(U)), len(U))
         self._pending.append((U.copy(), f.copy(), None if blocks is None else blocks.copy()))
         self._iteration_values.append(f)
         self.nfev += len(U)
@@ -328,6 +352,15 @@ class Problem:
             self.best_f = float(f[i])
             self.best_u = U[i].copy()
         return f, blocks
+
+    def _kept_residuals(self, point: np.ndarray) -> np.ndarray:
+        """The residuals (m,) of `point`, a point of the previous residual batch (recomputed, uncounted, when that
+        batch was replayed from the checkpoint)."""
+        if self._kept is not None:
+            rows = np.flatnonzero((self._kept[0] == point).all(axis=1))
+            if rows.size:
+                return self._kept[1][rows[0]]
+        return _finite_rows(self.objective(self.box.from_unit(point[None])), 1)[0]
 
     def end_iteration(self, mean: float | None = None) -> None:
         """Close an iteration: history, progress, checkpoint, stopping rules."""
@@ -412,6 +445,23 @@ class Problem:
             self._replay_times.append(iteration.wall_time)
         self._time_offset = self._replay_times[-1] if self._replay_times else 0.0
         self._writer = CheckpointWriter(self.checkpoint, self.header, resume_at=checkpoint.size, parts=self._parts)
+
+
+def _finite_rows(returned: np.ndarray, n: int) -> np.ndarray:
+    """Residuals (n, m) as floats, each row with a non-finite entry made all inf (checked by `values_and_gram`)."""
+    residuals = np.array(returned, dtype=float)
+    if residuals.ndim == 2 and residuals.shape[0] == n:
+        residuals[~np.isfinite(residuals).all(axis=1)] = np.inf
+    return residuals
+
+
+def _inner_products(residuals: np.ndarray, base: np.ndarray) -> np.ndarray:
+    """r_i·base (n,), summed as `values_and_gram` sums (einsum, no BLAS); inf where a row or base is not finite."""
+    finite = np.isfinite(residuals).all(axis=1) & bool(np.isfinite(base).all())
+    clean = np.where(finite[:, None], residuals, 0.0)
+    products = np.einsum("im,m->i", clean, np.where(np.isfinite(base), base, 0.0))
+    products[~finite] = np.inf
+    return products
 
 
 def finite_mean(values: np.ndarray) -> float:

@@ -95,26 +95,31 @@ def _characteristic(g: np.ndarray, polys: np.ndarray) -> np.ndarray:
 
 
 @cache
-def _frequency_responses(timestep: float, delay: bool, derivative_filter: float | None) -> np.ndarray:
-    """(6, 4, FREQUENCIES) A0..A3 of each joint on the sweep's points e^(jωh), computed once per loop structure
-    (tuners call `bound_margins` for single points many times)."""
+def _frequency_responses(timestep: float, delay: bool,
+                         derivative_filter: float | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A0..A3 of each joint on the sweep's points e^(jωh), computed once per loop structure (tuners call
+    `bound_margins` for single points many times): real and imaginary parts of A0 (6, F) and of A1..A3
+    (6, 3, F), and |A0|² (6, F), so that a batch's |A0 + kp·A1 + ki·A2 + kd·A3| is two real contractions."""
     polys = loop_polynomials(timestep, delay, derivative_filter)
     omega = np.geomspace(1e-2, np.pi / timestep, FREQUENCIES)
     z = np.exp(1j * omega * timestep)
     powers = z[None, :] ** np.arange(polys.shape[-1])[:, None]
     response = polys @ powers
-    response.flags.writeable = False
-    return response
+    parts = (np.ascontiguousarray(response.real), np.ascontiguousarray(response.imag), np.abs(response[:, 0]) ** 2)
+    for part in parts:
+        part.flags.writeable = False
+    return parts
 
 
 def _margins(gains: np.ndarray, timestep: float, delay: bool,
              derivative_filter: float | None) -> tuple[np.ndarray, np.ndarray]:
     """Per joint (n, 6): the peak of |S| over the sweep, and the closed loop's spectral radius."""
     g = np.atleast_2d(gains)
-    response = _frequency_responses(timestep, delay, derivative_filter)
-    char = (response[None, :, 0] + g[:, :6, None] * response[None, :, 1] + g[:, 6:12, None] * response[None, :, 2]
-            + g[:, 12:, None] * response[None, :, 3])
-    peak = np.max(np.abs(response[None, :, 0]) / np.abs(char), axis=-1)
+    real, imag, a0_squared = _frequency_responses(timestep, delay, derivative_filter)
+    k = np.stack([g[:, :6], g[:, 6:12], g[:, 12:]], axis=-1)
+    char_real = real[None, :, 0] + np.einsum("njk,jkf->njf", k, real[:, 1:])
+    char_imag = imag[None, :, 0] + np.einsum("njk,jkf->njf", k, imag[:, 1:])
+    peak = np.sqrt(np.max(a0_squared[None] / (char_real**2 + char_imag**2), axis=-1))
     radius = np.abs(closed_loop_poles(g, timestep, delay, derivative_filter)).max(axis=-1)
     return peak, radius
 

@@ -52,8 +52,16 @@ from puma_env.episodes.engine import Episode
 from puma_env.episodes.gains import untuned_gains
 from puma_env.model import params
 from puma_env.reproduction.protocol import TUNED_METHODS, Protocol, run_path, tuning_jobs
-from puma_env.reproduction.tuning import CHECKPOINT_NAME, ga_episodes, ms_constraint, read_run, search_box, tune
-from tuners import GA, Box, minimize, read_checkpoint
+from puma_env.reproduction.tuning import (
+    CHECKPOINT_NAME,
+    ga_episodes,
+    loop_model,
+    ms_constraint,
+    read_run,
+    search_box,
+    tune,
+)
+from tuners import GA, Box, Loops, minimize, read_checkpoint
 
 if TYPE_CHECKING:
     from puma_env.distributed import Cluster
@@ -107,9 +115,10 @@ def stand_in(method: object) -> Callable[[np.ndarray], np.ndarray]:
 
 
 def batch_pattern(method: object, budget: dict, box: Box, x0: np.ndarray,
-                  constraint: Callable[[np.ndarray], np.ndarray] | None) -> Pattern:
+                  constraint: Callable[[np.ndarray], np.ndarray] | None, loops: Loops | None = None) -> Pattern:
     """Run a method's loop for up to `DRY_SECONDS` on `stand_in` (with the real constraint, which least-squares
-    checks), with a scratch checkpoint as a run writes one; what it asked for."""
+    checks, and the real loop model, which migo designs on), with a scratch checkpoint as a run writes one;
+    what it asked for."""
     sizes: Counter[int] = Counter()
     objective = stand_in(method)
 
@@ -128,7 +137,7 @@ def batch_pattern(method: object, budget: dict, box: Box, x0: np.ndarray,
     with tempfile.TemporaryDirectory() as scratch:
         result = minimize(method, counted, box, seed=0, x0=x0, max_evals=budget.get("max_evals"),
                           max_iter=budget.get("generations"), checkpoint=Path(scratch) / CHECKPOINT_NAME,
-                          constraint=constraint, callback=out_of_time)
+                          constraint=constraint, loops=loops, callback=out_of_time)
     stopped = not capped and result.nfev < budget_evaluations(budget)
     return Pattern(sizes, result.nfev, (time.perf_counter() - start) / result.nfev, stopped)
 
@@ -248,8 +257,8 @@ def projected_seconds(protocol: Protocol, tune_on: tuple[str, bool], nthread: in
     options = {"preset": preset} | ({} if feedforward is None else {"feedforward": feedforward})
     with Episode(trajectory=tune_on[0], disturbance=tune_on[1], **options) as episode:
         k0 = untuned_gains(preset)
-        box, constraint = search_box(preset), ms_constraint(episode)
-        patterns = {name: batch_pattern(protocol.method(name), protocol.budget(name), box, k0, constraint)
+        box, constraint, loops = search_box(preset), ms_constraint(episode), loop_model(episode)
+        patterns = {name: batch_pattern(protocol.method(name), protocol.budget(name), box, k0, constraint, loops)
                     for name in dict.fromkeys(name for name, _ in todo)}
         bounded = episode.options.ms_bound is not None
         occupancy = max(OCCUPANCY, 2 * (1 if cluster is None else cluster.threads()))

@@ -15,11 +15,11 @@ from puma_env.episodes.disturbance import load_step_and_chirp
 from puma_env.episodes.metrics import EpisodeResult
 from puma_env.reproduction import paper
 from puma_env.reproduction.tuning import PAPER_EVALS, PAPER_GENERATIONS
-from tuners import CMAES, GA, GPS, SA, Hybrid, LeastSquares, PerJoint, Result
+from tuners import CMAES, GA, GPS, MIGO, SA, Hybrid, LeastSquares, PerJoint, Result
 
-TUNED_METHODS = (*paper.METHODS[1:], "cma", "per-joint", "least-squares")
-"""Methods that tune: the paper's, CMA-ES, per-joint CMA-ES and least-squares; "untuned" (k0) and "table1" (the paper's
-GA-GPS gains) are scored beside them."""
+TUNED_METHODS = (*paper.METHODS[1:], "cma", "per-joint", "least-squares", "migo")
+"""Methods that tune: the paper's, CMA-ES, per-joint CMA-ES, least-squares and the classical design MIGO (no episode
+but the one that scores it); "untuned" (k0) and "table1" (the paper's GA-GPS gains) are scored beside them."""
 
 
 @dataclass(frozen=True)
@@ -45,6 +45,7 @@ class Protocol:
             "cma": CMAES(),
             "per-joint": PerJoint(),
             "least-squares": LeastSquares(),
+            "migo": MIGO(),
         }[name]
 
     def budget(self, name: str) -> dict:

@@ -34,8 +34,8 @@ from puma_env.rundir import write_csv, write_text
 SCENARIOS = tuple(paper.SCENARIOS)
 """Names of the scenarios, the tables' column order."""
 LABELS = (paper.METHODS[0], *TUNED_METHODS, "table1")
-"""Rows of the tables: untuned k0, the tuning methods (the paper's, CMA-ES, per-joint, least-squares), and the paper's
-Table I gains run in this model."""
+"""Rows of the tables: untuned k0, the tuning methods (the paper's, CMA-ES, per-joint, least-squares, and the classical
+design MIGO), and the paper's Table I gains run in this model."""
 PAPER_PRESET_REPORT = Path(__file__).resolve().parents[2] / "docs" / "results" / "REPORT.md"
 """The committed report of the full reproduction under the paper preset, whose claim verdicts a report of
 another preset shows beside its own."""
@@ -580,11 +580,12 @@ def write_report(rep: Reproduction, out: Path, *, videos: bool = True) -> Path:
         f"* Mode: **{p.name}**: {p.seeds} seeds; GA {p.ga_generations} generations of 60; hybrids "
         f"{p.hybrid_generations} GA generations then SA/GPS; SA, GPS, hybrids, CMA-ES, per-joint and least-squares "
         f"{p.evals} "
-        "episodes each"
+        "episodes each; MIGO, the classical design on the joint loops' model (largest ki with Ms <= 2 per "
+        "joint), one episode, the one that scores it"
         + ("" if p.name == "full" else " (the paper's protocol is `--full`: 500 generations, 5 seeds)"),
         f"* Tuning scenario: **{scenario_name(*rep.tune_on)}** (the paper does not say; option `--tune-on`). "
-        "Every tuned gain set is then scored on all four scenarios. GPS draws no random numbers, so one run "
-        "stands for all its seeds (its spread is zero).",
+        "Every tuned gain set is then scored on all four scenarios. GPS and MIGO draw no random numbers, so one "
+        "run stands for all their seeds (their spread is zero).",
         "",
         _choices(rep),
         "",

@@ -30,11 +30,11 @@ import numpy as np
 from puma_env.episodes.controllers import gain_bounds, gain_names, untuned_gains
 from puma_env.episodes.engine import Episode
 from puma_env.episodes.metrics import EpisodeResult
-from puma_env.episodes.robustness import bound_margins
+from puma_env.episodes.robustness import bound_margins, max_sensitivity
 from puma_env.reproduction.figures import convergence_plot
 from puma_env.reproduction.paper import GA_GENERATIONS, SCENARIOS
 from puma_env.rundir import run_directory, write_csv, write_text
-from tuners import Box, Result, make_method, minimize
+from tuners import Box, Loops, Result, make_method, minimize
 from tuners.ga import GA
 from tuners.validation import check_integer
 
@@ -127,6 +127,20 @@ def ms_constraint(episode: Episode) -> Callable[[np.ndarray], np.ndarray] | None
     return lambda gains: bound_margins(gains, bound, s.timestep, s.delay, s.derivative_filter)
 
 
+def loop_model(episode: Episode) -> Loops | None:
+    """The PID's six joint loops as model-based methods (`tuners.migo`) see them: gain sets (n, 18) -> each joint
+    loop's Ms (n, 6) (`robustness.max_sensitivity`, with the servo's timestep, delay and derivative filter, or
+    the paper's PID without a servo), and the episode's Ms bound (None on the paper preset); None for
+    computed torque, whose loops the model does not describe."""
+    if episode.options.controller != "pid":
+        return None
+    if episode.servo is None:
+        return Loops(max_sensitivity, episode.options.ms_bound)
+    s = episode.servo.settings
+    return Loops(lambda gains: max_sensitivity(gains, s.timestep, s.delay, s.derivative_filter),
+                 episode.options.ms_bound)
+
+
 @dataclass
 class TuningRun:
     """A finished tuning run: the optimizer's result and the tuned gains' scores."""
@@ -204,8 +218,8 @@ def tune(
     with directory as out_dir:
         result = minimize(
             optimizer, ITSEObjective(episode, nthread, cluster, per_joint=optimizer.block_scores,
-                                     residuals=optimizer.residuals),
-            search_box(preset, controller), seed=seed, constraint=ms_constraint(episode),
+                                     residuals=getattr(optimizer, "residuals", False)),
+            search_box(preset, controller), seed=seed, constraint=ms_constraint(episode), loops=loop_model(episode),
             x0=untuned_gains(controller, preset), max_evals=max_evals, max_iter=generations,
             checkpoint=None if out_dir is None else out_dir / CHECKPOINT_NAME, resume=resume, quiet=quiet,
             identity={"trajectory": trajectory, "disturbance": disturbance,

@@ -1,0 +1,114 @@
+"""migo: the classical design on a loop model with a known answer and on the PUMA's joint loops (its Ms checked by
+python-control on loops built here); what `minimize` asks of a method (a budget, the optional attributes)."""
+
+import math
+
+import numpy as np
+import pytest
+
+from tuners import MIGO, Box, Loops, minimize
+from tuners.migo import MIGO_DEFAULT_BOUND
+
+
+def _bowl_loops(bound):
+    """Two loops, coordinates (kp1, kp2, ki1, ki2, kd1, kd2); loop j's "Ms" is 1 + ki·(1 + (kp - 3)² + (kd - 5)²)/4,
+    so under Ms <= 2 the largest ki is 4/(1 + (kp - 3)² + (kd - 5)²): 4 at kp = 3, kd = 5."""
+    def sensitivity(X):
+        kp, ki, kd = X[:, 0:2], X[:, 2:4], X[:, 4:6]
+        return 1.0 + ki * (1.0 + (kp - 3.0) ** 2 + (kd - 5.0) ** 2) / 4.0
+    return Loops(sensitivity, bound)
+
+
+BOWL_BOX = Box(np.full(6, 0.5), np.full(6, 10.0))
+
+
+def test_migo_finds_the_largest_integral_gain_of_a_known_loop_model_with_one_evaluation():
+    evaluated = []
+
+    def objective(X):
+        evaluated.append(X.copy())
+        return (X**2).sum(axis=1)
+
+    result = minimize("migo", objective, BOWL_BOX, loops=_bowl_loops(2.0))
+    np.testing.assert_allclose(result.x, [3.0, 3.0, 4.0, 4.0, 5.0, 5.0], atol=2e-2)
+    assert len(evaluated) == 1 and result.nfev == 1 and np.array_equal(evaluated[0][0], result.x)
+    np.testing.assert_allclose(result.extra["ms"], 2.0, rtol=1e-4)
+    assert max(result.extra["ms"]) <= 2.0 and result.extra["ms_bound"] == 2.0
+
+
+def test_migo_without_a_bound_uses_its_default_and_clips_to_the_box():
+    # Ms <= 3 would allow ki = 8 at the bowl's bottom: the box's face 10 does not stop it; a bound of 20 would
+    # (ki = 76 > 10): then ki is the face and Ms stays below the bound.
+    free = minimize(MIGO(bound=3.0), lambda X: X.sum(axis=1), BOWL_BOX, loops=_bowl_loops(None))
+    np.testing.assert_allclose(free.x[2:4], 8.0, atol=2e-2)
+    clipped = minimize(MIGO(bound=20.0), lambda X: X.sum(axis=1), BOWL_BOX, loops=_bowl_loops(None))
+    np.testing.assert_array_equal(clipped.x[2:4], 10.0)
+    assert max(clipped.extra["ms"]) <= 20.0
+    default = minimize("migo", lambda X: X.sum(axis=1), BOWL_BOX, loops=_bowl_loops(None))
+    assert default.extra["ms_bound"] == MIGO_DEFAULT_BOUND == 2.0
+
+
+def test_migo_needs_a_loop_model():
+    with pytest.raises(ValueError, match="migo designs on a model of the loops: give minimize loops="):
+        minimize("migo", lambda X: X.sum(axis=1), BOWL_BOX)
+
+
+def test_migo_on_the_hardware_joint_loops_puts_each_at_the_ms_bound_by_python_control():
+    """The design's Ms, per joint, from loops built here with python-control (c2d, the delayed PID with its
+    filtered derivative, a dense sweep): at the preset's bound 2 within 1%, and not above it by more than the
+    sweep's resolution."""
+    import control
+
+    import puma_env
+    from puma_env.episodes.engine import Episode
+    from puma_env.episodes.presets import DERIVATIVE_FILTER_TIME, MS_BOUND
+    from puma_env.model import params
+    from puma_env.reproduction.tuning import loop_model, search_box
+
+    with Episode(trajectory="circle", preset="hardware", duration=0.1) as episode:
+        loops = loop_model(episode)
+    result = minimize("migo", lambda X: X.sum(axis=1), search_box("hardware"), loops=loops)
+    gains, h, tf = result.x, params.TIMESTEP, DERIVATIVE_FILTER_TIME
+    J = puma_env.episodes.gains.nominal_inertia()
+    s, z = control.TransferFunction.s, control.TransferFunction.z
+    for j, m in enumerate(params.MOTORS):
+        plant = m.N * m.Km / (s * ((m.L * s + m.R) * (J[j] * s + m.B * m.N**2) + m.N**2 * m.Km * m.Ke))
+        plant_d = control.sample_system(plant, h, method="zoh")
+        kp, ki, kd = gains[j], gains[6 + j], gains[12 + j]
+        loop = control.minreal((kp + ki * h / (z - 1) + kd * (z - 1) / ((tf + h) * z - tf)) * plant_d / z,
+                               verbose=False)
+        assert np.abs(control.poles(control.feedback(loop, 1))).max() < 1.0, f"joint {j + 1} unstable"
+        omega = np.geomspace(1e-2, math.pi / h, 40000)
+        ms = np.max(1.0 / np.abs(1.0 + loop(np.exp(1j * omega * h))))
+        assert ms == pytest.approx(MS_BOUND, rel=1e-2), f"joint {j + 1}"
+        assert ms <= MS_BOUND * (1 + 1e-3), f"joint {j + 1}"
+
+
+class OldStyle:
+    """A method written before `residuals` and `ends_itself`: name, deterministic, block_scores and run only."""
+
+    name = "old-style"
+    deterministic = True
+    block_scores = False
+
+    def run(self, problem, rng, x0=None):
+        while True:
+            problem.evaluate(np.full((2, problem.box.dim), 0.25))
+            problem.end_iteration()
+
+
+def test_a_method_without_the_optional_attributes_runs():
+    result = minimize(OldStyle(), lambda X: (X**2).sum(axis=1), BOWL_BOX, max_evals=5)
+    assert result.nfev == 5 and result.method == "old-style"
+
+
+@pytest.mark.parametrize("method", ["least-squares", "sa", "ga", "de", OldStyle()])
+def test_minimize_without_a_budget_refuses_a_method_that_does_not_end_itself(method):
+    name = method if isinstance(method, str) else method.name
+    with pytest.raises(ValueError, match=f"{name} runs until a budget stops it: give max_evals or max_iter"):
+        minimize(method, lambda X: (X**2).sum(axis=1), BOWL_BOX, target=0.0)
+
+
+def test_methods_that_end_themselves_run_without_a_budget():
+    result = minimize("gps", lambda X: ((X - 1.0) ** 2).sum(axis=1), BOWL_BOX, x0=np.full(6, 2.0))
+    assert result.message.startswith("mesh size")

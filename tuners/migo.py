@@ -1,0 +1,186 @@
+"""MIGO: the classical model-based PID design, integral gain maximized under a bound on the maximum sensitivity.
+
+Åström & Hägglund's MIGO ("Revisiting the Ziegler-Nichols step response
+method for PID control", J. Process Control 14, 2004) picks, for each loop,
+the PID gains with the largest integral gain ki whose loop keeps its maximum
+sensitivity Ms = max_ω |1/(1 + L(jω))| at or below a bound; kp and kd are
+free. It needs a model of each loop, not an evaluation: the caller hands
+`minimize` a `Loops` (points (n, d) to each loop's Ms (n, b), and the bound),
+and the method evaluates its design once, to score it.
+
+The point's coordinates are grouped as `tuners.per_joint`'s blocks: loop j owns
+the coordinates j, j + b, j + 2b (kp, ki, kd of the PID layout
+[kp1..kp6, ki1..ki6, kd1..kd6]), and `integral` says which of a loop's
+coordinates is ki. Loops are independent, so all of them are designed in
+the same batches of model calls: candidate k carries every loop's k-th
+(kp, ki, kd).
+
+The search, in unit-cube coordinates (log-gains for a log box), per loop:
+
+* for a grid of (kp, kd), the largest feasible ki by bisection on ki
+  (feasible: Ms <= bound; u_ki = 1, the box's face, when that is feasible;
+  no ki when even u_ki = 0 breaks the bound);
+* the grid's best (kp, kd) (largest ki; among equal ki, the larger kp, then
+  kd) is refined on finer grids about it, `refinements` times, each
+  spanning two cells of the previous grid.
+
+The bisection keeps its feasible end, so every loop of the design keeps the
+bound; where ki is not stopped by the box's face, Ms is at the bound to the
+bisection's resolution (2^-`bisections` of the unit cube in ki). The design
+costs about 4,500 model calls of a point (all loops in each), a few
+seconds for the PUMA's six joint loops (`benchmarks/bench_tuners.py --migo`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from tuners.validation import check_integer, check_number
+
+if TYPE_CHECKING:
+    from tuners.problem import Problem
+
+MIGO_DEFAULT_BOUND = 2.0
+"""The bound used when the loops come without one: the upper end of MIGO's range Ms = 1.4-2.0, the
+least conservative design, which is also the hardware preset's bound."""
+CHUNK = 64
+"""Points per call of the loops' model: its frequency sweep holds (points, loops, frequencies) complex numbers."""
+
+
+@dataclass(frozen=True)
+class Loops:
+    """A model of the loops a point's gains close: each loop's maximum sensitivity, and the bound it must keep.
+
+    `sensitivity` maps points (n, d) in the box's units to Ms (n, b), inf where a loop is unstable; cheap
+    (no evaluation). `bound` is the problem's bound on Ms (None: none is imposed, and MIGO uses its own).
+    """
+
+    sensitivity: Callable[[np.ndarray], np.ndarray]
+    bound: float | None = None
+
+    def __post_init__(self) -> None:
+        check_number("bound", self.bound, minimum=1.0, optional=True)
+
+
+@dataclass(frozen=True)
+class MIGO:
+    """Per loop, the largest integral gain whose loop keeps Ms <= bound (kp and kd free), on the loops' model."""
+
+    bound: float = MIGO_DEFAULT_BOUND
+    """Ms bound of the design when the loops give none (MIGO's range is 1.4-2.0)."""
+    integral: int = 1
+    """Which of a loop's coordinates is the integral gain (the PID layout's second: ki)."""
+    grid: int = 9
+    """Points per free coordinate of the first (kp, kd) grid, which spans the box."""
+    refinements: int = 4
+    """Finer grids about the best point, each spanning two cells of the previous one."""
+    refine_grid: int = 7
+    """Points per free coordinate of each finer grid."""
+    bisections: int = 24
+    """Halvings of the ki interval (the unit cube's [0, 1]) per (kp, kd) on the last grid; half as many on
+    the coarser ones, which only rank their points."""
+
+    name = "migo"
+    deterministic = True
+    block_scores = False
+    residuals = False
+    ends_itself = True
+    """One evaluation, the design's score, and the run ends."""
+
+    def __post_init__(self) -> None:
+        check_number("bound", self.bound, minimum=1.0)
+        check_integer("integral", self.integral, minimum=0)
+        check_integer("grid", self.grid, minimum=2)
+        check_integer("refinements", self.refinements, minimum=0)
+        check_integer("refine_grid", self.refine_grid, minimum=2)
+        check_integer("bisections", self.bisections)
+
+    def run(self, problem: Problem, rng: np.random.Generator, x0: np.ndarray | None = None) -> None:
+        del rng, x0  # the design depends on the loops' model only
+        u, ms = self.design(problem)
+        problem.evaluate(u[None])
+        problem.extra["ms"] = ms.tolist()
+        problem.extra["ms_bound"] = self.bound_of(problem)
+        problem.end_iteration()
+        problem.finish(f"MIGO design, Ms <= {self.bound_of(problem):g} on every loop")
+
+    def bound_of(self, problem: Problem) -> float:
+        """The Ms bound of the design: the loops' own, else `bound`."""
+        loops = _loops(problem)
+        return self.bound if loops.bound is None else loops.bound
+
+    def design(self, problem: Problem) -> tuple[np.ndarray, np.ndarray]:
+        """The design (d,) in unit-cube coordinates and its loops' Ms (b,), from the loops' model alone."""
+        loops = _loops(problem)
+        bound = self.bound_of(problem)
+        d = problem.box.dim
+        b = np.asarray(loops.sensitivity(problem.box.from_unit(np.full((1, d), 0.5)))).shape[-1]
+        if d % b:
+            raise ValueError(f"{d} coordinates do not split into the {b} loops of the loops' model")
+        per_loop = d // b
+        if not self.integral < per_loop:
+            raise ValueError(f"integral must be a coordinate of a loop's {per_loop}, got {self.integral}")
+        free = [c for c in range(per_loop) if c != self.integral]
+
+        def feasible(points: np.ndarray) -> np.ndarray:
+            """(n, b) points -> loop j keeps the bound; points (n, b, per_loop) in unit coordinates."""
+            U = points.transpose(0, 2, 1).reshape(len(points), d)
+            ms = np.vstack([loops.sensitivity(problem.box.from_unit(U[i:i + CHUNK]))
+                            for i in range(0, len(U), CHUNK)])
+            return ms <= bound
+
+        centre = np.full((b, len(free)), 0.5)
+        span = 1.0
+        best_free, best_ki = centre, np.zeros(b)
+        for level in range(self.refinements + 1):
+            n = self.grid if level == 0 else self.refine_grid
+            axes = np.linspace(-0.5, 0.5, n) * span
+            offsets = np.stack(np.meshgrid(*[axes] * len(free), indexing="ij"), axis=-1).reshape(-1, len(free))
+            candidates = np.clip(centre[None] + offsets[:, None], 0.0, 1.0)  # (k, b, free)
+            halvings = self.bisections if level == self.refinements else max(1, self.bisections // 2)
+            ki = self._largest_feasible(candidates, free, feasible, halvings)
+            order = [candidates[..., c] for c in reversed(range(len(free)))] + [np.round(ki, 9)]
+            pick = np.array([np.lexsort([o[:, j] for o in order])[-1] for j in range(b)])
+            chosen_ki = ki[pick, np.arange(b)]
+            better = chosen_ki >= best_ki
+            best_free = np.where(better[:, None], candidates[pick, np.arange(b)], best_free)
+            best_ki = np.where(better, chosen_ki, best_ki)
+            centre = best_free
+            span = 2.0 * span / (n - 1)
+        point = np.empty((b, per_loop))
+        point[:, free] = best_free
+        point[:, self.integral] = best_ki
+        u = point.T.reshape(d)
+        ms = np.asarray(loops.sensitivity(problem.box.from_unit(u[None])), dtype=float)[0]
+        return u, ms
+
+    def _largest_feasible(self, candidates: np.ndarray, free: list[int],
+                          feasible: Callable[[np.ndarray], np.ndarray], halvings: int) -> np.ndarray:
+        """(k, b) the largest feasible u_ki of each candidate's free coordinates; -1 where none is."""
+        k, b, _ = candidates.shape
+        per_loop = len(free) + 1
+
+        def at(ki: np.ndarray) -> np.ndarray:
+            points = np.empty((k, b, per_loop))
+            points[..., free] = candidates
+            points[..., self.integral] = ki
+            return feasible(points)
+
+        low, high = np.zeros((k, b)), np.ones((k, b))
+        top, bottom = at(high), at(low)
+        for _ in range(halvings):
+            middle = 0.5 * (low + high)
+            ok = at(middle)
+            low, high = np.where(ok, middle, low), np.where(ok, high, middle)
+        return np.where(top, 1.0, np.where(bottom, low, -1.0))
+
+
+def _loops(problem: Problem) -> Loops:
+    if problem.loops is None:
+        raise ValueError("migo designs on a model of the loops: give minimize loops=tuners.Loops(sensitivity, "
+                         "bound) (the PUMA's tuning gives them for the PID controller)")
+    return problem.loops
