@@ -33,13 +33,16 @@ def kill_after(command: list[str], checkpoint: Path, iterations: int, timeout: f
     return done
 
 
-def assert_resumed_as_uninterrupted(resumed, uninterrupted, evaluated: list[int], done_before_kill: int) -> None:
+def assert_resumed_as_uninterrupted(resumed, uninterrupted, evaluated: list[int], done_before_kill: int,
+                                    recomputed: int = 0) -> None:
     """A resumed run's result equals the uninterrupted run's (point, value, counts, history), and it evaluated
     only what the checkpoint had not recorded (`evaluated`: the batch sizes the resumed objective was called
-    with)."""
+    with), besides at most `recomputed` uncounted points (a residual method's base, whose residuals the
+    checkpoint does not hold)."""
     np.testing.assert_array_equal(resumed.x, uninterrupted.x)
     assert (resumed.fun, resumed.nfev, resumed.nit) == (uninterrupted.fun, uninterrupted.nfev, uninterrupted.nit)
     assert [(h.nfev, h.best, h.mean) for h in resumed.history] == \
         [(h.nfev, h.best, h.mean) for h in uninterrupted.history]
     replayed = uninterrupted.history[done_before_kill - 1].nfev
-    assert sum(evaluated) == uninterrupted.nfev - replayed, "recorded evaluations must not be run again"
+    assert 0 <= sum(evaluated) - (uninterrupted.nfev - replayed) <= recomputed, \
+        "recorded evaluations must not be run again"

@@ -12,6 +12,7 @@ import sys
 import numpy as np
 import pytest
 from killed_run import assert_resumed_as_uninterrupted, kill_after
+from scipy import optimize
 
 from tuners import Box, LeastSquares, minimize, read_checkpoint
 
@@ -89,6 +90,48 @@ def test_every_evaluated_point_keeps_to_the_box_and_the_constraint(constrained_s
     np.testing.assert_allclose(result.x, [2**-0.5, 2**-0.5], atol=1e-3)
 
 
+def test_the_exact_constraint_step_keeps_a_curved_bound_and_ends_on_it():
+    # Nearest point to (3, 0.2) in the ellipse (x/2)² + (4y)² <= 1, a boundary point found by the exact constraint
+    # (the linearized one and a backtrack end short of it); no point asked for breaks the ellipse, and no point
+    # is asked for twice (an accepted trial is the next Jacobian's base, not evaluated again).
+    box = Box(np.array([-0.5, -0.5]), np.array([3.0, 3.0]))
+    seen = []
+
+    def towards(X):
+        seen.append(X.copy())
+        return X - np.array([3.0, 0.2])
+
+    def ellipse(X):
+        return ((X[:, :1] / 2.0) ** 2 + (4.0 * X[:, 1:]) ** 2) - 1.0
+
+    result = minimize(LeastSquares(), towards, box, seed=5, x0=np.array([0.0, 0.0]), max_evals=120,
+                      constraint=ellipse)
+    points = np.vstack(seen)
+    assert len(points) == result.nfev == 120
+    assert np.all(ellipse(points) <= 0.0)
+    assert len(np.unique(points, axis=0)) == len(points), "a point was evaluated twice"
+    # The nearest point: (x, y) = (2 cos t, sin t / 4) with the residual normal to the ellipse there.
+    t = optimize.brentq(lambda t: (2 * np.cos(t) - 3.0) * (-2 * np.sin(t)) + (np.sin(t) / 4 - 0.2) * np.cos(t) / 4,
+                        0.0, np.pi / 2)
+    np.testing.assert_allclose(result.x, [2 * np.cos(t), np.sin(t) / 4], atol=1e-5)
+
+
+def test_no_point_is_evaluated_twice_on_an_unconstrained_fit():
+    # 120 evaluations: the descent to the fit's exact minimum and the next (a later restart may end on the same
+    # exact minimum, and so ask for the same points again).
+    seen = []
+
+    def recorded(X):
+        seen.append(X.copy())
+        return exponential_fit(X)
+
+    result = minimize(LeastSquares(restart_sigma=0.3), recorded, FIT_BOX, seed=3, x0=FIT_START, max_evals=120)
+    points = np.vstack(seen)
+    assert len(points) == result.nfev == 120
+    assert len(np.unique(points, axis=0)) == len(points)
+    assert result.fun < 1e-20
+
+
 def test_the_same_seed_gives_the_same_run_and_another_seed_another():
     def runs(seed):
         return minimize(LeastSquares(restart_sigma=0.3), exponential_fit, FIT_BOX, seed=seed, x0=FIT_START,
@@ -134,7 +177,9 @@ def test_a_killed_run_resumes_to_the_identical_result(tmp_path):
     resumed = minimize(method, counted, FIT_BOX, seed=7, x0=FIT_START, max_evals=400, checkpoint=checkpoint,
                        resume=True)
     uninterrupted = minimize(method, exponential_fit, FIT_BOX, seed=7, x0=FIT_START, max_evals=400)
-    assert_resumed_as_uninterrupted(resumed, uninterrupted, calls, done_before_kill)
+    # The base of the first live Jacobian may be a replayed point, whose residuals the checkpoint does not keep:
+    # recomputed once, uncounted.
+    assert_resumed_as_uninterrupted(resumed, uninterrupted, calls, done_before_kill, recomputed=1)
 
 
 def test_an_objective_without_residuals_is_refused_with_what_is_needed():

@@ -112,3 +112,14 @@ def test_minimize_without_a_budget_refuses_a_method_that_does_not_end_itself(met
 def test_methods_that_end_themselves_run_without_a_budget():
     result = minimize("gps", lambda X: ((X - 1.0) ** 2).sum(axis=1), BOWL_BOX, x0=np.full(6, 2.0))
     assert result.message.startswith("mesh size")
+
+
+def test_least_squares_starts_from_the_migo_design_under_an_ms_bound_and_from_k0_without_one():
+    from puma_env.episodes.gains import untuned_gains
+    from puma_env.reproduction.tuning import tune
+
+    design = tune("migo", "circle", quiet=True, duration=0.1, preset="hardware").result.x
+    first = tune("least-squares", "circle", max_evals=1, quiet=True, duration=0.1, preset="hardware").result
+    np.testing.assert_array_equal(first.x, design)
+    paper = tune("least-squares", "circle", max_evals=1, quiet=True, duration=0.1).result
+    np.testing.assert_allclose(paper.x, untuned_gains(), rtol=1e-12)

@@ -11,7 +11,11 @@ residual and the m x d Jacobian itself, while here
 * **the Jacobian is one batch**: x and its d forward-difference neighbours
   x + s_i·e_i (central differences: x ± s_i·e_i) are a single
   `Problem.evaluate_residuals` call, which the episode engine runs in
-  parallel; the batch counts all its d + 1 evaluations;
+  parallel; the batch counts all its d + 1 evaluations. After an accepted
+  step, x is the trial point the previous batch evaluated: the batch then
+  holds the neighbours only, and x's inner products with them come from the
+  residuals the problem kept (`evaluate_residuals(..., against=x)`), so no
+  point is evaluated twice (d evaluations per Jacobian, not d + 1);
 * **only inner products are kept**: the batch's Gram matrix G = R·Rᵀ of its
   residual vectors gives M = Tᵀ·G·T, the Gram matrix of [J, r] (T holds the
   difference quotients' coefficients), which is all the model needs:
@@ -25,11 +29,13 @@ residual and the m x d Jacobian itself, while here
   to the objective, the trial steps and the difference neighbours alike. The
   box-bounded model step is `scipy.optimize.lsq_linear` (BVLS, exact); if it
   breaks the constraint, `constrained_step` says what happens:
-  "subproblem" minimizes the same model under the constraint, linearized
-  at x and relinearized at each infeasible answer (SLSQP within box and
-  trust region; the exact constraint inside SLSQP cost a second of
-  constraint evaluations per step), then shortens the answer until it is
-  feasible; "backtrack" shortens the box-bounded step until it is feasible. A difference
+  "subproblem" minimizes the same model under the constraint itself,
+  nonlinear (SLSQP within box and trust region, the constraint's Jacobian by
+  one batch of forward differences of the cheap constraint per SLSQP
+  iteration), so a step can follow a curved bound such as Ms = 2 instead of
+  stalling on it; an answer SLSQP's tolerance left outside is shortened until
+  it is feasible; "backtrack" shortens the box-bounded step until it is
+  feasible. A difference
   neighbour that breaks the constraint or leaves the box is taken on the
   other side, then at a quarter and a sixteenth of the step; a coordinate
   with no feasible neighbour is held fixed for that step.
@@ -42,7 +48,9 @@ sets Δ to a quarter of its length. A descent ends when Δ falls below
 `min_radius` or the model predicts a decrease below `ftol`·f; then the method
 restarts from a point drawn about the best point so far (normal, σ =
 `restart_sigma` in unit-cube units, clipped to the box, redrawn until it
-satisfies the constraint), so a run uses all of its budget.
+satisfies the constraint), so a run uses all of its budget. The first descent
+starts, with a loop model that carries an Ms bound (`minimize(loops=...)`),
+from the MIGO design (`tuners.migo`, `start`), else from x0.
 
 Coordinates are the unit cube's (`tuners.space`): for the PID box, log-gains,
 so a difference step of s multiplies a gain by (upper/lower)^s.
@@ -56,6 +64,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from scipy import optimize
 
+from tuners.migo import MIGO
 from tuners.validation import check_choice, check_positive
 
 if TYPE_CHECKING:
@@ -68,12 +77,14 @@ NEIGHBOUR_SHRINK = (1.0, 0.25, 0.0625)
 BACKTRACKS = 40
 """Shortenings of a step (by `BACKTRACK_FACTOR` each) before a constrained step gives up (the region shrinks)."""
 BACKTRACK_FACTOR = 0.8
-LINEARIZATIONS = 3
-"""Linearizations of the constraint per constrained step (the subproblem's SQP iterations)."""
+SUBPROBLEM_ITERATIONS = 30
+"""SLSQP iterations of a constrained step at most (each costs one batch of d + 1 constraint values)."""
+SUBPROBLEM_FTOL = 1e-10
+"""SLSQP's tolerance on the model, which is scaled to 1 at the step's base: a relative decrease."""
 CONSTRAINT_DELTA = 1e-6
 """Forward-difference step (unit cube) of the constraint's Jacobian."""
 CONSTRAINT_MARGIN = 1e-6
-"""The linearized constraint is asked to hold with this margin, for the curvature the linearization misses."""
+"""The constraint is asked to hold with this margin inside SLSQP, whose answers may break it by its tolerance."""
 RESTART_DRAWS = 200
 """Draws of a feasible restart point; σ shrinks by 2% per infeasible draw."""
 
@@ -96,7 +107,10 @@ class LeastSquares:
     restart_sigma: float = 0.2
     """Spread of the restart points about the best point so far, unit cube."""
     constrained_step: str = "subproblem"
-    """With a constraint: "subproblem" (SLSQP on the model under the constraint) or "backtrack"."""
+    """With a constraint: "subproblem" (SLSQP on the model under the exact constraint) or "backtrack"."""
+    start: str = "migo"
+    """"migo": the first descent starts from the MIGO design (`tuners.migo`) when the problem has a loop model
+    with an Ms bound, where the optimum lies on the bound as MIGO's design does; else, and with "x0", from x0."""
 
     name = "least-squares"
     deterministic = False
@@ -112,9 +126,12 @@ class LeastSquares:
         check_positive("ftol", self.ftol, "relative decrease")
         check_positive("restart_sigma", self.restart_sigma, "spread in unit-cube coordinates")
         check_choice("constrained_step", self.constrained_step, ("subproblem", "backtrack"))
+        check_choice("start", self.start, ("migo", "x0"))
 
     def run(self, problem: Problem, rng: np.random.Generator, x0: np.ndarray | None = None) -> None:
         x = np.full(problem.box.dim, 0.5) if x0 is None else np.asarray(x0, dtype=float)
+        if self.start == "migo" and problem.loops is not None and problem.loops.bound is not None:
+            x = MIGO().design(problem)[0]
         if not _feasible(problem, x[None])[0]:
             x = self._restart_point(problem, rng, x)
         while True:
@@ -135,6 +152,8 @@ class LeastSquares:
                 return
             length = float(np.abs(p).max())
             trial = np.clip(x + p, 0.0, 1.0)
+            if np.array_equal(trial, x):
+                return  # a step below the coordinates' resolution: the descent has converged
             f_trial = problem.evaluate(trial[None])[0]
             problem.end_iteration()
             rho = (f - f_trial) / predicted
@@ -144,14 +163,18 @@ class LeastSquares:
                 elif rho < 0.25:
                     radius = 0.5 * radius
                 x = trial
-                f, M, free = self._linearize(problem, x)
+                f, M, free = self._linearize(problem, x, f_trial)
             else:
                 radius = 0.25 * length
                 if radius < self.min_radius:
                     return
 
-    def _linearize(self, problem: Problem, x: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-        """f(x), M (d + 1, d + 1) the Gram matrix of [J, r] at x, and which coordinates have a Jacobian column."""
+    def _linearize(self, problem: Problem, x: np.ndarray,
+                   f_x: float | None = None) -> tuple[float, np.ndarray, np.ndarray]:
+        """f(x), M (d + 1, d + 1) the Gram matrix of [J, r] at x, and which coordinates have a Jacobian column.
+
+        `f_x`: x's value, when x was the previous batch's point: then the batch holds only its neighbours, and
+        x's inner products with them come from the residuals the problem kept (no point is evaluated twice)."""
         d = len(x)
         steps = self._difference_steps(problem, x)
         central = np.zeros(d, dtype=bool)
@@ -160,10 +183,23 @@ class LeastSquares:
             central = (steps != 0) & _inside(backward) & _feasible(problem, backward)
         forward_rows = np.flatnonzero(steps != 0)
         backward_rows = np.flatnonzero(central)
-        U = np.vstack([x[None], x + np.diag(steps)[forward_rows], x - np.diag(steps)[backward_rows]])
-        values, gram = problem.evaluate_residuals(U)
-        if len(values) < len(U):
-            problem.exhausted()
+        neighbours = np.vstack([x + np.diag(steps)[forward_rows], x - np.diag(steps)[backward_rows]])
+        U = np.vstack([x[None], neighbours])
+        if f_x is None:
+            values, gram = problem.evaluate_residuals(U)
+            if len(values) < len(U):
+                problem.exhausted()
+        elif not len(neighbours):
+            return f_x, np.zeros((d + 1, d + 1)), np.zeros(d, dtype=bool)
+        else:
+            found, cross = problem.evaluate_residuals(neighbours, against=x)
+            if len(found) < len(neighbours):
+                problem.exhausted()
+            values = np.concatenate([[f_x], found])
+            gram = np.empty((len(U), len(U)))
+            gram[0, 0] = f_x
+            gram[0, 1:] = gram[1:, 0] = cross[:, 0]
+            gram[1:, 1:] = cross[:, 1:]
         problem.end_iteration()
         good = np.isfinite(values)
         T = np.zeros((len(U), d + 1))
@@ -247,31 +283,42 @@ def _least_squares_form(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def _constrained_step(problem: Problem, x: np.ndarray, M: np.ndarray, free: np.ndarray, lower: np.ndarray,
                       upper: np.ndarray) -> np.ndarray:
-    """The model's minimizer under the constraint, linearized (SQP-like): SLSQP on the model with
-    c(x + p0) + C·(p - p0) <= -`CONSTRAINT_MARGIN` (C by one batch of forward differences at x + p0), from
-    p0 = 0 and then from each infeasible answer, `LINEARIZATIONS` times at most; the last answer is returned
-    (the caller backtracks it into the feasible set)."""
+    """The model's minimizer under the exact constraint: SLSQP on [q; 1]ᵀ·M·[q; 1] (the free coordinates' step q,
+    within box and trust region) with c(x + q) <= -`CONSTRAINT_MARGIN` itself, its Jacobian by one batch of
+    forward differences (`CONSTRAINT_DELTA`) at each point SLSQP asks about. Starts from q = 0 (x is feasible);
+    the caller checks the answer and backtracks it if SLSQP's tolerance left it outside."""
     scale = max(M[-1, -1], np.finfo(float).tiny)
     H, g = M[:-1, :-1][np.ix_(free, free)] / scale, M[:-1, -1][free] / scale
     identity = np.eye(len(x))[free]
-    anchor = np.zeros(free.sum())
-    for _ in range(LINEARIZATIONS):
+    values: dict[bytes, np.ndarray] = {}
+
+    def point(q: np.ndarray) -> np.ndarray:
         at = x.copy()
-        at[free] += anchor
-        here = problem.constraints(at[None])[0]
-        C = ((problem.constraints(at + CONSTRAINT_DELTA * identity) - here) / CONSTRAINT_DELTA).T
-        offset = here - C @ anchor + CONSTRAINT_MARGIN
-        solution = optimize.minimize(lambda q: q @ H @ q + 2.0 * g @ q + 1.0, anchor,
-                                     jac=lambda q: 2.0 * (H @ q + g), method="SLSQP",
-                                     bounds=optimize.Bounds(lower, upper),
-                                     constraints={"type": "ineq", "fun": lambda q, o=offset, C=C: -(o + C @ q),
-                                                  "jac": lambda q, C=C: -C},
-                                     options={"maxiter": 100, "ftol": 1e-12})
-        anchor = np.clip(solution.x, lower, upper)
-        p = np.zeros_like(x)
-        p[free] = anchor
-        if _feasible(problem, (x + p)[None])[0]:
-            break
+        at[free] += q
+        return at
+
+    def constraint(q: np.ndarray) -> np.ndarray:
+        """c(x + q) + margin (c,); the last few kept, for the Jacobian's base."""
+        key = q.tobytes()
+        if key not in values:
+            if len(values) > 8:
+                values.clear()
+            values[key] = problem.constraints(point(q)[None])[0] + CONSTRAINT_MARGIN
+        return values[key]
+
+    def jacobian(q: np.ndarray) -> np.ndarray:
+        """(c, free) by forward differences: one batch of constraint values."""
+        return ((problem.constraints(point(q) + CONSTRAINT_DELTA * identity) + CONSTRAINT_MARGIN
+                 - constraint(q)) / CONSTRAINT_DELTA).T
+
+    solution = optimize.minimize(lambda q: q @ H @ q + 2.0 * g @ q + 1.0, np.zeros(free.sum()),
+                                 jac=lambda q: 2.0 * (H @ q + g), method="SLSQP",
+                                 bounds=optimize.Bounds(lower, upper),
+                                 constraints={"type": "ineq", "fun": lambda q: -constraint(q),
+                                              "jac": lambda q: -jacobian(q)},
+                                 options={"maxiter": SUBPROBLEM_ITERATIONS, "ftol": SUBPROBLEM_FTOL})
+    p = np.zeros_like(x)
+    p[free] = np.clip(solution.x, lower, upper)
     return p
 
 
