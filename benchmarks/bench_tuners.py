@@ -17,10 +17,15 @@ rest (the method's own work, bookkeeping and checkpoint writes), then the
 paper's full GA protocol (500 generations of 60) once, unless
 --skip-protocol.
 
+--migo: the classical design (`tuners.migo`) on each preset: the design's seconds, its Ms per joint, and its
+ITSE on the four scenarios (whole episodes) beside the shipped tuned gains' (`puma_env/episodes/tuned_gains/`,
+whose circle ITSE is the best known, f_best).
+
 Run: python benchmarks/bench_tuners.py [--presets paper hardware] [--methods ...] [--seeds N] [--budget B]
                                        [--duration S (0: the whole path)] [--method-budget METHOD=B ...]
                                        [--out DIR] [--saved-only]
      python benchmarks/bench_tuners.py --overhead [--skip-protocol]
+     python benchmarks/bench_tuners.py --migo [--presets paper hardware]
 """
 
 from __future__ import annotations
@@ -35,10 +40,17 @@ from types import SimpleNamespace
 import numpy as np
 
 from puma_env.episodes.engine import Episode
-from puma_env.episodes.gains import untuned_gains
+from puma_env.episodes.gains import TUNED_GAINS_DIR, untuned_gains
 from puma_env.reproduction.runtime_report import ert_header, ert_rows, markdown_table, runs_of, write_ecdf
-from puma_env.reproduction.tuning import PAPER_GENERATIONS, ITSEObjective, search_box, tune
-from tuners import METHODS, IterationRecord, make_method, minimize
+from puma_env.reproduction.tuning import (
+    PAPER_GENERATIONS,
+    ITSEObjective,
+    evaluate_scenarios,
+    loop_model,
+    search_box,
+    tune,
+)
+from tuners import METHODS, MIGO, IterationRecord, make_method, minimize
 from tuners.runtime import best_value, ert_per_target, median_evaluations
 
 COMPARED = ("least-squares", "per-joint", "cma", "gps", "ga-gps", "ngopt", "optuna-cma", "optuna-tpe")
@@ -159,6 +171,25 @@ def overhead(skip_protocol: bool) -> None:
               f"best ITSE {run.result.fun:.4g}")
 
 
+def migo_design(presets: list[str]) -> None:
+    """Per preset: the MIGO design's time, Ms and ITSE on the four scenarios beside the shipped tuned gains'."""
+    for preset in presets:
+        with Episode(trajectory="circle", preset=preset) as episode:
+            loops = loop_model(episode)
+        box = search_box(preset)
+        start = time.perf_counter()
+        result = minimize(MIGO(), lambda X: np.zeros(len(X)), box, loops=loops)
+        seconds = time.perf_counter() - start
+        shipped = json.loads((TUNED_GAINS_DIR / f"{preset}.json").read_text())["itse"]
+        scores = evaluate_scenarios(result.x, preset=preset)
+        print(f"\n{preset}: MIGO design in {seconds:.1f} s, Ms bound {result.extra['ms_bound']:g}, Ms per joint "
+              f"{np.array2string(np.array(result.extra['ms']), precision=4)}")
+        print(f"gains / k0: {np.array2string(result.x / untuned_gains(preset), precision=3, max_line_width=120)}")
+        rows = [[name, f"{s.itse[0]:.6g}", f"{shipped[name]:.6g}", f"{s.itse[0] / shipped[name]:.3f}"]
+                for name, s in scores.items()]
+        print("\n".join(markdown_table(["scenario", "MIGO ITSE", "shipped tuned ITSE", "ratio"], rows)))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--trajectory", default="circle", choices=["circle", "butterfly"],
@@ -178,8 +209,11 @@ def main() -> None:
                         help="report the runs saved in --out so far, running nothing")
     parser.add_argument("--overhead", action="store_true", help="time each method's own cost instead")
     parser.add_argument("--skip-protocol", action="store_true", help="with --overhead: skip the 500-generation GA")
+    parser.add_argument("--migo", action="store_true", help="the MIGO design's ITSE beside the shipped gains' instead")
     args = parser.parse_args()
-    if args.overhead:
+    if args.migo:
+        migo_design(args.presets)
+    elif args.overhead:
         overhead(args.skip_protocol)
     else:
         runtime_to_target(args.presets, args.out, args.saved_only, tuple(args.methods),

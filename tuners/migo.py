@@ -170,12 +170,18 @@ class MIGO:
             points[..., self.integral] = ki
             return feasible(points)
 
-        low, high = np.zeros((k, b)), np.ones((k, b))
-        top, bottom = at(high), at(low)
-        for _ in range(halvings):
-            middle = 0.5 * (low + high)
-            ok = at(middle)
-            low, high = np.where(ok, middle, low), np.where(ok, high, middle)
+        top, bottom = at(np.ones((k, b))), at(np.zeros((k, b)))
+        low = np.zeros((k, b))
+        rows = np.flatnonzero((bottom & ~top).any(axis=1))  # candidates with a loop whose ki the bound stops
+        if rows.size:
+            candidates = candidates[rows]
+            k = len(rows)
+            lower, upper = np.zeros((k, b)), np.ones((k, b))
+            for _ in range(halvings):
+                middle = 0.5 * (lower + upper)
+                ok = at(middle)
+                lower, upper = np.where(ok, middle, lower), np.where(ok, upper, middle)
+            low[rows] = lower
         return np.where(top, 1.0, np.where(bottom, low, -1.0))
 
 
