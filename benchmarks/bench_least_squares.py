@@ -11,12 +11,18 @@
   allocation (tracemalloc) of the batch, both presets.
 * --variants: least-squares variants (forward or central differences, the
   constrained step or backtracking) on the hardware circle, seeds 1-2.
+* --cross: on the hardware preset's whole circle, at k0 and at the MIGO design,
+  the forward-difference Jacobian (step 1e-2, on the side that keeps the Ms
+  bound) split by joints: for each gain, the norm of its column in the other
+  joints' residuals over the norm in its own joint's, and over the whole
+  Jacobian the cross-joint share ||J_cross|| / ||J||: how far from block
+  diagonal (one 3-gain block per joint) it is.
 * --traces RUNS OUT: the convergence traces (best ITSE against episodes, one
   line per seed) of the whole-circle runs `benchmarks/bench_tuners.py
   --duration 0` saved in RUNS, for least-squares, per-joint and CMA-ES, as
   OUT/traces_<preset>.png.
 
-Run: python benchmarks/bench_least_squares.py [--steps] [--memory] [--variants] [--duration S] [--budget B]
+Run: python benchmarks/bench_least_squares.py [--steps] [--memory] [--variants] [--cross] [--duration S] [--budget B]
      python benchmarks/bench_least_squares.py --traces RUNS OUT
 """
 
@@ -32,7 +38,7 @@ import numpy as np
 
 from puma_env.episodes.engine import Episode
 from puma_env.episodes.gains import untuned_gains
-from puma_env.reproduction.tuning import ITSEObjective, ms_constraint, search_box
+from puma_env.reproduction.tuning import ITSEObjective, loop_model, ms_constraint, search_box
 from tuners import LeastSquares, minimize
 
 STEPS = (1e-4, 3e-4, 1e-3, 3e-3, 1e-2, 3e-2)
@@ -50,6 +56,33 @@ def jacobian_disagreement(preset: str, duration: float) -> None:
         r = episode.run(box.from_unit(U), residuals=True).residuals.reshape(len(U), -1)
         forward, backward = (r[1:19] - r[0]) / h, (r[0] - r[19:]) / h
         print(f"{h:14.0e} {2 * np.linalg.norm(forward - backward) / np.linalg.norm(forward + backward):13.3g}")
+
+
+def cross_joint_terms(h: float = 1e-2) -> None:
+    with Episode(trajectory="circle", preset="hardware") as episode:
+        box, constraint = search_box("hardware"), ms_constraint(episode)
+        design = minimize("migo", lambda X: np.zeros(len(X)), box, loops=loop_model(episode)).x
+        for name, gains in (("k0", untuned_gains("hardware")), ("MIGO design", design)):
+            u0 = box.to_unit(gains)
+            d = len(u0)
+            forward = u0 + h * np.eye(d)
+            signs = np.where((constraint(box.from_unit(forward)) <= 0).all(axis=1) & (forward.max(axis=1) <= 1),
+                             1.0, -1.0)
+            U = np.vstack([u0, u0 + h * signs[:, None] * np.eye(d)])
+            keeps = (constraint(box.from_unit(U[1:])) <= 0).all(axis=1)
+            r = episode.run(box.from_unit(U), residuals=True).residuals  # (n, nsteps, 6); inf past the bound
+            J = np.where(keeps[:, None, None], r[1:] - r[0], 0.0) / (h * signs[:, None, None])  # (d, nsteps, 6)
+            own = np.array([np.linalg.norm(J[i, :, i % 6]) for i in range(d)])
+            total = np.linalg.norm(J, axis=(1, 2))
+            cross = np.sqrt(np.maximum(total**2 - own**2, 0.0))
+            print(f"{name}: cross-joint / own-joint column norm (-: both neighbours break the bound; "
+                  f"{keeps.sum()} of {d} keep it)")
+            for t, gain in enumerate(("kp", "ki", "kd")):
+                ratios = " ".join(f"{cross[i] / own[i]:7.3f}" if keeps[i] else "      -"
+                                  for i in range(6 * t, 6 * t + 6))
+                print(f"  {gain}1..{gain}6 {ratios}")
+            share = np.linalg.norm(cross[keeps]) / np.linalg.norm(total[keeps])
+            print(f"  ||J_cross|| / ||J|| = {share:.3f}")
 
 
 def batch_memory() -> None:
@@ -114,12 +147,16 @@ def main() -> None:
     parser.add_argument("--steps", action="store_true")
     parser.add_argument("--memory", action="store_true")
     parser.add_argument("--variants", action="store_true")
+    parser.add_argument("--cross", action="store_true")
     parser.add_argument("--duration", type=float, default=1.0, help="episode length for --steps, --variants (s)")
     parser.add_argument("--budget", type=int, default=400, help="episodes per --variants run")
     parser.add_argument("--traces", nargs=2, type=Path, metavar=("RUNS", "OUT"))
     args = parser.parse_args()
     if args.traces:
         traces(*args.traces)
+        return
+    if args.cross:
+        cross_joint_terms()
         return
     everything = not (args.steps or args.memory or args.variants)
     if args.steps or everything:
