@@ -580,8 +580,8 @@ def write_report(rep: Reproduction, out: Path, *, videos: bool = True) -> Path:
         f"* Mode: **{p.name}**: {p.seeds} seeds; GA {p.ga_generations} generations of 60; hybrids "
         f"{p.hybrid_generations} GA generations then SA/GPS; SA, GPS, hybrids, CMA-ES, per-joint and least-squares "
         f"{p.evals} "
-        "episodes each; MIGO, the classical design on the joint loops' model (largest ki with Ms <= 2 per "
-        "joint), one episode, the one that scores it"
+        "episodes each; MIGO, the classical design on the joint loops' model (per joint the largest ki under "
+        "a bound on the maximum sensitivity, the preset's or MIGO's 2.0), one episode, the one that scores it"
         + ("" if p.name == "full" else " (the paper's protocol is `--full`: 500 generations, 5 seeds)"),
         f"* Tuning scenario: **{scenario_name(*rep.tune_on)}** (the paper does not say; option `--tune-on`). "
         "Every tuned gain set is then scored on all four scenarios. GPS and MIGO draw no random numbers, so one "
