@@ -132,15 +132,18 @@ def _characteristic(g: np.ndarray, polys: np.ndarray) -> np.ndarray:
 
 @cache
 def _frequency_responses(timestep: float, delay: bool, derivative_filter: float | None,
-                         plant: LoopPlant | None) -> np.ndarray:
-    """(6, 4, FREQUENCIES) A0..A3 of each joint on the sweep's points e^(jωh), computed once per loop structure
-    (tuners call `bound_margins` for single points many times)."""
+                         plant: LoopPlant | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A0..A3 of each joint on the sweep's points e^(jωh), computed once per loop structure (tuners call
+    `bound_margins` for single points many times): real and imaginary parts of A0 (6, F) and of A1..A3
+    (6, 3, F), and |A0|² (6, F), so that a batch's |A0 + kp·A1 + ki·A2 + kd·A3| is two real contractions."""
     polys = loop_polynomials(timestep, delay, derivative_filter, plant)
     z = np.exp(1j * sweep_frequencies(timestep) * timestep)
     powers = z[None, :] ** np.arange(polys.shape[-1])[:, None]
     response = polys @ powers
-    response.flags.writeable = False
-    return response
+    parts = (np.ascontiguousarray(response.real), np.ascontiguousarray(response.imag), np.abs(response[:, 0]) ** 2)
+    for part in parts:
+        part.flags.writeable = False
+    return parts
 
 
 def sensitivity(gains: np.ndarray, timestep: float = params.TIMESTEP, delay: bool = False,
@@ -148,17 +151,23 @@ def sensitivity(gains: np.ndarray, timestep: float = params.TIMESTEP, delay: boo
     """S(e^(jωh)) = 1/(1 + L) (n, 6, FREQUENCIES) of each joint's loop on the sweep (`sweep_frequencies`);
     the complementary sensitivity is T = 1 - S."""
     g = np.atleast_2d(gains)
-    response = _frequency_responses(timestep, delay, derivative_filter, plant)
-    char = (response[None, :, 0] + g[:, :6, None] * response[None, :, 1] + g[:, 6:12, None] * response[None, :, 2]
-            + g[:, 12:, None] * response[None, :, 3])
-    return response[None, :, 0] / char
+    real, imag, _ = _frequency_responses(timestep, delay, derivative_filter, plant)
+    k = np.stack([g[:, :6], g[:, 6:12], g[:, 12:]], axis=-1)
+    a0 = real[:, 0] + 1j * imag[:, 0]
+    char = a0[None] + np.einsum("njk,jkf->njf", k, real[:, 1:] + 1j * imag[:, 1:])
+    return a0[None] / char
 
 
 def _margins(gains: np.ndarray, timestep: float, delay: bool, derivative_filter: float | None,
              plant: LoopPlant | None) -> tuple[np.ndarray, np.ndarray]:
     """Per joint (n, 6): the peak of |S| over the sweep, and the closed loop's spectral radius."""
-    peak = np.max(np.abs(sensitivity(gains, timestep, delay, derivative_filter, plant)), axis=-1)
-    radius = np.abs(closed_loop_poles(gains, timestep, delay, derivative_filter, plant)).max(axis=-1)
+    g = np.atleast_2d(gains)
+    real, imag, a0_squared = _frequency_responses(timestep, delay, derivative_filter, plant)
+    k = np.stack([g[:, :6], g[:, 6:12], g[:, 12:]], axis=-1)
+    char_real = real[None, :, 0] + np.einsum("njk,jkf->njf", k, real[:, 1:])
+    char_imag = imag[None, :, 0] + np.einsum("njk,jkf->njf", k, imag[:, 1:])
+    peak = np.sqrt(np.max(a0_squared[None] / (char_real**2 + char_imag**2), axis=-1))
+    radius = np.abs(closed_loop_poles(g, timestep, delay, derivative_filter, plant)).max(axis=-1)
     return peak, radius
 
 

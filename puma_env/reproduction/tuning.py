@@ -30,12 +30,12 @@ import numpy as np
 from puma_env.episodes.controllers import gain_bounds, gain_names, untuned_gains
 from puma_env.episodes.engine import Episode
 from puma_env.episodes.metrics import EpisodeResult
-from puma_env.episodes.robustness import bound_margins, loop_plant
+from puma_env.episodes.robustness import bound_margins, loop_plant, max_sensitivity
 from puma_env.episodes.setup import ROBUST, options_record
 from puma_env.reproduction.figures import convergence_plot
 from puma_env.reproduction.paper import GA_GENERATIONS, SCENARIOS
 from puma_env.rundir import run_directory, write_csv, write_text
-from tuners import Box, Result, make_method, minimize
+from tuners import Box, Loops, Result, make_method, minimize
 from tuners.ga import GA
 from tuners.validation import check_integer
 
@@ -182,6 +182,27 @@ def ms_constraint(episode: Episode | Sequence[Episode]) -> Callable[[np.ndarray]
     return lambda gains: bound_margins(gains, bound, s.timestep, s.delay, s.derivative_filter, plant)
 
 
+def loop_model(episode: Episode | Sequence[Episode]) -> Loops | None:
+    """The PID's six joint loops as model-based methods (`tuners.migo`) see them: gain sets (n, 18) -> each joint
+    loop's Ms (n, 6) (`robustness.max_sensitivity`, with the servo's timestep, delay and derivative filter, or
+    the paper's PID without a servo, on the scenario's arm), and the episode's Ms bound (None on the paper
+    preset); None for computed torque, whose loops the model does not describe. For several episodes (a
+    scenario set), each loop's largest Ms over them."""
+    if not isinstance(episode, Episode):
+        models = [loop_model(e) for e in episode]
+        if any(m is None for m in models):
+            return None
+        return Loops(lambda gains: np.max([m.sensitivity(gains) for m in models], axis=0), models[0].bound)
+    o = episode.options
+    if o.controller != "pid":
+        return None
+    plant = loop_plant(o.payload, o.mass_scale, o.friction_scale)
+    if episode.servo is None:
+        return Loops(lambda gains: max_sensitivity(gains, o.timestep, plant=plant), o.ms_bound)
+    s = episode.servo.settings
+    return Loops(lambda gains: max_sensitivity(gains, s.timestep, s.delay, s.derivative_filter, plant), o.ms_bound)
+
+
 @dataclass
 class TuningRun:
     """A finished tuning run: the optimizer's result and the tuned gains' scores."""
@@ -273,8 +294,8 @@ def tune(
     with directory as out_dir:
         result = minimize(
             optimizer, ITSEObjective(episodes, nthread, cluster, per_joint=optimizer.block_scores,
-                                     residuals=optimizer.residuals, robust=robust, stop=stop),
-            search_box(preset, controller), seed=seed, constraint=ms_constraint(episodes),
+                                     residuals=getattr(optimizer, "residuals", False), robust=robust, stop=stop),
+            search_box(preset, controller), seed=seed, constraint=ms_constraint(episodes), loops=loop_model(episodes),
             x0=untuned_gains(controller, preset), max_evals=max_evals, max_iter=generations,
             checkpoint=None if out_dir is None else out_dir / CHECKPOINT_NAME, resume=resume, quiet=quiet,
             identity={"trajectory": options_record({"trajectory": trajectory})["trajectory"],
