@@ -157,7 +157,7 @@ CASES = [
     # the command line: argument errors exit 2 with argparse's usage
     Bad("cli-unknown-method", _fixed(["tune", "--method", "newton"]), 2, r"invalid choice: 'newton'"),
     Bad("cli-unknown-trajectory", _fixed(["tune", "--method", "ga", "--trajectory", "square"]), 2,
-        r"argument --trajectory: invalid choice: 'square'"),
+        r"argument --trajectory: must be one of circle, butterfly or a CSV file .*got 'square'"),
     Bad("cli-zero-budget", _fixed(["tune", "--method", "ga", "--max-evals", "0"]), 2,
         r"argument --max-evals: must be a positive integer, got 0"),
     Bad("cli-negative-budget", _fixed(["tune", "--method", "ga", "--generations", "-5"]), 2,

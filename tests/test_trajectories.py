@@ -111,7 +111,7 @@ def test_jump_through_a_configuration_boundary_is_rejected():
     ({"trajectory": lambda t: t}, "duration is required"),
     ({"trajectory": "circle", "duration": -1.0}, "duration must be"),
     ({"trajectory": "circle", "timestep": 0.0}, "timestep must be"),
-    ({"trajectory": np.zeros((5, 2))}, r"positions \(n, 3\) or poses \(n, 4, 4\)"),
+    ({"trajectory": np.zeros((5, 2))}, r"positions \(n, 3\), poses \(n, 4, 4\) or joint angles \(n, 6\)"),
 ])
 def test_bad_trajectory_arguments(kwargs, match):
     with pytest.raises(ValueError, match=match):
