@@ -34,6 +34,7 @@ from puma_env.model.load import load_model
 from puma_env.reproduction.paper import SCENARIOS
 from puma_env.rundir import run_kind
 from puma_env.scenario_args import (
+    ArgumentGroup,
     add_scenario_arguments,
     describe_scenario,
     parse_scenario,
@@ -127,7 +128,7 @@ def _video(text: str) -> str:
     return text
 
 
-def _parent(title: str) -> tuple[argparse.ArgumentParser, argparse._ArgumentGroup]:
+def _parent(title: str) -> tuple[argparse.ArgumentParser, ArgumentGroup]:
     parser = argparse.ArgumentParser(add_help=False)
     return parser, parser.add_argument_group(title)
 

@@ -15,6 +15,7 @@ import math
 import types
 import typing
 from dataclasses import fields
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -56,7 +57,13 @@ def _trajectory(text: str) -> str:
                                      f"(t,x,y,z or t,q1,...,q6), got {text!r}")
 
 
-def add_scenario_arguments(group: argparse._ArgumentGroup, *, trajectory_default: str | None = "circle",
+class ArgumentGroup(Protocol):
+    """What the scenario flags are added to: an `argparse` parser or one of its argument groups."""
+
+    def add_argument(self, *names: str, **settings: Any) -> argparse.Action: ...
+
+
+def add_scenario_arguments(group: ArgumentGroup, *, trajectory_default: str | None = "circle",
                            extra_trajectories: tuple[str, ...] = (), plane_height: bool = True) -> None:
     """The scenario flags, into an argument group (`trajectory_default` None: the command chooses;
     `plane_height` False: no `--height`, for the commands whose `--height` is the video frame's)."""

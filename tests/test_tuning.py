@@ -165,6 +165,8 @@ def test_computed_torque_has_no_ms_bound_so_every_method_tunes_it_under_the_hard
         assert ms_constraint(ct) is None
         gains = np.tile(controller_gains("computed_torque", "hardware"), (3, 1)) * [[1.0], [3.0], [0.3]]
         assert np.all(ct.run(gains).violation == 0.0), "the episode's own word: no bound"
-    for method in [m for m in METHODS if m not in PEERS]:
+    for method in [m for m in METHODS if m not in (*PEERS, "migo")]:
         run = tune(method, seed=0, max_evals=30, generations=2, quiet=True, controller="computed_torque", **hardware)
         assert run.result.x.shape == (12,) and math.isfinite(run.result.fun), method
+    with pytest.raises(ValueError, match="migo designs on a model of the loops"):  # the PID's loops, not these
+        tune("migo", quiet=True, controller="computed_torque", **hardware)

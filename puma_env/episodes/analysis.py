@@ -255,9 +255,10 @@ def _effort_figures(traced: EpisodeTrace, options: EpisodeOptions,
     h = options.timestep
     current = traced.current
     voltage = traced.voltage
-    if voltage is None:
+    if voltage is None or current is None:
         nan = math.nan
-        return [{"peak_voltage": nan, "rms_voltage": nan, "peak_current": float(np.abs(current[:, j]).max()),
+        peak = [nan] * params.NJOINTS if current is None else np.abs(current).max(axis=0)
+        return [{"peak_voltage": nan, "rms_voltage": nan, "peak_current": float(peak[j]),
                  "saturation_fraction": nan, "energy_j": nan} for j in range(params.NJOINTS)]
     saturated = np.zeros(voltage.shape, dtype=bool)
     if options.voltage_limit is not None:

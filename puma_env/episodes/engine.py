@@ -40,7 +40,7 @@ from puma_env.episodes.setup import CONTROL_SPEC, EpisodeOptions, EpisodeSetup, 
 from puma_env.episodes.trajectories import JointReference
 from puma_env.model.checks import check_count, shown
 from puma_env.model.kinematics import tool_position
-from puma_env.model.motor import armature_currents
+from puma_env.model.motor import armature_currents, has_current_state
 
 if TYPE_CHECKING:
     from puma_env.distributed import Cluster
@@ -217,7 +217,8 @@ class EpisodeTrace:
         voltage: the armature voltage held over each step, from t_k to t_(k+1) (n - 1, 6), V: what the
             amplifier delivers (after its limits, the disturbance included where it enters as a voltage);
             None for a controller whose voltages are not traced (computed torque).
-        current: the paper's armature current at each sample (n, 6), A.
+        current: the paper's armature current at each sample (n, 6), A; None for a model built without
+            inductance, whose current is no state.
     """
 
     t: np.ndarray
@@ -227,7 +228,7 @@ class EpisodeTrace:
     tool: np.ndarray
     tool_ref: np.ndarray
     voltage: np.ndarray | None
-    current: np.ndarray
+    current: np.ndarray | None
 
     @property
     def error(self) -> np.ndarray:
@@ -259,8 +260,8 @@ def trace(episode: Episode, gains: np.ndarray) -> EpisodeTrace:
                                    episode.options.voltage_limit)
     qpos, qvel = state_slices(model)
     q = states[:, qpos]
-    return EpisodeTrace(ref.t, q, ref.q, states[:, qvel], tool_position(q), ref.position, voltage,
-                        armature_currents(model, states))
+    current = armature_currents(model, states) if has_current_state(model) else None
+    return EpisodeTrace(ref.t, q, ref.q, states[:, qvel], tool_position(q), ref.position, voltage, current)
 
 
 def evaluate(

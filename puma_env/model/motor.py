@@ -88,9 +88,15 @@ def armature_currents(model: mujoco.MjModel, states: np.ndarray) -> np.ndarray:
     return np.asarray(states)[..., 1 + model.nq + model.nv + _current_addresses(model)] / CURRENT_SCALE
 
 
+def has_current_state(model: mujoco.MjModel) -> bool:
+    """Whether the model's motors keep their current as a state (built with inductance)."""
+    ids = [model.actuator(f"motor{j + 1}").id for j in range(params.NJOINTS)]
+    return bool(np.all(model.actuator_dynprm[ids, 0] > 0))
+
+
 def _current_addresses(model: mujoco.MjModel) -> np.ndarray:
     """Where motors 1..6 keep their current among the activations (the last of each motor's)."""
-    ids = [model.actuator(f"motor{j + 1}").id for j in range(params.NJOINTS)]
-    if not np.all(model.actuator_dynprm[ids, 0] > 0):
+    if not has_current_state(model):
         raise ValueError("the model has no current state: it was built without inductance")
+    ids = [model.actuator(f"motor{j + 1}").id for j in range(params.NJOINTS)]
     return model.actuator_actadr[ids] + model.actuator_actnum[ids] - 1
