@@ -38,6 +38,7 @@ from puma_env.scenario_args import (
     add_scenario_arguments,
     describe_scenario,
     parse_scenario,
+    positive_number,
     scenario_options,
     scenario_set,
 )
@@ -62,24 +63,23 @@ class Interrupted(KeyboardInterrupt):
 
 # -- option groups shared by the commands (argparse parents); add shared options here -------------------
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {value}")
-    return value
+def _integer(minimum: int) -> Callable[[str], int]:
+    """A parser of whole numbers >= minimum, 1 (positive) or 0 (non-negative)."""
+    what = "a positive integer" if minimum > 0 else "a non-negative integer"
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be {what}, got {text!r}") from None
+        if value < minimum:
+            raise argparse.ArgumentTypeError(f"must be {what}, got {value}")
+        return value
+    return parse
 
 
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a positive number, got {text!r}") from None
-    if not (np.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"must be a positive finite number, got {text!r}")
-    return value
+_positive_int, _non_negative_int = _integer(1), _integer(0)
+_positive_float = positive_number
 
 
 def _at_most(limit: int) -> Callable[[str], int]:
@@ -90,16 +90,6 @@ def _at_most(limit: int) -> Callable[[str], int]:
             raise argparse.ArgumentTypeError(f"must lie in 1..{limit} (the model's off-screen buffer), got {value}")
         return value
     return parse
-
-
-def _non_negative_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {value}")
-    return value
 
 
 def _scheduler(text: str) -> str:

@@ -50,6 +50,10 @@ def _number(low: float, strict: bool, what: str = "must be"):
     return parse
 
 
+positive_number = _number(0.0, True)
+"""A parser of finite numbers above 0 (for any command's flags)."""
+
+
 def _trajectory(text: str) -> str:
     if text in TRAJECTORIES or text.lower().endswith(".csv"):
         return text
