@@ -20,42 +20,16 @@ from __future__ import annotations
 
 import csv
 import hashlib
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from puma_env.episodes.trajectories import DEFAULT_CONFIG, DEFAULT_ROTATION, MAX_JOINT_STEP, PathFile
 from puma_env.model import params
 from puma_env.model.kinematics import IKError, ikine
 
 TOOL_COLUMNS = ("t", "x", "y", "z")
 JOINT_COLUMNS = ("t", *(f"q{j + 1}" for j in range(params.NJOINTS)))
-
-
-@dataclass(frozen=True, eq=False)
-class PathFile:
-    """A path read from a CSV file, resampled to the control rate: what `EpisodeOptions.trajectory` takes.
-
-    Attributes:
-        name: the file's name (how runs and reports name the path).
-        digest: SHA-256 of the file's bytes (how a run recognises its path on resume).
-        kind: "tool" (positions, m) or "joints" (angles, rad).
-        samples: (n + 1, 3) positions or (n + 1, 6) angles at t = k·timestep.
-        timestep: the control period the samples are on, s.
-    """
-
-    name: str
-    digest: str
-    kind: str
-    samples: np.ndarray = field(repr=False)
-    timestep: float
-
-    @property
-    def duration(self) -> float:
-        return (len(self.samples) - 1) * self.timestep
-
-    def __repr__(self) -> str:
-        return f"PathFile({self.name!r}, sha256={self.digest[:16]})"
 
 
 def read_path_file(path: str | Path, timestep: float = params.TIMESTEP,
@@ -70,8 +44,6 @@ def read_path_file(path: str | Path, timestep: float = params.TIMESTEP,
         ValueError: the file cannot be read or breaks a rule of the module docstring; the message names
             the file, and the row (1 = the first after the header) and the column where it can.
     """
-    from puma_env.episodes.trajectories import DEFAULT_CONFIG, DEFAULT_ROTATION, MAX_JOINT_STEP
-
     path = Path(path)
     try:
         raw = path.read_bytes()

@@ -36,12 +36,11 @@ opens with a step, as in the paper.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
 
-from puma_env.episodes.path_files import PathFile
 from puma_env.model import params
 from puma_env.model.checks import check_real, real_array, shown
 from puma_env.model.kinematics import IKError, fkine, ikine
@@ -50,6 +49,33 @@ CIRCLE_DURATION = np.pi
 BUTTERFLY_DURATION = 2 * np.pi
 DEFAULT_HEIGHT = 0.15
 """Height of the paths' plane (the tool point) above the floor, m."""
+
+
+@dataclass(frozen=True, eq=False)
+class PathFile:
+    """A path read from a CSV file (`puma_env.episodes.path_files.read_path_file`), resampled to the control
+    rate: what `EpisodeOptions.trajectory` takes.
+
+    Attributes:
+        name: the file's name (how runs and reports name the path).
+        digest: SHA-256 of the file's bytes (how a run recognises its path on resume).
+        kind: "tool" (positions, m) or "joints" (angles, rad).
+        samples: (n + 1, 3) positions or (n + 1, 6) angles at t = k·timestep.
+        timestep: the control period the samples are on, s.
+    """
+
+    name: str
+    digest: str
+    kind: str
+    samples: np.ndarray = field(repr=False)
+    timestep: float
+
+    @property
+    def duration(self) -> float:
+        return (len(self.samples) - 1) * self.timestep
+
+    def __repr__(self) -> str:
+        return f"PathFile({self.name!r}, sha256={self.digest[:16]})"
 
 
 def tool_rotation(azimuth: float, elevation: float) -> np.ndarray:
