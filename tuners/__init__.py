@@ -16,8 +16,9 @@ from tuners.ga import GA
 from tuners.gps import GPS
 from tuners.hybrid import Hybrid
 from tuners.least_squares import LeastSquares
+from tuners.loops import Loops
 from tuners.method import Method
-from tuners.migo import MIGO, Loops
+from tuners.migo import MIGO
 from tuners.minimize import METHODS, make_method, minimize
 from tuners.peers import NGOpt, Optuna
 from tuners.per_joint import PerJoint

@@ -39,6 +39,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from tuners.loops import Loops
 from tuners.validation import check_integer, check_number
 
 if TYPE_CHECKING:
@@ -49,21 +50,6 @@ MIGO_DEFAULT_BOUND = 2.0
 least conservative design, which is also the hardware preset's bound."""
 CHUNK = 64
 """Points per call of the loops' model: its frequency sweep holds (points, loops, frequencies) complex numbers."""
-
-
-@dataclass(frozen=True)
-class Loops:
-    """A model of the loops a point's gains close: each loop's maximum sensitivity, and the bound it must keep.
-
-    `sensitivity` maps points (n, d) in the box's units to Ms (n, b), inf where a loop is unstable; cheap
-    (no evaluation). `bound` is the problem's bound on Ms (None: none is imposed, and MIGO uses its own).
-    """
-
-    sensitivity: Callable[[np.ndarray], np.ndarray]
-    bound: float | None = None
-
-    def __post_init__(self) -> None:
-        check_number("bound", self.bound, minimum=1.0, optional=True)
 
 
 @dataclass(frozen=True)

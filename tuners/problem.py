@@ -58,7 +58,7 @@ from tuners.space import Box
 from tuners.validation import check_integer, check_number, real_points
 
 if TYPE_CHECKING:
-    from tuners.migo import Loops
+    from tuners.loops import Loops
 
 log = logging.getLogger("tuners")
 

@@ -1,0 +1,26 @@
+"""A model of the loops a point's gains close, for model-based methods (`tuners.migo`): robot-free, fed by the caller
+the way residuals are."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from tuners.validation import check_number
+
+
+@dataclass(frozen=True)
+class Loops:
+    """A model of the loops a point's gains close: each loop's maximum sensitivity, and the bound it must keep.
+
+    `sensitivity` maps points (n, d) in the box's units to Ms (n, b), inf where a loop is unstable; cheap
+    (no evaluation). `bound` is the problem's bound on Ms (None: none is imposed, and MIGO uses its own).
+    """
+
+    sensitivity: Callable[[np.ndarray], np.ndarray]
+    bound: float | None = None
+
+    def __post_init__(self) -> None:
+        check_number("bound", self.bound, minimum=1.0, optional=True)
