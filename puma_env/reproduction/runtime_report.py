@@ -2,7 +2,8 @@
 
 Input: runs grouped by scenario and method, each a list of results (one per
 seed) with a `history` of (nfev, best) records. Per scenario, f_best is the
-best value any method's run found there, and the targets are f_best·(1 + ε)
+best value any method's run found there (or a better value known from elsewhere, `known_best`: the shipped
+tuned gains' ITSE), and the targets are f_best·(1 + ε)
 for ε in `tuners.runtime.EPSILONS` (`tuners.runtime` computes the counts).
 The table has one row per (scenario, method) and one ERT column per target;
 the figure `figures/ecdf_<preset>.png` has one panel per scenario, one
@@ -25,6 +26,14 @@ MEDIAN_EPSILON = 0.01
 
 RunsByScenario = Mapping[str, Mapping[str, Sequence[object]]]
 """{scenario: {method: [result with .history, one per seed]}}."""
+KnownBest = Mapping[str, float]
+"""{scenario: the best ITSE known there apart from the runs}; a scenario it lacks takes the runs' best alone."""
+
+
+def scenario_best(runs: Mapping[str, Sequence[Run]], scenario: str, known_best: KnownBest | None = None) -> float:
+    """f_best of a scenario: the lowest best value of its runs, or the known best if that is lower."""
+    found = best_value(r for method_runs in runs.values() for r in method_runs)
+    return min(found, (known_best or {}).get(scenario, np.inf))
 
 
 def runs_of(results: Sequence[object]) -> list[Run]:
@@ -38,7 +47,8 @@ def ert_header(epsilons: Sequence[float] = EPSILONS) -> list[str]:
             f"median episodes to ε={MEDIAN_EPSILON:g}"]
 
 
-def ert_rows(groups: RunsByScenario, epsilons: Sequence[float] = EPSILONS) -> list[list[object]]:
+def ert_rows(groups: RunsByScenario, epsilons: Sequence[float] = EPSILONS,
+             known_best: KnownBest | None = None) -> list[list[object]]:
     """Rows (scenario, method, runs, f_best, ERT per target, median episodes to f_best·(1 + MEDIAN_EPSILON)).
 
     ERT and the median are in episodes, inf where no run (ERT) or not half of
@@ -47,7 +57,7 @@ def ert_rows(groups: RunsByScenario, epsilons: Sequence[float] = EPSILONS) -> li
     rows = []
     for scenario, methods in groups.items():
         runs = {method: runs_of(results) for method, results in methods.items()}
-        f_best = best_value(r for method_runs in runs.values() for r in method_runs)
+        f_best = scenario_best(runs, scenario, known_best)
         levels = targets(f_best, epsilons)
         median_target = targets(f_best, [MEDIAN_EPSILON])[0]
         for method, method_runs in runs.items():
@@ -68,14 +78,15 @@ def markdown_table(header: list[str], rows: list[list[object]]) -> list[str]:
     return lines
 
 
-def ecdf_figure(groups: RunsByScenario, preset: str, epsilons: Sequence[float] = EPSILONS) -> Figure:
+def ecdf_figure(groups: RunsByScenario, preset: str, epsilons: Sequence[float] = EPSILONS,
+                known_best: KnownBest | None = None) -> Figure:
     """The ECDF of solved (run, target) pairs against episodes, one panel per scenario, one line per method."""
     scenarios = list(groups)
     fig = Figure(figsize=(4.2 * len(scenarios), 3.6), dpi=120)
     axes = fig.subplots(1, len(scenarios), squeeze=False)[0]
     for ax, scenario in zip(axes, scenarios, strict=True):
         runs = {method: runs_of(results) for method, results in groups[scenario].items()}
-        f_best = best_value(r for method_runs in runs.values() for r in method_runs)
+        f_best = scenario_best(runs, scenario, known_best)
         levels = targets(f_best, epsilons)
         for method, method_runs in runs.items():
             x, fraction = ecdf(method_runs, levels)
@@ -94,9 +105,10 @@ def ecdf_figure(groups: RunsByScenario, preset: str, epsilons: Sequence[float] =
     return fig
 
 
-def write_ecdf(groups: RunsByScenario, preset: str, figures: Path) -> Path:
-    """`figures/ecdf_<preset>.png`: the ECDF figure of `ecdf_figure`, written; its path."""
+def write_ecdf(groups: RunsByScenario, preset: str, figures: Path, known_best: KnownBest | None = None,
+               name: str | None = None) -> Path:
+    """`figures/<name>.png` (default ecdf_<preset>): the ECDF figure of `ecdf_figure`, written; its path."""
     figures.mkdir(parents=True, exist_ok=True)
-    path = figures / f"ecdf_{preset}.png"
-    ecdf_figure(groups, preset).savefig(path)
+    path = figures / f"{name or f'ecdf_{preset}'}.png"
+    ecdf_figure(groups, preset, known_best=known_best).savefig(path)
     return path
