@@ -26,7 +26,7 @@ from puma_env.envs.train import ALGOS
 from puma_env.episodes.controllers import CONTROLLERS, load_gains
 from puma_env.episodes.feedforward import FEEDFORWARDS
 from puma_env.episodes.presets import PRESETS
-from puma_env.episodes.setup import ROBUST, options_record
+from puma_env.episodes.setup import ROBUST, describe_scenario, options_record
 from puma_env.episodes.tracking import ACTION_MODES
 from puma_env.episodes.trajectories import NAMED as TRAJECTORIES
 from puma_env.model import kinematics, params
@@ -36,7 +36,6 @@ from puma_env.rundir import run_kind
 from puma_env.scenario_args import (
     ArgumentGroup,
     add_scenario_arguments,
-    describe_scenario,
     parse_scenario,
     positive_number,
     scenario_options,
@@ -127,6 +126,13 @@ def _scenario_options(plane_height: bool = True) -> argparse.ArgumentParser:
     parser, group = _parent("scenario")
     add_scenario_arguments(group, plane_height=plane_height)
     group.add_argument("--disturbance", action="store_true", help="with the paper's disturbance torque")
+    return parser
+
+
+def _arm_options() -> argparse.ArgumentParser:
+    """The scenario flags but the path and D: for `reproduce`, whose paths are the paper's four."""
+    parser, group = _parent("scenario (laid over every episode; the paths are the paper's, --tune-on picks one)")
+    add_scenario_arguments(group, trajectory=False)
     return parser
 
 
@@ -387,6 +393,8 @@ def _render(args: argparse.Namespace) -> None:
     if len(controllers) < len(specs):
         raise ValueError(f"--compare names a gain set twice: {args.compare}")
     scenario = scenario_options(args)
+    if "height" in scenario:
+        scenario["plane_height"] = scenario.pop("height")
     infos = render_episodes(args.out, controllers, scenario.pop("trajectory"), args.disturbance, width=args.width,
                             height=args.height, fps=args.fps, camera=args.camera, preset=args.preset,
                             **_feedforward(args), **scenario)
@@ -467,14 +475,15 @@ def _reproduce(args: argparse.Namespace) -> None:
         reproduce(out, protocol=protocol, seeds=args.seeds, tune_on=args.tune_on, resume=args.resume,
                   overwrite=args.overwrite, quiet=args.quiet, nthread=args.nthread, videos=args.videos,
                   command=" ".join([PROG, *args.argv]), cluster=cluster, preset=args.preset,
-                  feedforward=args.feedforward)
+                  feedforward=args.feedforward, scenario=scenario_options(args))
     print(f"wrote {out}/REPORT.md with its tables, figures{' and videos' if args.videos else ''}")
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The `puma560` argument parser: commands built from the shared option groups."""
     scenario, seed, budget, preset = _scenario_options(), _seed_options(), _budget_options(), _preset_options()
-    framed_scenario = _scenario_options(plane_height=False)  # render and train: their --height is the frame's
+    framed_scenario = _scenario_options(plane_height=False)  # render: its --height is the frame's
+    arm = _arm_options()
     run, compute, cluster, messages = _run_options(), _compute_options(), _cluster_options(), _log_options()
     feedforward, controller = _feedforward_options(), _controller_options()
     parser = argparse.ArgumentParser(prog=PROG, description=__doc__,
@@ -530,7 +539,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "whole arm) or 'free'")
 
     tr = command("train", _train, "train a Stable-Baselines3 policy on the batched simulation (needs the 'rl' "
-                 "extra; settings: puma_env/envs/hyperparams.json)", framed_scenario, preset, feedforward, seed,
+                 "extra; settings: puma_env/envs/hyperparams.json)", scenario, preset, feedforward, seed,
                  compute)
     tr.add_argument("--algo", default="ppo", choices=ALGOS)
     tr.add_argument("--action-mode", default="residual", choices=ACTION_MODES,
@@ -559,7 +568,7 @@ def build_parser() -> argparse.ArgumentParser:
     rp = command("reproduce", _reproduce,
                  f"the paper's tables and figures in this model, beside the paper's (--out default: "
                  f"{DEFAULT_REPRODUCE_OUT}; --generations and --max-evals override the mode's GA generations "
-                 f"and the other methods' episodes)", preset, feedforward, budget, run, compute, cluster)
+                 f"and the other methods' episodes)", arm, preset, feedforward, budget, run, compute, cluster)
     mode = rp.add_mutually_exclusive_group()
     mode.add_argument("--quick", action="store_true", help="minutes: small budgets, 2 seeds (the default)")
     mode.add_argument("--full", action="store_true", help="the paper's protocol: 500 GA generations, 5 seeds")

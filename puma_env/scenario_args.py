@@ -2,7 +2,8 @@
 
 A scenario is the arm and the path an episode runs: `--trajectory` (a named
 path or a CSV file, `puma_env.episodes.path_files`), `--disturbance`,
-`--payload`, `--mass-scale`, `--friction-scale`, `--duration`, `--height`,
+`--payload`, `--mass-scale`, `--friction-scale`, `--duration`, `--height`
+(`--plane-height`, its other name and the only one where `--height` is the video frame's),
 and `--option KEY=VALUE` for any other field of `EpisodeOptions`, read by
 the field's type. Only the options given become episode options, so that a
 run started without them keeps its identity (its checkpoint still resumes).
@@ -68,15 +69,18 @@ class ArgumentGroup(Protocol):
 
 
 def add_scenario_arguments(group: ArgumentGroup, *, trajectory_default: str | None = "circle",
-                           extra_trajectories: tuple[str, ...] = (), plane_height: bool = True) -> None:
+                           extra_trajectories: tuple[str, ...] = (), plane_height: bool = True,
+                           trajectory: bool = True) -> None:
     """The scenario flags, into an argument group (`trajectory_default` None: the command chooses;
-    `plane_height` False: no `--height`, for the commands whose `--height` is the video frame's)."""
+    `plane_height` False: the plane's height as `--plane-height` only, for the commands whose `--height` is the
+    video frame's; `trajectory` False: no `--trajectory`, for a command whose paths are fixed)."""
     names = ", ".join((*TRAJECTORIES, *extra_trajectories))
-    group.add_argument("--trajectory", default=trajectory_default, metavar="PATH",
-                       type=lambda text: text if text in extra_trajectories else _trajectory(text),
-                       help=f"the reference path: {names} or a CSV file with a header t,x,y,z (tool positions, m; "
-                            "the tool orientation of --option rotation) or t,q1,...,q6 (joint angles, rad), "
-                            "times in s from 0 (default: %(default)s)")
+    if trajectory:
+        group.add_argument("--trajectory", default=trajectory_default, metavar="PATH",
+                           type=lambda text: text if text in extra_trajectories else _trajectory(text),
+                           help=f"the reference path: {names} or a CSV file with a header t,x,y,z (tool positions, "
+                                "m; the tool orientation of --option rotation) or t,q1,...,q6 (joint angles, rad), "
+                                "times in s from 0 (default: %(default)s)")
     group.add_argument("--payload", type=_number(0.0, False), metavar="KG",
                        help="a point mass at the tool, kg (the PUMA's rated payload is 2.5; default 0)")
     group.add_argument("--mass-scale", type=_number(0.0, True), metavar="F",
@@ -85,9 +89,9 @@ def add_scenario_arguments(group: ArgumentGroup, *, trajectory_default: str | No
                        help="factor on every friction term (default 1)")
     group.add_argument("--duration", type=_number(0.0, True), metavar="S",
                        help="episode length, s (default: the whole path; a CSV path's last time)")
-    if plane_height:
-        group.add_argument("--height", type=_number(-math.inf, False), metavar="M", dest=PLANE_HEIGHT_DEST,
-                           help="the named paths' plane above the floor, m (default 0.15)")
+    group.add_argument(*(("--height", "--plane-height") if plane_height else ("--plane-height",)),
+                       type=_number(-math.inf, False), metavar="M", dest=PLANE_HEIGHT_DEST,
+                       help="the named paths' plane above the floor, m (default 0.15)")
     group.add_argument("--option", action="append", default=[], metavar="KEY=VALUE", type=parse_option,
                        help=f"any other episode option: {', '.join(OPTION_KEYS)} (booleans true/false, "
                             "'none' where allowed, arrays as comma-separated numbers)")
@@ -193,19 +197,3 @@ def scenario_options(args: argparse.Namespace) -> dict:
     elif trajectory is not None:
         options["trajectory"] = trajectory
     return options
-
-
-def describe_scenario(options: dict) -> str:
-    """A scenario's options in words, for titles and headers: 'payload 2.5 kg, path my_path.csv'."""
-    parts = []
-    for name, value in options.items():
-        if name == "trajectory":
-            parts.append(f"path {getattr(value, 'name', value)}")
-        elif name == "payload":
-            parts.append(f"payload {value:g} kg")
-        elif isinstance(value, np.ndarray):
-            parts.append(f"{name} {np.array2string(value, precision=4, separator=',')}")
-        else:
-            parts.append(f"{name} {value}")
-    return ", ".join(parts)
-

@@ -303,7 +303,7 @@ def _render_cases() -> list[Case]:
         _case("--bogus", *base, "--bogus"),
         _case("--scheduler", *base, "--scheduler", "local:2"),
     ]
-    return cases + _scenario_cases(base, tuple(f for f in SCENARIO_BAD if f != "--trajectory"))
+    return cases + _scenario_cases(base, tuple(f for f in SCENARIO_BAD if f != "--trajectory"), "--plane-height")
 
 
 def _train_cases() -> list[Case]:
@@ -350,8 +350,10 @@ def _reproduce_cases() -> list[Case]:
         _case("--videos", *base, "--videos=no"),
         _case("--bogus", *base, "--bogus"),
         _case("--method", *base, "--method", "ga"),
+        _case("--trajectory", *base, "--trajectory", "circle"),
+        _case("--disturbance", *base, "--disturbance"),
     ]
-    return cases
+    return cases + _scenario_cases(base, tuple(f for f in SCENARIO_BAD if f != "--trajectory"))
 
 
 SCENARIO_BAD = {"--payload": ["-1", "nan", "inf", "abc", ""], "--mass-scale": ["0", "-2", "nan", "x"],
@@ -366,8 +368,13 @@ PATH_FILES = {"bad-header.csv": "t,x,y\n0,0.4,0.2\n", "bad-cell.csv": "t,x,y,z\n
               "backwards.csv": "t,x,y,z\n0,0.4,0.2,0.13\n0.02,0.4,0.2,0.13\n0.01,0.4,0.2,0.13\n", "empty.csv": ""}
 
 
-def _scenario_cases(base: tuple[str, ...], flags: tuple[str, ...] = tuple(SCENARIO_BAD)) -> list[Case]:
-    cases = []
+PLANE_HEIGHT_BAD = ["abc", "nan", "inf", ""]
+"""Bad values of the plane's height (`--height`, or `--plane-height` where `--height` is the video frame's)."""
+
+
+def _scenario_cases(base: tuple[str, ...], flags: tuple[str, ...] = tuple(SCENARIO_BAD),
+                    height_flag: str = "--height") -> list[Case]:
+    cases = [Case((*base, height_flag, value), height_flag) for value in PLANE_HEIGHT_BAD]
     for flag in flags:
         cases += [Case((*base, flag, value), value if value.endswith((".csv", ".json")) else flag)
                   for value in SCENARIO_BAD[flag]]

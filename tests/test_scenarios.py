@@ -216,3 +216,47 @@ def test_tune_over_a_scenario_set_records_it_and_scores_the_sum(capsys, tmp_path
     assert code == 2 and "argument --scenario: payload must be a finite number at least 0" in err
     code, _, err = _run(capsys, "tune", "--method", "ga", "--scenario", "preset=hardware")
     assert code == 2 and "argument --scenario: unknown key 'preset'; use --preset" in err
+
+
+def test_reproduce_lays_its_scenario_over_every_episode_and_names_it(tmp_path, capsys):
+    """`puma560 reproduce --payload 2.5 --duration 0.3`: the tuning run records the payload, the report says it,
+    and Table II's score of the tuned gains is `puma_env.evaluate` of those gains with the payload."""
+    out = tmp_path / "rep"
+    cli.main(["reproduce", "--quick", "--max-evals", "4", "--generations", "1", "--seeds", "1", "--no-videos",
+              "--quiet", "--payload", "2.5", "--duration", "0.3", "--out", str(out)])
+    run = json.loads((out / "runs" / "gps-seed0" / "gains.json").read_text())
+    assert run["scenario"] == {"trajectory": "circle", "payload": 2.5, "duration": 0.3}
+    report = (out / "REPORT.md").read_text()
+    assert "* Scenario: payload 2.5 kg, duration 0.3" in report
+    table2 = {(row["method"], row["scenario"]): row for row in _csv_rows(out / "table2.csv")}
+    expected = puma_env.evaluate(np.array(run["gains"]), "circle", payload=2.5, duration=0.3).itse[0]
+    assert float(table2["gps", "circle"]["itse_median"]) == pytest.approx(expected, rel=1e-12)
+    nominal = puma_env.evaluate(np.array(run["gains"]), "circle", duration=0.3).itse[0]
+    assert abs(nominal - expected) > 1e-6 * expected
+
+
+def _csv_rows(path):
+    import csv
+
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_plane_height_reaches_the_episode_from_every_command_that_takes_it(tmp_path):
+    """`--height` (tune, evaluate, train, analyze, reproduce) and render's `--plane-height` land in the episode's
+    `height`; the environment takes it as `plane_height`, since its `height` is the frame's."""
+    from puma_env.envs.track import Puma560TrackEnv
+    from puma_env.scenario_args import scenario_options
+
+    parser = cli.build_parser()
+    for argv in (["tune", "--method", "gps", "--height", "0.2"], ["evaluate", "--gains", "untuned", "--height", "0.2"],
+                 ["analyze", "--height", "0.2"], ["train", "--height", "0.2"], ["reproduce", "--height", "0.2"],
+                 ["render", "--plane-height", "0.2", "--height", "240"]):
+        assert scenario_options(parser.parse_args(argv))["height"] == 0.2, argv
+    env = Puma560TrackEnv(plane_height=0.2, height=120, width=160)
+    low = Puma560TrackEnv(height=120, width=160)
+    try:
+        assert env.batch.options.height == 0.2 and low.batch.options.height != 0.2
+    finally:
+        env.close()
+        low.close()

@@ -82,8 +82,9 @@ class Puma560TrackEnv(gym.Env):
     ## Arguments
 
     `gym.make("Puma560Track-v0", render_mode=None, width=640, height=480,
-    camera="path", label=None, **options)`: `width` and `height` are the
-    rendered frame's size in pixels; `camera` "path" frames the desired path
+    camera="path", label=None, plane_height=None, **options)`: `width` and `height` are the
+    rendered frame's size in pixels, so the named paths' plane height, m (the engine's `height`), is
+    `plane_height` here (None: the engine's default); `camera` "path" frames the desired path
     and the arm's end ("workspace": the whole arm); `label` names the
     controller in the frame's heads-up line (default: the action mode and
     preset); `options` are the fields of
@@ -130,12 +131,15 @@ class Puma560TrackEnv(gym.Env):
         height: int = 480,
         camera: str = "path",
         label: str | None = None,
+        plane_height: float | None = None,
         **options: Any,
     ):
         if render_mode is not None and (not isinstance(render_mode, str)
                                         or render_mode not in self.metadata["render_modes"]):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, "
                              f"got {render_mode!r}")
+        if plane_height is not None:
+            options["height"] = plane_height
         self.batch = TrackingBatch(1, nthread=1, **options)
         self.metadata = {**self.metadata, "render_fps": round(1 / self.batch.control_dt)}
         self.render_mode = render_mode

@@ -290,6 +290,21 @@ class EpisodeSetup:
         return state
 
 
+def describe_scenario(options: dict) -> str:
+    """A scenario's options in words, for titles and headers: 'payload 2.5 kg, path my_path.csv'."""
+    parts = []
+    for name, value in options.items():
+        if name == "trajectory":
+            parts.append(f"path {getattr(value, 'name', value)}")
+        elif name == "payload":
+            parts.append(f"payload {value:g} kg")
+        elif isinstance(value, np.ndarray):
+            parts.append(f"{name} {np.array2string(value, precision=4, separator=',')}")
+        else:
+            parts.append(f"{name} {value}")
+    return ", ".join(parts)
+
+
 def options_record(options: dict) -> dict:
     """Episode options (a dict of some of `EpisodeOptions`' fields) as JSON values, for a run's files: a CSV
     path by its file name, form and SHA-256, arrays and tuples as lists."""

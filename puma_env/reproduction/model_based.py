@@ -56,7 +56,7 @@ def _tuned(run_dir: Path, rep: Reproduction, *, resume: bool, quiet: bool, nthre
     result = read_run(run_dir) if resume else None
     if result is None:
         result = tune(rep.protocol.method(RETUNING_METHOD), *rep.tune_on, seed=0, out=run_dir, resume=resume,
-                      quiet=quiet, nthread=nthread, cluster=cluster, preset=rep.preset, **options,
+                      quiet=quiet, nthread=nthread, cluster=cluster, preset=rep.preset, **rep.scenario, **options,
                       **rep.protocol.budget(RETUNING_METHOD)).result
     return result
 
@@ -95,7 +95,7 @@ def model_based_study(out: Path, rep: Reproduction, *, resume: bool, quiet: bool
     for condition, options in conditions.items():
         for controller in (pid, with_ff, ct):
             names = [name for name, (_, these) in controllers.items() if these is controller]
-            with Episode(preset=preset, **options, **controller) as episode:
+            with Episode(preset=preset, **(rep.scenario | options), **controller) as episode:
                 r = episode.run(np.stack([controllers[name][0] for name in names]), nthread=nthread, cluster=cluster)
             for i, name in enumerate(names):
                 scores[name][condition] = (float(r.itse[i]), float(r.isex[i]), float(r.isey[i]))

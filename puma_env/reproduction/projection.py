@@ -246,15 +246,15 @@ def expected_evaluations(pattern: Pattern, budget: dict, bounded: bool) -> int:
 def projected_seconds(protocol: Protocol, tune_on: tuple[str, bool], nthread: int | None = None,
                       cluster: Cluster | None = None, preset: str = "paper", *,
                       methods: tuple[str, ...] = TUNED_METHODS, feedforward: str | None = None,
-                      out: Path | None = None) -> float:
+                      out: Path | None = None, scenario: dict | None = None) -> float:
     """Wall time, s, the tuning runs of `methods` still to do in `out` (all of them without `out`) should take
     here or on `cluster` (see the module docstring: a method with finished runs here priced by them; the others
     with every evaluation counted as simulated, and under a preset with an Ms bound every run at its budget, so
-    for such a preset an upper bound)."""
+    for such a preset an upper bound). `scenario`: further episode options of the runs (`reproduce`'s)."""
     todo = jobs_to_do(protocol, methods, out)
     if not todo:
         return 0.0
-    options = {"preset": preset} | ({} if feedforward is None else {"feedforward": feedforward})
+    options = {"preset": preset} | ({} if feedforward is None else {"feedforward": feedforward}) | (scenario or {})
     with Episode(trajectory=tune_on[0], disturbance=tune_on[1], **options) as episode:
         k0 = untuned_gains(preset)
         box, constraint, loops = search_box(preset), ms_constraint(episode), loop_model(episode)

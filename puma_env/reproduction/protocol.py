@@ -95,6 +95,9 @@ class Reproduction:
     """The episode preset everything was tuned and scored under (`puma_env.episodes.presets`)."""
     feedforward: str | None = None
     """The feedforward every run was tuned and scored with (`puma_env.episodes.feedforward`), or None."""
+    scenario: dict = field(default_factory=dict)
+    """Episode options every run was tuned and every gain set scored with, beyond the paper's (payload,
+    mass_scale, ...: the scenario flags, `puma_env.scenario_args`); a robustness condition's own options win."""
     runs: dict[str, list[Result]] = field(default_factory=dict)
     gains: dict[str, list[np.ndarray]] = field(default_factory=dict)
     scores: dict[str, dict[str, list[EpisodeResult]]] = field(default_factory=dict)

@@ -22,7 +22,7 @@ from puma_env.envs.video import render_episode
 from puma_env.episodes.engine import Episode, trace
 from puma_env.episodes.gains import TABLE1_GAINS, box_factors
 from puma_env.episodes.presets import GAIN_TYPES
-from puma_env.episodes.setup import DEFAULT_SETTLE_TIME, EpisodeOptions, uses_servo
+from puma_env.episodes.setup import DEFAULT_SETTLE_TIME, EpisodeOptions, describe_scenario, uses_servo
 from puma_env.model import params
 from puma_env.reproduction import paper, runtime_report
 from puma_env.reproduction.figures import cartesian_tracking, convergence_over_seeds, itse_bars, joint_tracking
@@ -353,6 +353,11 @@ def _box(preset: str) -> str:
     return ", ".join(f"{kind} in {face}" for kind, face in zip(GAIN_TYPES, faces, strict=True))
 
 
+def _frame_free(scenario: dict) -> dict:
+    """A scenario's options as the rendering environment takes them: its `height` is the frame's."""
+    return {("plane_height" if k == "height" else k): v for k, v in scenario.items()}
+
+
 def _preset_line(rep: Reproduction) -> str:
     """The header's line on the preset: its box, its Ms bound if it has one, its k0, the feedforward."""
     bound = _ms_bound(rep)
@@ -552,7 +557,7 @@ def _figures(rep: Reproduction, out: Path, videos: bool) -> list[str]:
     shown = [label for label in ("untuned", "ga", "ga-gps") if label in rep.gains]
     for scen, (trajectory, disturbance) in paper.SCENARIOS.items():
         episode = Episode(trajectory=trajectory, disturbance=disturbance, preset=rep.preset,
-                          feedforward=rep.feedforward)
+                          feedforward=rep.feedforward, **rep.scenario)
         traces = {label: trace(episode, rep.gains[label][_best_seed(rep, label)]) for label in shown}
         name = f"joints_{trajectory}{'_D' if disturbance else ''}.png"
         joint_tracking({k: v for k, v in traces.items() if k != "ga"}, fig_dir / name,
@@ -569,7 +574,8 @@ def _figures(rep: Reproduction, out: Path, videos: bool) -> list[str]:
             name = f"{label}_butterfly_D.mp4"
             render_episode(out / name, rep.gains[label][_best_seed(rep, label)], "butterfly", True,
                            label=f"{label}, {rep.preset} preset", width=width, height=height,
-                           fps=rep.protocol.video_fps, preset=rep.preset, feedforward=rep.feedforward)
+                           fps=rep.protocol.video_fps, preset=rep.preset, feedforward=rep.feedforward,
+                           **_frame_free(rep.scenario))
             lines.append(f"* Video, {label} on butterfly+D, desired path blue, tool trace orange, the path's plane "
                          f"in mm below: [{name}]({name})")
     lines.append("")
@@ -584,6 +590,8 @@ def write_report(rep: Reproduction, out: Path, *, videos: bool = True) -> Path:
         + ("" if rep.preset == "paper" else f", {rep.preset} preset"),
         "",
         _preset_line(rep),
+        *([f"* Scenario: {describe_scenario(rep.scenario)} (laid over every episode, tuning and scoring; "
+             "a robustness condition's own options win)"] if rep.scenario else []),
         f"* Produced by: `{rep.command}`",
         f"* Commit: {_git_commit()}; {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC; "
         f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",

@@ -75,6 +75,7 @@ def reproduce(
     cluster: Cluster | None = None,
     preset: str = "paper",
     feedforward: str | None = None,
+    scenario: dict | None = None,
 ) -> Reproduction:
     """Run the reproduction and write its report into `out` (see the module docstring).
 
@@ -91,10 +92,19 @@ def reproduce(
     `preset` ("paper" or "hardware", `puma_env.episodes.presets`) is the episode every run is tuned
     (in that preset's box, from its k0) and every gain set scored under; the report names it. `feedforward`
     ("inverse_dynamics" or None) likewise. The report's section "Beyond the paper: model-based control"
-    compares the PID with and without the feedforward (`puma_env.reproduction.model_based`).
+    compares the PID with and without the feedforward (`puma_env.reproduction.model_based`). `scenario`: episode
+    options laid over every episode, tuning and scoring alike (`{"payload": 2.5}`; any `EpisodeOptions` field but
+    the path and D, which are the paper's four scenarios, and the preset, controller and feedforward); a robustness
+    condition's own options win over it. The report names it.
     """
     check_preset(preset)
     check_feedforward(feedforward)
+    scenario = dict(scenario or {})
+    fixed = sorted(set(scenario) & {"trajectory", "disturbance", "preset", "controller", "feedforward"})
+    if fixed:
+        raise ValueError(f"scenario cannot set {', '.join(fixed)}: the reproduction's paths and D are the paper's "
+                         "(--tune-on picks the tuning one), and preset and feedforward are arguments of their own")
+    EpisodeOptions(**scenario)
     protocol = protocol or (QUICK if quick else FULL)
     if seeds is not None:
         if int(seeds) != seeds or seeds < 1:
@@ -107,8 +117,8 @@ def reproduce(
         raise ValueError(f"unknown methods {unknown}; valid: {', '.join(TUNED_METHODS)}")
     with run_directory(out, resume=resume, overwrite=overwrite) as out_dir, \
             invocation_clock(out_dir, resume=resume) as clock:
-        rep = _run(out_dir, Reproduction(protocol, paper.SCENARIOS[tune_on], preset, feedforward), resume, quiet,
-                   nthread, methods, robustness, cluster)
+        rep = Reproduction(protocol, paper.SCENARIOS[tune_on], preset, feedforward, scenario)
+        rep = _run(out_dir, rep, resume, quiet, nthread, methods, robustness, cluster)
         model_based_study(out_dir, rep, resume=resume, quiet=quiet, nthread=nthread, robustness=robustness,
                           cluster=cluster)
         if command is not None:
@@ -122,10 +132,11 @@ def _run(out: Path, rep: Reproduction, resume: bool, quiet: bool, nthread: int |
          robustness: bool, cluster: Cluster | None) -> Reproduction:
     """Tune (or load) every run and score every gain set: the reproduction before its report."""
     protocol, preset = rep.protocol, rep.preset
-    ff = {} if rep.feedforward is None else {"feedforward": rep.feedforward}
+    shared = ({} if rep.feedforward is None else {"feedforward": rep.feedforward}) | rep.scenario
     if not quiet:
         rep.projected_tuning_time = projected_seconds(protocol, rep.tune_on, nthread, cluster, preset,
-                                                      methods=methods, feedforward=rep.feedforward, out=out)
+                                                      methods=methods, feedforward=rep.feedforward, out=out,
+                                                      scenario=rep.scenario)
         log.info(_projection_line(rep, methods, nthread, cluster))
     start = time.perf_counter()
     jobs = tuning_jobs(protocol, methods)
@@ -141,7 +152,7 @@ def _run(out: Path, rep: Reproduction, resume: bool, quiet: bool, nthread: int |
         # Concurrent runs would interleave their progress lines: on a cluster each says when it ends instead.
         result = tune(protocol.method(name), *rep.tune_on, seed=seed, out=run_dir, resume=resume,
                       quiet=quiet or cluster is not None, nthread=nthread, cluster=cluster, preset=preset,
-                      stop=stop, **ff, **protocol.budget(name)).result
+                      stop=stop, **shared, **protocol.budget(name)).result
         if not quiet and cluster is not None:
             log.info(f"-- {name}, seed {seed} done: best ITSE {result.fun:.6g} after {result.nfev} episodes")
         return result
@@ -165,13 +176,13 @@ def _run(out: Path, rep: Reproduction, resume: bool, quiet: bool, nthread: int |
         batch = np.stack(gain_sets)
         rep.scores[label] = {}
         for scenario, (trajectory, disturbance) in paper.SCENARIOS.items():
-            episode = Episode(trajectory=trajectory, disturbance=disturbance, preset=preset, **ff)
+            episode = Episode(trajectory=trajectory, disturbance=disturbance, preset=preset, **shared)
             r, broken = score_beyond_bound(episode, batch, nthread, cluster)
             rep.scores[label][scenario] = [_pick(r, i) for i in range(len(batch))]
         rep.breaks_bound[label] = [bool(b) for b in broken]
     if robustness:
         for variant, options in ROBUSTNESS_VARIANTS.items():
-            opts = {"trajectory": rep.tune_on[0], "disturbance": rep.tune_on[1], "preset": preset, **ff, **options}
+            opts = {"trajectory": rep.tune_on[0], "disturbance": rep.tune_on[1], "preset": preset, **shared, **options}
             episode = Episode(**opts)
             rep.robustness[variant] = {label: list(score_beyond_bound(episode, np.stack(g), nthread, cluster)[0].itse)
                                        for label, g in rep.gains.items()}
