@@ -375,3 +375,24 @@ def test_a_difference_above_the_tie_tolerance_is_not_a_tie():
     # Every method scores 2.0 on butterfly+D: all tie for the lowest.
     assert verdicts["GA-GPS most robust to the disturbance on the butterfly"] == \
         "holds jointly: GA-GPS ties with ga, sa, gps, ga-sa"
+
+
+def test_control_terms_table_gives_each_best_seeds_worst_joint_on_butterfly_d(report_dir):
+    """control_terms.csv: a row per method of Table II; its butterfly+D ITSE is Table II's (TINY has one seed,
+    so the best seed is the only one), reached by the analysis' own episode; the untuned row's Ms is the largest
+    of the six joints' from the loop model (`robustness.max_sensitivity`, the paper preset: no delay or filter)."""
+    from puma_env.episodes.gains import untuned_gains
+    from puma_env.episodes.robustness import max_sensitivity
+    from puma_env.reproduction.control_terms import TITLE
+
+    terms = {r["method"]: r for r in _rows(report_dir / "control_terms.csv")}
+    table2 = {r["method"]: float(r["itse_median"]) for r in _rows(report_dir / "table2.csv")
+              if r["scenario"] == "butterfly+D"}
+    assert set(terms) == set(table2)
+    for method, row in terms.items():
+        assert float(row["itse_butterfly_D"]) == pytest.approx(table2[method], rel=1e-12), method
+        assert float(row["worst_ms"]) >= 1.0 and float(row["worst_mt"]) >= 1.0 - 1e-12, method
+        assert 0.0 <= float(row["worst_saturation_fraction"]) <= 1.0, method
+    assert float(terms["untuned"]["worst_ms"]) == pytest.approx(float(np.max(max_sensitivity(untuned_gains()))),
+                                                                  rel=1e-3)
+    assert TITLE in (report_dir / "REPORT.md").read_text()

@@ -24,7 +24,7 @@ from puma_env.episodes.gains import TABLE1_GAINS, box_factors
 from puma_env.episodes.presets import GAIN_TYPES
 from puma_env.episodes.setup import DEFAULT_SETTLE_TIME, EpisodeOptions, describe_scenario, uses_servo
 from puma_env.model import params
-from puma_env.reproduction import paper, runtime_report
+from puma_env.reproduction import control_terms, paper, runtime_report
 from puma_env.reproduction.figures import cartesian_tracking, convergence_over_seeds, itse_bars, joint_tracking
 from puma_env.reproduction.model_based import COMPUTED_TORQUE_RUN, CONTROLLERS, FEEDFORWARD, RETUNING_METHOD
 from puma_env.reproduction.protocol import TUNED_METHODS, Reproduction
@@ -138,7 +138,7 @@ def _best_seed(rep: Reproduction, label: str) -> int:
     return int(np.argmin([r.fun for r in rep.runs[label]]))
 
 
-def _git_commit() -> str:
+def git_commit() -> str:
     try:
         out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
                              cwd=Path(__file__).resolve().parent, check=True)
@@ -162,7 +162,7 @@ def _paper(table: dict[str, tuple[float, ...]], label: str, s: int) -> float:
 def tables(rep: Reproduction) -> dict[str, Table]:
     """Every table of the report, computed once, by CSV name."""
     return {t.name: t for t in (_table2(rep), _table3(rep), _table1(rep), _budgets(rep), _robustness(rep),
-                                _ert(rep), _model_based(rep)) if t is not None}
+                                _ert(rep), _model_based(rep), _control_terms(rep)) if t is not None}
 
 
 def _table2(rep: Reproduction) -> Table:
@@ -236,6 +236,12 @@ def _model_based(rep: Reproduction) -> Table | None:
     rows = [{"controller": name, "condition": condition, "itse": itse, "isex": isex, "isey": isey}
             for name in CONTROLLERS for condition, (itse, isex, isey) in rep.model_based["scores"][name].items()]
     return Table("model_based", ("controller", "condition", "itse", "isex", "isey"), rows)
+
+
+def _control_terms(rep: Reproduction) -> Table:
+    best = {label: rep.gains[label][_best_seed(rep, label)] for label in _labels(rep)}
+    return Table("control_terms", control_terms.COLUMNS,
+                 control_terms.rows(best, rep.preset, rep.feedforward, rep.scenario))
 
 
 def _runtime_groups(rep: Reproduction) -> runtime_report.RunsByScenario:
@@ -593,7 +599,7 @@ def write_report(rep: Reproduction, out: Path, *, videos: bool = True) -> Path:
         *([f"* Scenario: {describe_scenario(rep.scenario)} (laid over every episode, tuning and scoring; "
              "a robustness condition's own options win)"] if rep.scenario else []),
         f"* Produced by: `{rep.command}`",
-        f"* Commit: {_git_commit()}; {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC; "
+        f"* Commit: {git_commit()}; {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC; "
         f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
         f"* Mode: **{p.name}**: {p.seeds} seeds; GA {p.ga_generations} generations of 60; hybrids "
         f"{p.hybrid_generations} GA generations then SA/GPS; SA, GPS, hybrids, CMA-ES, per-joint and least-squares "
@@ -617,6 +623,8 @@ def write_report(rep: Reproduction, out: Path, *, videos: bool = True) -> Path:
             + _render_ert(computed.get(f"ert_{rep.preset}"), rep, out)
             + _render_robustness(computed.get("robustness"), rep)
             + _render_model_based(computed.get("model_based"), rep)
+            + control_terms.render(computed["control_terms"].rows, lambda label: _marked(rep, label),
+                                   " ".join(_bound_note(rep, _labels(rep))))
             + _figures(rep, out, videos))
     path = out / "REPORT.md"
     write_text(path, "\n".join(header + body) + "\n")

@@ -1,0 +1,88 @@
+"""Add the table "The tuned loops in control terms" to a committed reproduction report, from the gains it keeps.
+
+A report written by `puma560 reproduce` has the table for every method's best seed. A committed report
+(docs/results/, docs/results/hardware/) keeps only some gain sets: the untuned k0, the paper's Table I, GA-GPS's
+best seed (table1.csv) and, where the shipped tuned gains came from this report, their method's best seed.
+This script scores those, and MIGO's design (deterministic, so the same as the report's run would give), without
+repeating any tuning run; it writes control_terms.csv and puts the section into REPORT.md before its figures,
+replacing an older one.
+
+Run: python scripts/refresh_control_terms.py docs/results --preset paper
+     python scripts/refresh_control_terms.py docs/results/hardware --preset hardware
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from puma_env.episodes.gains import TABLE1_GAINS, TUNED_GAINS_DIR, untuned_gains
+from puma_env.episodes.presets import PRESETS
+from puma_env.episodes.setup import EpisodeOptions
+from puma_env.reproduction import control_terms
+from puma_env.reproduction.report import git_commit
+from puma_env.reproduction.tuning import tune
+from puma_env.rundir import write_csv, write_text
+
+FIGURES_HEADING = "## Figures and videos"
+
+
+def committed_gains(report_dir: Path, preset: str) -> tuple[dict[str, np.ndarray], list[str]]:
+    """The gain sets the committed report keeps, by the labels of its tables, and where each came from."""
+    with open(report_dir / "table1.csv", newline="") as f:
+        table1 = list(csv.DictReader(f))
+    ga_gps = np.array([float(r[k]) for k in ("kp", "ki", "kd") for r in table1])
+    gains = {"untuned": untuned_gains(preset), "ga-gps": ga_gps}
+    sources = ["GA-GPS's best seed from table1.csv"]
+    shipped = json.loads((TUNED_GAINS_DIR / f"{preset}.json").read_text())
+    if shipped["method"] != "ga-gps":
+        gains[shipped["method"]] = np.asarray(shipped["gains"], dtype=float)
+        sources.append(f"{shipped['method']}'s best seed, shipped as the preset's tuned gains "
+                       f"(puma_env/episodes/tuned_gains/{preset}.json)")
+    gains["migo"] = tune("migo", "circle", preset=preset, quiet=True).result.x
+    sources.append("MIGO's design, computed again (it draws no random numbers and runs no episode to design)")
+    gains["table1"] = TABLE1_GAINS.copy()
+    return gains, sources
+
+
+def refresh(report_dir: Path, preset: str, command: str) -> Path:
+    """Write control_terms.csv and the section into the report; return the report's path."""
+    gains, sources = committed_gains(report_dir, preset)
+    rows = control_terms.rows(gains, preset)
+    write_csv(report_dir / "control_terms.csv", control_terms.COLUMNS,
+              [[row[c] for c in control_terms.COLUMNS] for row in rows])
+    bound = EpisodeOptions(preset=preset).ms_bound
+    broken = {r["method"] for r in rows if bound is not None and r["worst_ms"] > bound}
+
+    def marked(label: str) -> str:
+        return f"{label} (breaks Ms <= {bound:g})" if label in broken else label
+
+    note = (f"This committed report keeps the gains of some methods only, so the rows are: {'; '.join(sources)}; "
+            "with the untuned k0 and the paper's Table I. A new `puma560 reproduce` run gives every method's row. "
+            f"Table: `{command}`, commit {git_commit()}.")
+    section = control_terms.render(rows, marked, note)
+    path = report_dir / "REPORT.md"
+    text = path.read_text()
+    if control_terms.TITLE in text:
+        start = text.index(control_terms.TITLE)
+        text = text[:start] + text[text.index("\n## ", start + 1) + 1:]
+    cut = text.index(FIGURES_HEADING)
+    write_text(path, text[:cut] + "\n".join(section) + "\n" + text[cut:])
+    return path
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("report_dir", type=Path, help="a committed report's directory (REPORT.md, table1.csv)")
+    parser.add_argument("--preset", required=True, choices=PRESETS, help="the preset the report was made under")
+    args = parser.parse_args()
+    command = f"python scripts/refresh_control_terms.py {args.report_dir.as_posix()} --preset {args.preset}"
+    print(f"wrote {refresh(args.report_dir, args.preset, command)}")
+
+
+if __name__ == "__main__":
+    main()
