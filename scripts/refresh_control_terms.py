@@ -7,13 +7,11 @@ This script scores those, and MIGO's design (deterministic, so the same as the r
 repeating any tuning run; it writes control_terms.csv and puts the section into REPORT.md before its figures,
 replacing an older one.
 
-Run: python scripts/refresh_control_terms.py docs/results --preset paper
-     python scripts/refresh_control_terms.py docs/results/hardware --preset hardware
+Run: python scripts/refresh_control_terms.py   (both committed reports, from the repository's root)
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
 import json
 from pathlib import Path
@@ -21,7 +19,6 @@ from pathlib import Path
 import numpy as np
 
 from puma_env.episodes.gains import TABLE1_GAINS, TUNED_GAINS_DIR, untuned_gains
-from puma_env.episodes.presets import PRESETS
 from puma_env.episodes.setup import EpisodeOptions
 from puma_env.reproduction import control_terms
 from puma_env.reproduction.report import git_commit
@@ -29,6 +26,9 @@ from puma_env.reproduction.tuning import tune
 from puma_env.rundir import write_csv, write_text
 
 FIGURES_HEADING = "## Figures and videos"
+COMMITTED = {Path("docs/results"): "paper", Path("docs/results/hardware"): "hardware"}
+"""The committed reports' directories and their presets."""
+COMMAND = "python scripts/refresh_control_terms.py"
 
 
 def committed_gains(report_dir: Path, preset: str) -> tuple[dict[str, np.ndarray], list[str]]:
@@ -49,7 +49,7 @@ def committed_gains(report_dir: Path, preset: str) -> tuple[dict[str, np.ndarray
     return gains, sources
 
 
-def refresh(report_dir: Path, preset: str, command: str) -> Path:
+def refresh(report_dir: Path, preset: str, commit: str) -> Path:
     """Write control_terms.csv and the section into the report; return the report's path."""
     gains, sources = committed_gains(report_dir, preset)
     rows = control_terms.rows(gains, preset)
@@ -63,7 +63,7 @@ def refresh(report_dir: Path, preset: str, command: str) -> Path:
 
     note = (f"This committed report keeps the gains of some methods only, so the rows are: {'; '.join(sources)}; "
             "with the untuned k0 and the paper's Table I. A new `puma560 reproduce` run gives every method's row. "
-            f"Table: `{command}`, commit {git_commit()}.")
+            f"Table: `{COMMAND}`, commit {commit}.")
     section = control_terms.render(rows, marked, note)
     path = report_dir / "REPORT.md"
     text = path.read_text()
@@ -76,12 +76,9 @@ def refresh(report_dir: Path, preset: str, command: str) -> Path:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("report_dir", type=Path, help="a committed report's directory (REPORT.md, table1.csv)")
-    parser.add_argument("--preset", required=True, choices=PRESETS, help="the preset the report was made under")
-    args = parser.parse_args()
-    command = f"python scripts/refresh_control_terms.py {args.report_dir.as_posix()} --preset {args.preset}"
-    print(f"wrote {refresh(args.report_dir, args.preset, command)}")
+    commit = git_commit()
+    for report_dir, preset in COMMITTED.items():
+        print(f"wrote {refresh(report_dir, preset, commit)}")
 
 
 if __name__ == "__main__":
