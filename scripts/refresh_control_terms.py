@@ -55,7 +55,8 @@ def refresh(report_dir: Path, preset: str, commit: str) -> Path:
     rows = control_terms.rows(gains, preset)
     write_csv(report_dir / "control_terms.csv", control_terms.COLUMNS,
               [[row[c] for c in control_terms.COLUMNS] for row in rows])
-    bound = EpisodeOptions(preset=preset).ms_bound
+    options = EpisodeOptions(preset=preset)
+    bound = options.ms_bound
     broken = {r["method"] for r in rows if bound is not None and r["worst_ms"] > bound}
 
     def marked(label: str) -> str:
@@ -64,7 +65,7 @@ def refresh(report_dir: Path, preset: str, commit: str) -> Path:
     note = (f"This committed report keeps the gains of some methods only, so the rows are: {'; '.join(sources)}; "
             "with the untuned k0 and the paper's Table I. A new `puma560 reproduce` run gives every method's row. "
             f"Table: `{COMMAND}`, commit {commit}.")
-    section = control_terms.render(rows, marked, note)
+    section = control_terms.render(rows, marked, options.voltage_limit, note)
     path = report_dir / "REPORT.md"
     text = path.read_text()
     if control_terms.TITLE in text:

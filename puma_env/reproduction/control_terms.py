@@ -44,8 +44,10 @@ def _number(value: float | None) -> float:
     return np.nan if value is None else value
 
 
-def render(table: list[dict[str, object]], marked: Callable[[str], str], note: str = "") -> list[str]:
-    """The section's Markdown lines: `marked` shows a label as the report's other tables do."""
+def render(table: list[dict[str, object]], marked: Callable[[str], str], voltage_limit: float | None,
+           note: str = "") -> list[str]:
+    """The section's Markdown lines: `marked` shows a label as the report's other tables do; `voltage_limit`
+    (V, None: none) is the preset's clamp on the PID's output."""
     def cell(value: float) -> str:
         return "-" if not np.isfinite(value) else f"{value:.3g}"
 
@@ -57,6 +59,8 @@ def render(table: list[dict[str, object]], marked: Callable[[str], str], note: s
             "the joint loop's sensitivity |S| and complementary sensitivity |T| (the decoupled linear loop the "
             "preset's Ms bound is checked on); GM: the gain margin, a ratio; PM: the phase margin; bandwidth: where "
             "|T| falls below 1/√2. Peak voltage and saturated steps (the fraction of steps at the voltage or "
-            "current limit) come from the butterfly+D episode itself. Classical guides: Ms 1.2-2.0, GM >= 2, "
-            "PM >= 30 deg.", "",
+            "current limit) come from the butterfly+D episode itself"
+            + (f" (the preset clamps the voltage at {voltage_limit:g} V)" if voltage_limit is not None else
+               " (the preset clamps no voltage, as the paper's model: a peak is what the PID asks for)")
+            + ". Classical guides: Ms 1.2-2.0, GM >= 2, PM >= 30 deg.", "",
             *header, *("| " + " | ".join(row) + " |" for row in cells), "", *([note, ""] if note else [])]

@@ -101,6 +101,11 @@ def _labels(rep: Reproduction) -> list[str]:
     return [label for label in LABELS if label in rep.scores]
 
 
+def _options(rep: Reproduction) -> EpisodeOptions:
+    """The episode options of the reproduction's preset and scenario (its defaults: the bound, the limits)."""
+    return EpisodeOptions(preset=rep.preset, **rep.scenario)
+
+
 def _ms_bound(rep: Reproduction) -> float | None:
     """The preset's bound on each joint loop's maximum sensitivity (`EpisodeOptions.ms_bound`), None without one."""
     return EpisodeOptions(preset=rep.preset).ms_bound
@@ -624,7 +629,7 @@ def write_report(rep: Reproduction, out: Path, *, videos: bool = True) -> Path:
             + _render_robustness(computed.get("robustness"), rep)
             + _render_model_based(computed.get("model_based"), rep)
             + control_terms.render(computed["control_terms"].rows, lambda label: _marked(rep, label),
-                                   " ".join(_bound_note(rep, _labels(rep))))
+                                   _options(rep).voltage_limit, " ".join(_bound_note(rep, _labels(rep))))
             + _figures(rep, out, videos))
     path = out / "REPORT.md"
     write_text(path, "\n".join(header + body) + "\n")
