@@ -260,3 +260,20 @@ def test_plane_height_reaches_the_episode_from_every_command_that_takes_it(tmp_p
     finally:
         env.close()
         low.close()
+
+
+def test_a_path_faster_than_a_motor_can_turn_is_refused_where_the_voltage_is_limited(tmp_path, capsys):
+    """Joint 1 at 4 rad/s, above its no-load speed at the hardware preset's 40 V (40 / (Ke·N) = 3.37 rad/s, from
+    the published motor constants): refused in one line naming the joint and the speed; the paper's model, which
+    limits no voltage, runs it."""
+    t = np.arange(0, 0.2001, 0.001)
+    q = np.tile(params.NAMED_POSES["qr"] + np.array([0.0, 0.1, -0.1, 0.0, 0.3, 0.0]), (len(t), 1))
+    q[:, 0] = 4.0 * t
+    path = _write(tmp_path / "fast.csv", ("t", *(f"q{j}" for j in range(1, 7))), np.column_stack([t, q]))
+    assert 40.0 / (0.19 * 62.55) == pytest.approx(3.3657, abs=1e-3)
+    with pytest.raises(SystemExit) as stop:
+        cli.main(["evaluate", "--gains", "untuned", "--preset", "hardware", "--trajectory", str(path)])
+    assert stop.value.code == 1
+    message = capsys.readouterr().err
+    assert "joint 1 moves at 4 rad/s" in message and "no-load speed 3.366 rad/s" in message, message
+    assert math.isfinite(puma_env.evaluate(puma_env.untuned_gains(), read_path_file(path)).itse[0])

@@ -239,6 +239,20 @@ def split_options(kwargs: Mapping[str, Any], *kinds: type) -> tuple[Any, ...]:
                                                                                                strict=True))
 
 
+def check_joint_speeds(reference: JointReference, voltage_limit: float | None) -> None:
+    """Refuse a path no motor can follow: a joint speed whose back EMF Ke·N·q̇ alone exceeds the voltage limit
+    (above the joint's no-load speed, V / (Ke·N) rad/s). Without a limit (the paper's model) any speed goes."""
+    if voltage_limit is None:
+        return
+    limit = voltage_limit / params.BACK_EMF
+    over = np.abs(reference.qd) > limit
+    if over.any():
+        k, j = np.argwhere(over)[0]
+        raise ValueError(f"path {reference.name}: joint {j + 1} moves at {abs(reference.qd[k, j]):.4g} rad/s at "
+                         f"t = {reference.t[k]:.4g} s, above its no-load speed {limit[j]:.4g} rad/s at the "
+                         f"{voltage_limit:g} V limit (its back EMF Ke·N·q̇ would exceed the supply); slow the path")
+
+
 class EpisodeSetup:
     """The parts of an episode every runner needs, built once from its options.
 
@@ -265,6 +279,7 @@ class EpisodeSetup:
             o.trajectory, duration=o.duration, height=o.height, rotation=o.rotation, config=o.config,
             timestep=o.timestep)
         ref = self.reference
+        check_joint_speeds(ref, o.voltage_limit)
         self.torques = joint_torques(o.disturbance, ref.t[:-1], o.disturbance_joints)
         self.feedforward = (None if o.feedforward is None
                             else feedforward_voltage(o, ref.q, ref.qd, ref.timestep)[:-1])

@@ -126,6 +126,8 @@ MOTORS: tuple[Motor, ...] = tuple(
 )
 
 GEAR = np.array([m.N for m in MOTORS])
+BACK_EMF = np.array([m.Ke * m.N for m in MOTORS])
+"""Back EMF per joint speed, Ke·N, V·s/rad: at a voltage limit V a joint cannot outrun V / (Ke·N)."""
 ROTOR_INERTIA = np.array([m.Jm * m.N**2 for m in MOTORS])
 """Rotor inertia reflected to the joint, Jm·N², kg·m²."""
 VISCOUS = np.array([m.B * m.N**2 for m in MOTORS])
