@@ -115,11 +115,17 @@ def test_methods_that_end_themselves_run_without_a_budget():
 
 
 def test_least_squares_starts_from_the_migo_design_under_an_ms_bound_and_from_k0_without_one():
+    """Under the hardware preset's Ms <= 2 the start is MIGO's design under a bound 2% inside (every joint's Ms
+    1.96, by the loops' model), so that kp and kd have neighbours that keep the bound."""
+    from puma_env.episodes.engine import Episode
     from puma_env.episodes.gains import untuned_gains
-    from puma_env.reproduction.tuning import tune
+    from puma_env.reproduction.tuning import loop_model, tune
+    from tuners import LeastSquares
 
-    design = tune("migo", "circle", quiet=True, duration=0.1, preset="hardware").result.x
     first = tune("least-squares", "circle", max_evals=1, quiet=True, duration=0.1, preset="hardware").result
-    np.testing.assert_array_equal(first.x, design)
+    with Episode(trajectory="circle", duration=0.1, preset="hardware") as episode:
+        ms = loop_model(episode).sensitivity(first.x[None])[0]
+    assert LeastSquares().start_margin == 0.02
+    np.testing.assert_allclose(ms, 2.0 * (1 - 0.02), rtol=1e-5)
     paper = tune("least-squares", "circle", max_evals=1, quiet=True, duration=0.1).result
     np.testing.assert_allclose(paper.x, untuned_gains(), rtol=1e-12)

@@ -50,7 +50,13 @@ restarts from a point drawn about the best point so far (normal, σ =
 `restart_sigma` in unit-cube units, clipped to the box, redrawn until it
 satisfies the constraint), so a run uses all of its budget. The first descent
 starts, with a loop model that carries an Ms bound (`minimize(loops=...)`),
-from the MIGO design (`tuners.migo`, `start`), else from x0.
+from the MIGO design (`tuners.migo`, `start`) under a bound `start_margin`
+(2%) inside the problem's, else from x0. At the design itself kp and kd are
+stationary for Ms (the largest ki), so every neighbour of theirs breaks the
+bound and the first Jacobian would lack their columns: a descent from there
+stays at the design on those joints (hardware circle, seeds 1-4: 1.023·f_best
+after 1,500 episodes), while from 2% inside it reaches 1.01·f_best in 53
+episodes (docs/tuners.md).
 
 Coordinates are the unit cube's (`tuners.space`): for the PID box, log-gains,
 so a difference step of s multiplies a gain by (upper/lower)^s.
@@ -65,7 +71,7 @@ import numpy as np
 from scipy import optimize
 
 from tuners.migo import MIGO
-from tuners.validation import check_choice, check_positive
+from tuners.validation import check_choice, check_number, check_positive
 
 if TYPE_CHECKING:
     from tuners.problem import Problem
@@ -112,6 +118,10 @@ class LeastSquares:
     """"migo": the first descent starts from the MIGO design (`tuners.migo`) when the problem has a loop model
     with an Ms bound, where the optimum lies on the bound as MIGO's design does; else, and with "x0", from x0."""
 
+    start_margin: float = 0.02
+    """The MIGO start's Ms bound lies this share below the problem's, so that the first Jacobian has every column
+    (at the design itself kp and kd break the bound both ways)."""
+
     name = "least-squares"
     deterministic = False
     block_scores = False
@@ -127,11 +137,14 @@ class LeastSquares:
         check_positive("restart_sigma", self.restart_sigma, "spread in unit-cube coordinates")
         check_choice("constrained_step", self.constrained_step, ("subproblem", "backtrack"))
         check_choice("start", self.start, ("migo", "x0"))
+        check_number("start_margin", self.start_margin, minimum=0.0)
+        if not self.start_margin < 1.0:
+            raise ValueError(f"start_margin must be a share below 1 of the Ms bound, got {self.start_margin!r}")
 
     def run(self, problem: Problem, rng: np.random.Generator, x0: np.ndarray | None = None) -> None:
         x = np.full(problem.box.dim, 0.5) if x0 is None else np.asarray(x0, dtype=float)
         if self.start == "migo" and problem.loops is not None and problem.loops.bound is not None:
-            x = MIGO().design(problem)[0]
+            x = MIGO().design(problem, problem.loops.bound * (1.0 - self.start_margin))[0]
         if not _feasible(problem, x[None])[0]:
             x = self._restart_point(problem, rng, x)
         while True:

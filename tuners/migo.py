@@ -99,10 +99,11 @@ class MIGO:
         loops = _loops(problem)
         return self.bound if loops.bound is None else loops.bound
 
-    def design(self, problem: Problem) -> tuple[np.ndarray, np.ndarray]:
-        """The design (d,) in unit-cube coordinates and its loops' Ms (b,), from the loops' model alone."""
+    def design(self, problem: Problem, bound: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """The design (d,) in unit-cube coordinates and its loops' Ms (b,), from the loops' model alone;
+        `bound`: another Ms bound than `bound_of(problem)` (a start inside the feasible set)."""
         loops = _loops(problem)
-        bound = self.bound_of(problem)
+        bound = self.bound_of(problem) if bound is None else bound
         d = problem.box.dim
         b = np.asarray(loops.sensitivity(problem.box.from_unit(np.full((1, d), 0.5)))).shape[-1]
         if d % b:
