@@ -241,7 +241,9 @@ def split_options(kwargs: Mapping[str, Any], *kinds: type) -> tuple[Any, ...]:
 
 def check_joint_speeds(reference: JointReference, voltage_limit: float | None) -> None:
     """Refuse a path no motor can follow: a joint speed whose back EMF Ke·N·q̇ alone exceeds the voltage limit
-    (above the joint's no-load speed, V / (Ke·N) rad/s). Without a limit (the paper's model) any speed goes."""
+    (above the joint's no-load speed, V / (Ke·N) rad/s). Without a limit (the paper's model) any speed goes.
+    Episodes check a path of the user's own (a file, an array, a function); the named paths are well inside
+    at the presets' limits, and a lower limit asked for on them is a study of saturation, which they run."""
     if voltage_limit is None:
         return
     limit = voltage_limit / params.BACK_EMF
@@ -279,7 +281,8 @@ class EpisodeSetup:
             o.trajectory, duration=o.duration, height=o.height, rotation=o.rotation, config=o.config,
             timestep=o.timestep)
         ref = self.reference
-        check_joint_speeds(ref, o.voltage_limit)
+        if not isinstance(o.trajectory, str):
+            check_joint_speeds(ref, o.voltage_limit)
         self.torques = joint_torques(o.disturbance, ref.t[:-1], o.disturbance_joints)
         self.feedforward = (None if o.feedforward is None
                             else feedforward_voltage(o, ref.q, ref.qd, ref.timestep)[:-1])
