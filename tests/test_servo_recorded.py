@@ -1,10 +1,16 @@
-"""The servo's measurement and amplifier, bit for bit as they were: computed-torque and PID servo episodes,
-and the step-wise batch, against scores and samples recorded from the code of commit 5e416b0 (before computed
-torque's loop shared the PID servo's measurement and amplifier code instead of a copy of it).
+"""The servo's measurement and amplifier as they were: computed-torque and PID servo episodes, and the step-wise
+batch, against scores and samples recorded from the code of commit 5e416b0 (before computed torque's loop shared
+the PID servo's measurement and amplifier code instead of a copy of it).
 
-The numbers are literal constants taken by running that commit; any change to an operation of the measurement
-(quantization, filter), the law or the amplifier (clamp, delay, current band, anti-windup), or to their order,
-changes some bits of some of them. The two "tight" cases drive both limits hard (checked here), the
+The numbers are literal constants taken by running that commit. On the machine that recorded them the episodes
+equal them bit for bit; on another machine the servo loop's episodes differ in their last bits (the paper
+preset's plain episodes do not), which the encoder's quantization amplifies: there the scores differ by up to
+1.1e-7 (relative) and the joints by up to 1.3e-10 rad. So they are compared to `SCORE_RTOL` and `ANGLE_ATOL`,
+about ten times that: a changed operation of the measurement (quantization, filter), the law or the amplifier
+(clamp, delay, current band, anti-windup) moves them far more. The order of operations is checked bit for bit on
+one machine by the runners' equality tests (tests/test_native.py, tests/test_tracking_servo.py).
+
+The two "tight" cases drive both limits hard (checked here), the
 "paper_delay_butterfly_d" case holds the voltage at its limit without anti-windup.
 """
 
@@ -38,6 +44,10 @@ CASES = {
     "pid_paper_delay_butterfly_d": dict(trajectory="butterfly", disturbance=True, control_delay=True,
                                         voltage_limit=40.0),
 }
+SCORE_RTOL = 1e-6
+"""Relative tolerance of the recorded scores (ITSE, ISEX, ISEY, rewards) across machines (see the module docs)."""
+ANGLE_ATOL = 1e-9
+"""Absolute tolerance of the recorded joint angles and integrals across machines, rad (and rad·s)."""
 ROWS = (1, 250, 1000, 1999)
 """The trace samples recorded (of 2001: t = 0 to 2 s)."""
 RECORDED = {
@@ -343,7 +353,7 @@ RECORDED = {
 
 
 @pytest.mark.parametrize("name", list(CASES))
-def test_episodes_equal_the_recorded_ones_bit_for_bit(name):
+def test_episodes_equal_the_recorded_ones(name):
     options = CASES[name]
     gains = CT_GAINS if options.get("controller") == "computed_torque" else PID_GAINS
     with Episode(duration=2.0, **options) as episode:
@@ -352,8 +362,8 @@ def test_episodes_equal_the_recorded_ones_bit_for_bit(name):
         q = [trace(episode, g).q[list(ROWS)].tolist() for g in gains]
     recorded = RECORDED[name]
     for metric in ("itse", "isex", "isey"):
-        assert getattr(result, metric).tolist() == recorded[metric], metric
-    assert q == recorded["q"]
+        np.testing.assert_allclose(getattr(result, metric), recorded[metric], rtol=SCORE_RTOL, err_msg=metric)
+    np.testing.assert_allclose(q, recorded["q"], rtol=0, atol=ANGLE_ATOL)
 
 
 BACK_EMF = np.array([m.Ke * m.N for m in params.MOTORS])
@@ -411,7 +421,7 @@ TRACKING_INTEGRAL = [
 """The step-wise batch's rewards over five control steps, then its joints and integrals, from commit 5e416b0."""
 
 
-def test_the_step_wise_batch_equals_the_recorded_one_bit_for_bit():
+def test_the_step_wise_batch_equals_the_recorded_one():
     """Hardware preset, residual actions on the feedforward, randomized models: four arms, five control steps."""
     batch = TrackingBatch(4, action_mode="residual", preset="hardware", duration=0.055, disturbance=True,
                           ms_bound=None, feedforward="inverse_dynamics", randomize=RANGES, initial_noise=0.01)
@@ -420,7 +430,7 @@ def test_the_step_wise_batch_equals_the_recorded_one_bit_for_bit():
     for a in np.random.default_rng(1).uniform(-1, 1, (5, 4, 6)):
         reward, _, _ = batch.step(a, batch.step_index < batch.nsteps)
         rewards.append(reward.tolist())
-    assert rewards == TRACKING_REWARDS
-    assert batch.state[:, 1:7].tolist() == TRACKING_Q
-    assert batch.integral.tolist() == TRACKING_INTEGRAL
+    np.testing.assert_allclose(rewards, TRACKING_REWARDS, rtol=SCORE_RTOL)
+    np.testing.assert_allclose(batch.state[:, 1:7], TRACKING_Q, rtol=0, atol=ANGLE_ATOL)
+    np.testing.assert_allclose(batch.integral, TRACKING_INTEGRAL, rtol=0, atol=ANGLE_ATOL)
     batch.close()

@@ -12,8 +12,10 @@ from puma_env.reproduction.tuning import evaluate_scenarios
 @pytest.mark.parametrize("preset", ["paper", "hardware"])
 def test_shipped_tuned_gains_score_the_itse_their_file_records(preset):
     """Each file records its gains' ITSE on the four scenarios when it was written; a change to the model or the
-    episode that moves them, or a file refreshed without its scores, fails here (to 1e-9, the engine is
-    deterministic). The gains lie inside the preset's box, and under the hardware preset they pass its Ms bound
+    episode that moves them, or a file refreshed without its scores, fails here (to 1e-6: the engine is
+    deterministic on one machine, but on another the servo loop differs in the last bits, which the hardware
+    preset's encoder quantization amplifies to about 1e-9, tests/test_servo_recorded.py).
+    The gains lie inside the preset's box, and under the hardware preset they pass its Ms bound
     (a gain set beyond it would score inf)."""
     data = json.loads((TUNED_GAINS_DIR / f"{preset}.json").read_text())
     assert data["preset"] == preset
@@ -25,4 +27,4 @@ def test_shipped_tuned_gains_score_the_itse_their_file_records(preset):
     for name, score in scores.items():
         itse = float(score.itse[0])
         assert np.isfinite(itse)
-        assert itse == pytest.approx(data["itse"][name], rel=1e-9), name
+        assert itse == pytest.approx(data["itse"][name], rel=1e-6), name
