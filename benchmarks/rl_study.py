@@ -261,9 +261,8 @@ def study(args: argparse.Namespace) -> Path:
                                 row["eval_isex"], row["eval_isey"]] for row in read_progress(run / "progress.csv")]
         best_change = 100.0 * (np.median([f["itse"] for f in finals_of[f"{best[preset]} residual"]])
                                / baselines["tuned PID"] - 1.0)
-        verdict = "met" if best_change <= -100.0 * TARGET_GAIN else "missed"
         lines += ["", f"Best residual algorithm: {best[preset]}, median {best_change:+.1f}% ITSE against the tuned PID "
-                  f"it starts from. Target, {100 * TARGET_GAIN:.0f}% below the tuned PID: **{verdict}**.", ""]
+                  "it starts from.", ""]
         best_runs = groups[f"{best[preset]} residual"]
         best_run = min(best_runs, key=lambda r: _final(r)["itse"])
         target = out / "policies" / f"{preset}-{best[preset]}-residual"

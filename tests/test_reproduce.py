@@ -299,6 +299,20 @@ def test_bad_arguments():
         reproduce("unused", protocol=TINY, seeds=0)
 
 
+def test_the_produced_by_command_names_its_output_directory_relatively(tmp_path, monkeypatch):
+    from puma_env.reproduction.report import relative_command
+
+    monkeypatch.chdir(tmp_path)
+    inside = tmp_path / "runs" / "full"
+    assert relative_command(f"puma560 reproduce --full --out {inside} --resume") == \
+        "puma560 reproduce --full --out runs/full --resume"
+    assert relative_command("puma560 reproduce --out /elsewhere/paper_full") == "puma560 reproduce --out paper_full"
+    assert relative_command("puma560 reproduce --out=/elsewhere/x --full") == "puma560 reproduce --out=x --full"
+    assert relative_command("puma560 reproduce --quick --out results") == "puma560 reproduce --quick --out results"
+    assert relative_command("puma_env.reproduction.reproduce.reproduce(...)") == \
+        "puma_env.reproduction.reproduce.reproduce(...)"
+
+
 def test_reproduce_command_on_a_tiny_protocol(tmp_path):
     out = tmp_path / "cli"
     done = subprocess.run([sys.executable, "-m", "puma_env.cli", "reproduce", "--seeds", "1", "--generations", "2",
@@ -309,6 +323,7 @@ def test_reproduce_command_on_a_tiny_protocol(tmp_path):
     assert done.stdout.strip() == f"wrote {out}/REPORT.md with its tables, figures"
     text = (out / "REPORT.md").read_text()
     assert "* Produced by: `puma560 reproduce --seeds 1 --generations 2 --max-evals 40" in text
+    assert f"--out {out.name}`" in text and str(tmp_path) not in text
     assert "1 seeds; GA 2 generations of 60" in text and "40 episodes each" in text
     assert "* Preset: **paper**" in text and "paper preset's verdicts" not in text
     budgets = {r["method"]: r for r in _rows(out / "budgets.csv")}

@@ -138,6 +138,32 @@ def _best_seed(rep: Reproduction, label: str) -> int:
     return int(np.argmin([r.fun for r in rep.runs[label]]))
 
 
+def relative_command(command: str) -> str:
+    """The command with its `--out` directory named relatively, so a report names no machine's path.
+
+    An absolute `--out` inside the current directory becomes its path from there, any other absolute one its
+    last component (`--out /data/runs/paper_full` -> `--out paper_full`); a relative one is kept as given.
+    """
+    words = command.split(" ")
+    for i, word in enumerate(words):
+        if word == "--out" and i + 1 < len(words):
+            words[i + 1] = _relative(words[i + 1])
+        elif word.startswith("--out="):
+            words[i] = "--out=" + _relative(word.removeprefix("--out="))
+    return " ".join(words)
+
+
+def _relative(directory: str) -> str:
+    """`directory` from the current directory when it lies inside it, else its last component."""
+    path = Path(directory)
+    if not path.is_absolute():
+        return directory
+    try:
+        return str(path.relative_to(Path.cwd()))
+    except ValueError:
+        return path.name
+
+
 def _git_commit() -> str:
     try:
         out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
@@ -584,7 +610,7 @@ def write_report(rep: Reproduction, out: Path, *, videos: bool = True) -> Path:
         + ("" if rep.preset == "paper" else f", {rep.preset} preset"),
         "",
         _preset_line(rep),
-        f"* Produced by: `{rep.command}`",
+        f"* Produced by: `{relative_command(rep.command)}`",
         f"* Commit: {_git_commit()}; {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC; "
         f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
         f"* Mode: **{p.name}**: {p.seeds} seeds; GA {p.ga_generations} generations of 60; hybrids "
