@@ -7,8 +7,11 @@ imports none of them and serves `envs` and `reproduction` alike.
 
 >>> import puma_env
 >>> model = puma_env.load_model()
+>>> model.nu  # six armature voltages, V
+6
 >>> result = puma_env.evaluate(puma_env.untuned_gains(), "circle")
->>> result.itse
+>>> round(float(result.itse[0]), 2)  # the untuned gains' ITSE on the circle, rad²·s²
+7.18
 """
 
 import gymnasium as gym

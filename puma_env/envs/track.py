@@ -23,7 +23,8 @@ class Puma560TrackEnv(gym.Env):
 
     ## Description
 
-    The arm starts at rest at q = 0 and must follow a Cartesian path whose
+    The arm starts at rest at q = 0 (paper preset) or on the path (hardware
+    preset) and must follow a Cartesian path whose
     joint reference comes from closed-form inverse kinematics; physics run
     at 1 kHz with armature-voltage DC motors (inductance, gears, friction).
     One episode is one tracking run of `puma_env.evaluate`, stepped every
@@ -68,9 +69,14 @@ class Puma560TrackEnv(gym.Env):
 
     ## Starting state
 
-    At rest at `initial_q` (default q = 0), motor currents and integrators
-    zero; with `initial_noise` > 0 each joint is offset uniformly within
-    ±`initial_noise` rad, drawn from the environment's `np_random`.
+    Paper preset (the default): at rest at `initial_q` (default q = 0), so
+    the episode opens with a step onto the path. Hardware preset (or
+    `start_on_path=True`): at the reference's first pose and velocity, so
+    there is no opening step; with an `approach_time` > 0 at rest at that
+    pose instead. Either way motor currents and integrators start at zero;
+    with `initial_noise` > 0 each joint is offset uniformly within
+    ±`initial_noise` rad (then clipped to the joint limits), drawn from the
+    environment's `np_random`.
 
     ## Episode end
 

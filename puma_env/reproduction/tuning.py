@@ -247,8 +247,8 @@ def tune(
     """Tune a controller's gains (the PID's by default) with one method and, with `out`, write the run's files.
 
     Args:
-        method: a name from `tuners.METHODS` (ga, sa, gps, ga-sa, ga-gps, cma, de, dual-annealing, per-joint;
-            with the peers extra optuna-tpe, optuna-cma, ngopt)
+        method: a name from `tuners.METHODS` (ga, sa, gps, ga-sa, ga-gps, cma, de, dual-annealing, per-joint,
+            least-squares, migo; with the peers extra optuna-tpe, optuna-cma, ngopt)
             or a configured method object (e.g. `Hybrid(GA(), GPS(), first_iterations=5)`).
         trajectory, disturbance: the tuning scenario.
         seed: the run's seed; same seed, same result at any thread count.
