@@ -1,0 +1,83 @@
+site_name: PUMA 560 in MuJoCo
+site_description: A voltage-driven PUMA 560 in MuJoCo, the tracking episodes and PID tuners of Mazhari & Kumar, and a Gymnasium environment
+docs_dir: docs
+strict: true
+exclude_docs: |
+  hooks/
+
+hooks:
+  - docs/hooks/cli.py
+
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.top
+    - search.highlight
+    - content.code.copy
+
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          options:
+            docstring_style: google
+            show_source: false
+            show_root_heading: true
+            show_signature_annotations: true
+            separate_signature: true
+            members_order: source
+            heading_level: 2
+
+markdown_extensions:
+  - admonition
+  - attr_list
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.superfences
+  - pymdownx.highlight
+  - pymdownx.inlinehilite
+
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
+
+nav:
+  - Home: index.md
+  - Tutorials:
+      - Score gain sets: tutorials/score-gain-sets.md
+      - Tune a PID: tutorials/tune-a-pid.md
+      - Your own path and payload: tutorials/own-path-and-payload.md
+      - Train a policy: tutorials/train-a-policy.md
+      - Reproduce the paper: tutorials/reproduce-the-paper.md
+  - How-to:
+      - Use the hardware preset: how-to/hardware-preset.md
+      - Model-based control: how-to/model-based-control.md
+      - Your own optimizer: how-to/your-own-optimizer.md
+      - Compare methods by runtime to target: how-to/compare-by-runtime.md
+      - Render a video: how-to/render.md
+      - Run on a cluster: cluster.md
+      - Analyse a controller: how-to/analyze.md
+      - Scenarios in depth: scenarios.md
+  - Explanation:
+      - The model and its provenance: explanation/model.md
+      - The episode and its defaults: episodes.md
+      - Why the hardware preset: explanation/why-hardware.md
+      - How each tuner works: explanation/tuners.md
+      - Glossary: explanation/glossary.md
+  - Reference:
+      - CLI: reference/cli.md
+      - Python API: reference/python-api.md
+      - Puma560Track-v0: reference/environment.md
+      - File formats: reference/file-formats.md
+  - Results:
+      - Paper preset reproduction: results/REPORT.md
+      - Hardware preset reproduction: results/hardware/REPORT.md
+      - Learned controllers: results/rl/REPORT.md
+      - The hardware preset, measured: hardware.md
+      - Tuners, measured: tuners.md
