@@ -30,6 +30,9 @@ plugins:
             separate_signature: true
             members_order: source
             heading_level: 2
+            docstring_options:
+              warn_unknown_params: false  # "a, b: ..." documents several parameters in one entry
+              warn_missing_types: false   # the types are in the signatures
 
 markdown_extensions:
   - admonition

@@ -94,16 +94,16 @@ class EpisodeOptions(ModelOptions):
             servo options below, and `voltage_limit`, where they are not given.
             `dataclasses.replace(options, preset=...)` is refused: the copy
             would keep the first preset's servo options under the second's name.
-        control_delay, encoder_quantization, derivative_filter, current_limit,
-            anti_windup, start_on_path, approach_time, disturbance_entry,
-            ms_bound: the servo options of `puma_env.episodes.servo` and
-            `puma_env.episodes.hardware` (docs/hardware.md).
         feedforward: None (the paper's PID alone) or "inverse_dynamics": the
             nominal model's armature voltages along the reference, added to
             the PID's (`puma_env.episodes.feedforward`, docs/episodes.md).
         controller: "pid" (the paper's, gains (18,)) or "computed_torque" (the
             nominal model's inverse dynamics at the measured state every sample,
             gains (12,): `puma_env.episodes.computed_torque`, docs/episodes.md).
+
+    The servo options `control_delay`, `encoder_quantization`, `derivative_filter`, `current_limit`,
+    `anti_windup`, `start_on_path`, `approach_time`, `disturbance_entry` and `ms_bound` are those of
+    `puma_env.episodes.servo` and `puma_env.episodes.hardware` (docs/hardware.md).
     """
 
     preset: str = "paper"
