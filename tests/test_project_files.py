@@ -1,0 +1,60 @@
+"""The project's own files: CITATION.cff is valid CFF 1.2.0, the license matches pyproject, and the README and
+docs name no machine's absolute path."""
+
+import json
+import re
+import tomllib
+from pathlib import Path
+
+import jsonschema
+import pytest
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+CFF_SCHEMA = Path(__file__).with_name("cff-1.2.0.schema.json")
+"""The Citation File Format 1.2.0 schema as published (citation-file-format.github.io/1.2.0/schema.json)."""
+MACHINE_PATH = re.compile(r"(?<![\w.])/(work|tmp|home|root)/")
+"""An absolute path on some machine: the docs name paths relative to the repository or a placeholder."""
+TEXT_SUFFIXES = {".md", ".csv", ".json", ".yml", ".yaml", ".txt", ".py"}
+
+
+def _citation() -> dict:
+    # YAML reads an unquoted date as a date; the schema, like CFF, wants the string.
+    return json.loads(json.dumps(yaml.safe_load((ROOT / "CITATION.cff").read_text()), default=str))
+
+
+def _validator() -> jsonschema.Draft7Validator:
+    return jsonschema.Draft7Validator(json.loads(CFF_SCHEMA.read_text()))
+
+
+def test_citation_cff_is_valid_cff_1_2_0():
+    citation = _citation()
+    errors = [f"{'/'.join(map(str, e.absolute_path))}: {e.message}" for e in _validator().iter_errors(citation)]
+    assert not errors
+    assert citation["cff-version"] == "1.2.0"
+    paper = citation["references"][0]
+    assert [a["family-names"] for a in paper["authors"]] == ["Mazhari", "Kumar"]
+
+
+@pytest.mark.parametrize("breakage", [{"cff-version": "1.1.0"}, {"authors": []}, {"type": "program"}])
+def test_the_schema_refuses_a_broken_citation(breakage):
+    assert list(_validator().iter_errors({**_citation(), **breakage}))
+
+
+def test_license_is_the_one_pyproject_declares():
+    declared = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["license"]
+    text = (ROOT / "LICENSE").read_text()
+    assert declared == "MIT" and text.startswith("MIT License") and "The puma560-mujoco authors" in text
+    assert _citation()["license"] == declared
+
+
+def test_readme_and_docs_name_no_absolute_machine_path():
+    files = [ROOT / "README.md", *(p for p in (ROOT / "docs").rglob("*") if p.suffix in TEXT_SUFFIXES)]
+    found = [f"{p.relative_to(ROOT)}:{n}: {line.strip()[:100]}" for p in files
+             for n, line in enumerate(p.read_text().splitlines(), 1) if MACHINE_PATH.search(line)]
+    assert not found
+
+
+def test_the_machine_path_pattern_catches_what_it_should():
+    assert MACHINE_PATH.search("--out /work/runs/x") and MACHINE_PATH.search("(/tmp/a)")
+    assert not MACHINE_PATH.search("docs/results/work/x") and not MACHINE_PATH.search("https://a.org/home/x")
