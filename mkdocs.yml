@@ -10,6 +10,7 @@ hooks:
 
 theme:
   name: material
+  font: false  # the system's fonts: the site loads nothing from other hosts, and reads offline
   features:
     - navigation.sections
     - navigation.top
