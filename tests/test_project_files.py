@@ -58,3 +58,18 @@ def test_readme_and_docs_name_no_absolute_machine_path():
 def test_the_machine_path_pattern_catches_what_it_should():
     assert MACHINE_PATH.search("--out /work/runs/x") and MACHINE_PATH.search("(/tmp/a)")
     assert not MACHINE_PATH.search("docs/results/work/x") and not MACHINE_PATH.search("https://a.org/home/x")
+
+
+def test_the_top_level_pages_link_to_files_that_exist():
+    link = re.compile(r"\]\(([^)#\s]+)(?:#[^)]*)?\)")
+    dead = [f"{name}: {target}" for name in ("README.md", "CONTRIBUTING.md", "CHANGELOG.md")
+            for target in link.findall((ROOT / name).read_text())
+            if "://" not in target and not (ROOT / target).exists()]
+    assert not dead
+
+
+def test_the_readme_keeps_the_quick_start_commands():
+    readme = (ROOT / "README.md").read_text()
+    assert ("python3 -m venv .venv && . .venv/bin/activate && pip install -e . && "
+            "puma560 reproduce --quick --out results") in readme
+    assert 'python3 -m venv .venv && . .venv/bin/activate && pip install -e ".[test]" && python -m pytest' in readme
