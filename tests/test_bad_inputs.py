@@ -10,6 +10,7 @@ import pickle
 import re
 import subprocess
 import sys
+import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
@@ -90,18 +91,27 @@ def _gains_file(content: str | None) -> Callable[[Path], list[str]]:
     return run
 
 
+@cache
+def _real_checkpoint() -> bytes:
+    """The checkpoint of a one-generation GA run on 50 ms episodes (the refusals come before any episode), made
+    once."""
+    with tempfile.TemporaryDirectory() as tmp:
+        source = Path(tmp) / "source"
+        subprocess.run([sys.executable, "-m", "puma_env.cli", "tune", "--method", "ga", "--generations", "1",
+                        "--duration", "0.05", "--quiet", "--out", str(source)], capture_output=True, text=True,
+                       check=True)
+        return (source / "checkpoint.jsonl").read_bytes()
+
+
 def _checkpoint(write: Callable[[Path, bytes], None], method: str = "ga") -> Callable[[Path], list[str]]:
     """`puma560 tune --method METHOD --resume` on a run directory whose checkpoint
-    `write(run_dir, real_checkpoint)` made; the real checkpoint is that of a one-generation GA run."""
+    `write(run_dir, real_checkpoint)` made from `_real_checkpoint`."""
     def run(tmp: Path) -> list[str]:
-        source = tmp / "source"
-        subprocess.run([sys.executable, "-m", "puma_env.cli", "tune", "--method", "ga", "--generations", "1",
-                        "--quiet", "--out", str(source)], capture_output=True, text=True, check=True)
         out = tmp / "run"
         out.mkdir()
-        write(out, (source / "checkpoint.jsonl").read_bytes())
+        write(out, _real_checkpoint())
         budget = ["--generations", "1"] if method == "ga" else ["--max-evals", "40"]
-        return ["tune", "--method", method, *budget, "--quiet", "--resume", "--out", str(out)]
+        return ["tune", "--method", method, *budget, "--duration", "0.05", "--quiet", "--resume", "--out", str(out)]
     return run
 
 
