@@ -15,6 +15,7 @@ import imageio
 import numpy as np
 import pytest
 
+import puma_env
 from puma_env.envs.view import SCENE_SHARE
 from puma_env.episodes.engine import Episode
 from puma_env.episodes.gains import TABLE1_GAINS, gain_bounds, untuned_gains
@@ -314,10 +315,12 @@ def test_the_produced_by_command_names_its_output_directory_relatively(tmp_path,
 
 
 def test_reproduce_command_on_a_tiny_protocol(tmp_path):
+    """The command on 0.3 s episodes with a 2.5 kg payload: its scenario reaches the tuning runs' records, the
+    report's header and Table II, whose score of the tuned gains is `puma_env.evaluate`'s with that scenario."""
     out = tmp_path / "cli"
     done = subprocess.run([sys.executable, "-m", "puma_env.cli", "reproduce", "--seeds", "1", "--generations", "2",
-                           "--max-evals", "40", "--no-videos", "--quiet", "--preset", "paper", "--out", str(out)],
-                          capture_output=True, text=True)
+                           "--max-evals", "40", "--no-videos", "--quiet", "--preset", "paper", "--payload", "2.5",
+                           "--duration", "0.3", "--out", str(out)], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     assert done.stderr == ""
     assert done.stdout.strip() == f"wrote {out}/REPORT.md with its tables, figures"
@@ -329,6 +332,13 @@ def test_reproduce_command_on_a_tiny_protocol(tmp_path):
     budgets = {r["method"]: r for r in _rows(out / "budgets.csv")}
     assert budgets["ga"]["iterations_median"] == "2.0" and budgets["sa"]["episodes_median"] == "40.0"
     assert not list(out.glob("*.mp4"))
+    run = json.loads((out / "runs" / "gps-seed0" / "gains.json").read_text())
+    assert run["scenario"] == {"trajectory": "circle", "payload": 2.5, "duration": 0.3}
+    assert "* Scenario: payload 2.5 kg, duration 0.3" in text
+    table2 = {(r["method"], r["scenario"]): float(r["itse_median"]) for r in _rows(out / "table2.csv")}
+    scored = puma_env.evaluate(np.array(run["gains"]), "circle", payload=2.5, duration=0.3).itse[0]
+    assert table2["gps", "circle"] == pytest.approx(scored, rel=1e-12)
+    assert abs(puma_env.evaluate(np.array(run["gains"]), "circle", duration=0.3).itse[0] - scored) > 1e-6 * scored
 
 
 # -- claims on a synthetic reproduction: medians chosen so that each verdict is known ---------------------

@@ -218,30 +218,6 @@ def test_tune_over_a_scenario_set_records_it_and_scores_the_sum(capsys, tmp_path
     assert code == 2 and "argument --scenario: unknown key 'preset'; use --preset" in err
 
 
-def test_reproduce_lays_its_scenario_over_every_episode_and_names_it(tmp_path, capsys):
-    """`puma560 reproduce --payload 2.5 --duration 0.3`: the tuning run records the payload, the report says it,
-    and Table II's score of the tuned gains is `puma_env.evaluate` of those gains with the payload."""
-    out = tmp_path / "rep"
-    cli.main(["reproduce", "--quick", "--max-evals", "4", "--generations", "1", "--seeds", "1", "--no-videos",
-              "--quiet", "--payload", "2.5", "--duration", "0.3", "--out", str(out)])
-    run = json.loads((out / "runs" / "gps-seed0" / "gains.json").read_text())
-    assert run["scenario"] == {"trajectory": "circle", "payload": 2.5, "duration": 0.3}
-    report = (out / "REPORT.md").read_text()
-    assert "* Scenario: payload 2.5 kg, duration 0.3" in report
-    table2 = {(row["method"], row["scenario"]): row for row in _csv_rows(out / "table2.csv")}
-    expected = puma_env.evaluate(np.array(run["gains"]), "circle", payload=2.5, duration=0.3).itse[0]
-    assert float(table2["gps", "circle"]["itse_median"]) == pytest.approx(expected, rel=1e-12)
-    nominal = puma_env.evaluate(np.array(run["gains"]), "circle", duration=0.3).itse[0]
-    assert abs(nominal - expected) > 1e-6 * expected
-
-
-def _csv_rows(path):
-    import csv
-
-    with open(path, newline="") as f:
-        return list(csv.DictReader(f))
-
-
 def test_plane_height_reaches_the_episode_from_every_command_that_takes_it(tmp_path):
     """`--height` (tune, evaluate, train, analyze, reproduce) and render's `--plane-height` land in the episode's
     `height`; the environment takes it as `plane_height`, since its `height` is the frame's."""
