@@ -17,7 +17,7 @@ SHOWS = {
     "tune_pid.py": "least-squares: ITSE 0.69",
     "reproduce_paper.py": "| untuned | 7.182 |",
     "your_own_optimizer.py": "random-local",
-    "train_policy.py": "base PID (tuned)         ITSE 0.003054",
+    "train_policy.py": "base PID (tuned)         ITSE 0.003039",
 }
 """A line, or part of one, each example's tutorial shows from its output."""
 TIMEOUT = 300
