@@ -541,6 +541,7 @@ def build_parser() -> argparse.ArgumentParser:
     tr = command("train", _train, "train a Stable-Baselines3 policy on the batched simulation (needs the 'rl' "
                  "extra; settings: puma_env/envs/hyperparams.json)", scenario, preset, feedforward, seed,
                  compute)
+    tr.set_defaults(seed=None)  # train's own default (0): a resumed run keeps its seed unless --seed is given
     tr.add_argument("--algo", default="ppo", choices=ALGOS)
     tr.add_argument("--action-mode", default="residual", choices=ACTION_MODES,
                     help="residual (default): voltages added to the PID at --base-gains; gains: gain scheduling; "

@@ -11,7 +11,7 @@ one with `run_directory(out, resume=..., overwrite=...)`:
   lock is an OS advisory lock (`fcntl.flock`), which the kernel drops when its
   process dies: a lock file left by a killed process is taken over, with a warning.
 
-Files are written whole or not at all (`atomic_file`, `write_text`, `write_csv`):
+Files are written whole or not at all (`atomic_file`, `write_text`, `write_csv`, `write_npz`):
 into a temporary file beside the target, then `os.replace`, so a crash or a
 Ctrl-C mid-write leaves the previous version, never half of a new one.
 """
@@ -28,6 +28,8 @@ import tempfile
 from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import IO
+
+import numpy as np
 
 log = logging.getLogger(__name__)
 
@@ -175,3 +177,9 @@ def write_csv(path: str | os.PathLike, header: Sequence[str], rows: Iterable[Seq
         writer = csv.writer(fh)
         writer.writerow(header)
         writer.writerows([repr(float(v)) if isinstance(v, float) else v for v in row] for row in rows)
+
+
+def write_npz(path: str | os.PathLike, **arrays: object) -> None:
+    """Write NumPy arrays as an uncompressed .npz atomically (no object arrays: it loads with allow_pickle=False)."""
+    with atomic_file(path, "wb") as fh:
+        np.savez(fh, **arrays)

@@ -120,28 +120,32 @@ def test_optimizer_state_round_trips_through_npz(tmp_path):
 
 @needs_sb3
 def test_train_writes_a_policy_directory_that_loads_without_pickle_and_resumes(tmp_path):
+    from puma_env.envs.policy_files import latest_checkpoint
     from puma_env.envs.saved_policy import load_policy
     from puma_env.envs.train import train
 
     out = tmp_path / "run"
     first = train("ppo", "residual", 4096, out=out, eval_freq=4096, quiet=True, **SHORT)
-    for name in ("policy.npz", "obs_rms.npz", "checkpoint/optimizers.npz"):
-        with np.load(out / name, allow_pickle=False) as f:  # raises if an object array (a pickle) is inside
+    checkpoint, steps = latest_checkpoint(out / "checkpoint")
+    assert steps == 4096
+    for path in (out / "policy.npz", out / "obs_rms.npz", checkpoint / "optimizers.npz"):
+        with np.load(path, allow_pickle=False) as f:  # raises if an object array (a pickle) is inside
             assert f.files
-        assert zipfile.is_zipfile(out / name)
+        assert zipfile.is_zipfile(path)
     json.loads((out / "policy.json").read_text())
     assert json.loads((out / "base_gains.json").read_text())["source"] == "tuned"
     policy = load_policy(out)
     assert policy.obs_rms["count"] > 4096, "the statistics of every observation seen in training"
     assert policy.score()["itse"] == first["scores"]["ppo policy (residual)"]["itse"]
     # SB3's PPO counts an update per epoch: 10 epochs per rollout of 16 arms x 256 steps (hyperparams.json).
-    assert json.loads((out / "checkpoint" / "state.json").read_text())["n_updates"] == 10
+    assert json.loads((checkpoint / "state.json").read_text())["n_updates"] == 10
 
     resumed = train("ppo", "residual", 8192, out=out, eval_freq=4096, quiet=True, resume=True, **SHORT)
     with (out / "progress.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     assert [int(r["env_steps"]) for r in rows] == [0, 4096, 8192]
-    assert json.loads((out / "checkpoint" / "state.json").read_text())["n_updates"] == 20, "counted on from 10"
+    checkpoint, steps = latest_checkpoint(out / "checkpoint")
+    assert json.loads((checkpoint / "state.json").read_text())["n_updates"] == 20, "counted on from 10"
     base = resumed["scores"]["base PID (tuned)"]["itse"]
     assert float(rows[0]["eval_itse"]) == pytest.approx(base, rel=1e-9), "step 0 is the base PID"
     with pytest.raises(RuntimeError, match="already holds a run"):

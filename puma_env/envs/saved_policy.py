@@ -9,6 +9,13 @@ network is rebuilt from `policy.json` and its weights copied in from
 `policy.npz`; the observations are normalized with `obs_rms.npz` as
 VecNormalize does in evaluation (frozen statistics, clipped); the PID is the
 `base_gains.json` beside them.
+
+`compare` scores the policy and action 0 (the base PID in "residual" mode,
+k0 in "gains", 0 V in "voltage") on the same episode of the same
+environment: the training's domain randomization and initial noise are off
+unless the caller asks for them (`randomize=...`, `initial_noise=...`), and
+then both meet the same draw. A policy that adds a zero residual scores
+exactly its base PID.
 """
 
 from __future__ import annotations
@@ -23,16 +30,17 @@ from typing import Any
 import numpy as np
 
 from puma_env.envs import policy_files
-from puma_env.episodes.engine import Episode
 from puma_env.episodes.gains import read_gains_file
 from puma_env.episodes.pid import GAIN_NAMES, check_gains
-from puma_env.episodes.tracking import ACTION_MODES, tracking_options
+from puma_env.episodes.tracking import ACTION_MODES
 
 POLICY_FILES = ("policy.json", "policy.npz", "obs_rms.npz", "base_gains.json")
 SETTINGS_TYPES = {"format": int, "algo": str, "seed": int, "env_options": dict, "hyperparams": dict}
 """The keys of policy.json read here, with their types."""
 ENV_OPTION_TYPES = {"action_mode": str, "trajectory": str, "disturbance": bool, "preset": str}
 """The keys of policy.json's env_options read here, with their types (the rest go to the environment)."""
+TRAINING_ONLY_OPTIONS = ("randomize", "initial_noise")
+"""Env options of the training that scoring leaves out unless asked: a score is of the nominal episode."""
 _JSON_TYPES = {int: "an integer", str: "a string", dict: "an object", bool: "true or false"}
 
 
@@ -43,7 +51,7 @@ class SavedPolicy:
     network that does not match policy.json, is a ValueError that names the file."""
 
     def __init__(self, directory: str | Path):
-        from puma_env.envs.train import ALGOS, POLICY_FORMAT, build_model
+        from puma_env.envs.train import ALGOS, READABLE_FORMATS, build_model
 
         self.directory = d = Path(directory)
         if not d.is_dir():
@@ -55,8 +63,9 @@ class SavedPolicy:
         settings_file = d / "policy.json"
         self.settings = s = _read_json(settings_file)
         _check_types(s, SETTINGS_TYPES, "", settings_file)
-        if s["format"] != POLICY_FORMAT:
-            raise ValueError(f"policy.json has format {s['format']!r}, this version reads {POLICY_FORMAT} ({d})")
+        if s["format"] not in READABLE_FORMATS:
+            raise ValueError(f"policy.json has format {s['format']!r}, this version reads "
+                             f"{', '.join(map(str, READABLE_FORMATS))} ({d})")
         _check_types(s["env_options"], ENV_OPTION_TYPES, "env_options.", settings_file)
         _check_choice(s["algo"], ALGOS, "algo", settings_file)
         _check_choice(s["env_options"]["action_mode"], ACTION_MODES, "env_options.action_mode", settings_file)
@@ -88,9 +97,13 @@ class SavedPolicy:
             if self.obs_rms["mean"].shape != observations or self.obs_rms["var"].shape != observations:
                 raise ValueError(f"mean and var must have shape {observations}, got {self.obs_rms['mean'].shape} "
                                  f"and {self.obs_rms['var'].shape}")
+        if s["format"] >= 2:
+            _check_one_save(d, s.get("num_timesteps"))
 
     def _options(self, overrides: dict[str, Any]) -> dict[str, Any]:
-        options = {**self.env_options, **overrides}
+        """The environment of a score: the training's options without `TRAINING_ONLY_OPTIONS`, then `overrides`."""
+        options = {k: v for k, v in self.env_options.items() if k not in TRAINING_ONLY_OPTIONS}
+        options.update(overrides)
         if self.action_mode == "residual":
             options["gains"] = self.base_gains
         return options
@@ -108,29 +121,34 @@ class SavedPolicy:
         return self.model.predict(self.normalize(obs), deterministic=True)[0]
 
     def score(self, **overrides: Any) -> dict[str, Any]:
-        """One deterministic episode with the environment options overridden (trajectory, disturbance, payload, ...)."""
+        """One deterministic episode (seed 0) of the nominal environment with the options overridden (trajectory,
+        disturbance, payload, randomize, initial_noise, ...); a diverged episode scores inf."""
+        return self._rollout(self.model, self.normalize, overrides)
+
+    def base_score(self, **overrides: Any) -> dict[str, Any]:
+        """Action 0 on the same episode as `score`'s: the base PID in "residual" mode, k0 in "gains", 0 V (no PID,
+        the feedforward alone if the options have one) in "voltage"."""
+        from puma_env.envs.train import ZeroAction
+
+        return self._rollout(ZeroAction(self.model.action_space.shape[0]), None, overrides)
+
+    def _rollout(self, model: Any, normalize: Any, overrides: dict[str, Any]) -> dict[str, Any]:
         from puma_env.envs.sb3 import Puma560SB3VecEnv
         from puma_env.envs.train import rollout
 
         venv = Puma560SB3VecEnv(1, nthread=1, **self._options(overrides))
         try:
-            return rollout(self.model, venv, self.normalize)
+            return rollout(model, venv, normalize)
         finally:
             venv.close()
 
-    def base_score(self, **overrides: Any) -> dict[str, Any]:
-        """The base PID alone on the same episode (the engine's whole-episode run)."""
-        _, episode_options = tracking_options(**{k: v for k, v in self._options(overrides).items() if k != "gains"})
-        with Episode(episode_options) as episode:
-            r = episode.run(self.base_gains)
-        return {"itse": float(r.itse[0]), "isex": float(r.isex[0]), "isey": float(r.isey[0]),
-                "diverged": bool(r.diverged[0])}
-
     def compare(self, **overrides: Any) -> dict[str, dict[str, Any]]:
-        """{policy label: score, base PID label: score} on one scenario."""
-        base = "base PID" if self.action_mode == "residual" else "PID at action 0"
+        """{policy label: score, action 0's label: score} on one episode (see the module docstring)."""
+        from puma_env.envs.train import baseline_label
+
+        feedforward = {**self.env_options, **overrides}.get("feedforward")
         return {f"{self.algo} policy ({self.action_mode})": self.score(**overrides),
-                f"{base} ({self.base_source})": self.base_score(**overrides)}
+                baseline_label(self.action_mode, self.base_source, feedforward): self.base_score(**overrides)}
 
 
 def load_policy(directory: str | Path) -> SavedPolicy:
@@ -165,6 +183,16 @@ def _check_types(data: dict[str, Any], types: dict[str, type], prefix: str, path
         value = data[key]
         if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
             raise ValueError(f"{path.name}'s {prefix}{key} must be {_JSON_TYPES[kind]}, got {value!r} ({path})")
+
+
+def _check_one_save(directory: Path, num_timesteps: Any) -> None:
+    """Refuse a directory whose policy files come from different saves (a run killed while writing them)."""
+    stamps = {"policy.json": num_timesteps,
+              **{name: policy_files.saved_step(directory / name) for name in ("policy.npz", "obs_rms.npz")}}
+    if len(set(stamps.values())) > 1:
+        raise ValueError("the policy files come from different saves: " + ", ".join(
+            f"{name} of env step {n}" for name, n in stamps.items()) + " (resume the run to rewrite them from its "
+            f"checkpoint) ({directory})")
 
 
 def _check_choice(value: str, choices: tuple[str, ...], key: str, path: Path) -> None:

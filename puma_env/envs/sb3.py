@@ -23,10 +23,14 @@ step:
   arm i then draws exactly what `gym.make("Puma560Track-v0").reset(seed=s + i)`
   and its autoresets draw.
 
-The N arms are not separate objects: `get_attr`, `set_attr` and `env_method`
-reach the adapter's own attributes and methods on behalf of each index
-(`np_random` is each arm's own generator), and `env_is_wrapped` is False for
-every arm (no Gymnasium wrapper sits inside).
+The N arms are not separate objects, but `get_attr`, `set_attr` and
+`env_method` with `indices` act on those arms alone, as `DummyVecEnv`'s do on
+its environments: `env_method("reset", indices=[i], seed=...)` restarts arm i
+only and returns its `(observation, info)` as `Puma560Track-v0.reset` does,
+and `np_random` is each arm's own generator. Every other attribute and method
+is the adapter's, the same for every arm: reading one gives its value once
+per index, setting one must set it for all arms. `env_is_wrapped` is False
+for every arm (no Gymnasium wrapper sits inside).
 """
 
 from __future__ import annotations
@@ -43,7 +47,10 @@ from puma_env.episodes.tracking import OBS_SIZE, TrackingBatch
 
 _FLOAT_INFOS = ("itse", "isex", "isey", "time")
 _PER_ARM_ATTRIBUTES = ("np_random",)
-"""Attributes `get_attr` reads per arm; every other attribute is the adapter's, the same for every arm."""
+"""Attributes `get_attr` and `set_attr` reach per arm; every other attribute is the adapter's, the same for every
+arm."""
+_PER_ARM_METHODS = ("reset",)
+"""Methods of the single environment that `env_method` calls on each index's arm alone."""
 
 
 class Puma560SB3VecEnv(VecEnv):
@@ -146,8 +153,23 @@ class Puma560SB3VecEnv(VecEnv):
 
     def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None,
                    **method_kwargs: Any) -> list[Any]:
+        targets = self._indices(indices)
+        if method_name in _PER_ARM_METHODS:
+            return [self._reset_arm(i, *method_args, **method_kwargs) for i in targets]
         method = getattr(self, method_name)
-        return [method(*method_args, **method_kwargs) for _ in self._indices(indices)]
+        return [method(*method_args, **method_kwargs) for _ in targets]
+
+    def _reset_arm(self, i: int, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
+        """Restart arm i alone, as `Puma560Track-v0.reset(seed=seed)` would (a seed replaces its generator).
+
+        As with `DummyVecEnv`, `reset_infos` keeps what the last `reset()` or autoreset put there.
+        """
+        if seed is not None:
+            self._rngs[i] = seeding.np_random(seed)[0]
+        which = np.zeros(self.num_envs, bool)
+        which[i] = True
+        self.batch.restart(which, [self._rngs[i]])
+        return self.batch.observations()[i], self._infos(which)[0]
 
     def env_is_wrapped(self, wrapper_class: type, indices: VecEnvIndices = None) -> list[bool]:
         return [False for _ in self._indices(indices)]

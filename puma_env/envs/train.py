@@ -18,13 +18,23 @@ The run directory `out` is a policy directory (`puma_env.envs.policy_files`:
 nothing in it unpickles): `policy.json` (settings), `policy.npz` (weights),
 `obs_rms.npz` (normalization), `base_gains.json` (the PID under the
 residual, `gains.json` format), `progress.csv`, `evaluation.json`, and
-`checkpoint/` (optimizers, replay buffer, counters) for resuming.
+`checkpoint/` for resuming: one complete directory per checkpoint (the
+policy files again, optimizers, replay buffer, counters), named by
+`checkpoint/latest.json` once it is whole (`policy_files.commit_checkpoint`).
+A run killed at any moment resumes from that checkpoint: `progress.csv` is
+cut back to its env steps, the policy files are rewritten from it, and the
+run keeps its seed.
+
+Scores are the engine's: an episode whose state diverges scores inf ITSE,
+ISEX and ISEY (`rollout`), in `progress.csv`, `evaluation.json` and
+wherever they are read.
 """
 
 from __future__ import annotations
 
 import copy
 import csv
+import itertools
 import json
 import math
 import time
@@ -42,8 +52,13 @@ from puma_env.rundir import run_directory, write_csv, write_text
 ALGOS = ("ppo", "sac", "td3")
 HYPERPARAMS_FILE = Path(__file__).with_name("hyperparams.json")
 PROGRESS_COLUMNS = ("env_steps", "wall_time", "eval_itse", "eval_isex", "eval_isey", "eval_diverged")
-POLICY_FORMAT = 1
-"""Version of the policy directory's layout (policy.json "format")."""
+POLICY_FORMAT = 2
+"""Version of the policy directory's layout (policy.json "format"). Format 2 adds the env steps of the save
+inside `policy.npz` and `obs_rms.npz` (`policy_files.STEP_ARRAY`); format 1 directories still load."""
+READABLE_FORMATS = (1, 2)
+"""The policy directory formats `puma_env.envs.saved_policy` reads."""
+CHECKPOINT = "checkpoint"
+"""The run directory's entry holding its checkpoints (`policy_files.latest_checkpoint`)."""
 
 
 def _sb3():
@@ -159,60 +174,79 @@ class PolicyRun:
 
     # -- files -----------------------------------------------------------------------------------
 
-    def save_policy(self, num_timesteps: int) -> None:
-        out = self.out
-        policy_files.save_state_dict(out / "policy.npz", self.model.policy.state_dict())
+    def save_policy(self, num_timesteps: int, where: Path | None = None) -> None:
+        """The policy files (policy.npz, obs_rms.npz, policy.json), each carrying `num_timesteps`, into `where`
+        (default: the run directory)."""
+        where = self.out if where is None else where
+        policy_files.save_state_dict(where / "policy.npz", self.model.policy.state_dict(), num_timesteps)
         rms = self.venv.obs_rms
-        policy_files.save_obs_rms(out / "obs_rms.npz", rms.mean, rms.var, rms.count, self.venv.clip_obs,
-                                  self.venv.epsilon)
-        write_text(out / "policy.json", json.dumps({**self.settings, "num_timesteps": num_timesteps},
-                                                   indent=2, default=_jsonable) + "\n")
+        policy_files.save_obs_rms(where / "obs_rms.npz", rms.mean, rms.var, rms.count, self.venv.clip_obs,
+                                  self.venv.epsilon, num_timesteps)
+        write_text(where / "policy.json", json.dumps({**self.settings, "num_timesteps": num_timesteps},
+                                                     indent=2, default=_jsonable) + "\n")
 
     def save_checkpoint(self, num_timesteps: int) -> None:
-        """Everything `resume` needs: the policy files, optimizers, replay buffer (off-policy) and counters.
+        """Everything `resume` needs, as one new checkpoint directory committed whole, then the policy files.
 
-        Random generator states are not kept: a resumed run continues from the checkpoint, not bit for bit as an
-        uninterrupted run would.
+        The directory holds the policy files, optimizers, replay buffer (off-policy) and counters; only once all
+        are written does `latest.json` name it (`policy_files.commit_checkpoint`), so a kill at any moment leaves
+        the previous checkpoint in force. Random generator states are not kept: a resumed run continues from the
+        checkpoint, not bit for bit as an uninterrupted run would.
         """
-        ckpt = self.out / "checkpoint"
-        ckpt.mkdir(exist_ok=True)
-        self.save_policy(num_timesteps)
-        policy_files.save_optimizers(ckpt / "optimizers.npz", _optimizers(self.model))
+        root = self.out / CHECKPOINT
+        where = policy_files.new_checkpoint(root, num_timesteps)
+        self.save_policy(num_timesteps, where)
+        policy_files.save_optimizers(where / "optimizers.npz", _optimizers(self.model))
         buffer = getattr(self.model, "replay_buffer", None)
         if buffer is not None:
-            _save_replay_buffer(ckpt / "replay_buffer.npz", buffer)
+            policy_files.save_replay_buffer(where / "replay_buffer.npz", buffer)
         extra = {}
         if getattr(self.model, "log_ent_coef", None) is not None:
             extra["log_ent_coef"] = float(self.model.log_ent_coef.detach().cpu().numpy()[0])
-        write_text(ckpt / "state.json", json.dumps({"num_timesteps": num_timesteps,
-                                                     "n_updates": self.updates_before + self.updates.n_updates,
-                                                     "wall_time": self.wall_time, **extra}) + "\n")
+        write_text(where / "state.json", json.dumps({"num_timesteps": num_timesteps,
+                                                      "n_updates": self.updates_before + self.updates.n_updates,
+                                                      "wall_time": self.wall_time, **extra}) + "\n")
+        policy_files.commit_checkpoint(root, where, num_timesteps)
+        self.save_policy(num_timesteps)
 
     def load_checkpoint(self) -> int:
-        """Restore the last checkpoint into the freshly built model; return its env steps.
+        """Restore the last checkpoint into the freshly built model and rewrite the policy files from it; return
+        its env steps.
 
-        SB3's own count of gradient updates has no public setter and restarts at 0: the run's count goes on
-        from the checkpoint's (`updates_before`), and TD3's delayed policy updates, the one use SB3 makes of
-        its count, keep their phase (`build_model`).
+        Every file of the checkpoint must be of its env steps (a ValueError names the one that is not). SB3's own
+        count of gradient updates has no public setter and restarts at 0: the run's count goes on from the
+        checkpoint's (`updates_before`), and TD3's delayed policy updates, the one use SB3 makes of its count,
+        keep their phase (`build_model`).
         """
         import torch
 
-        ckpt = self.out / "checkpoint"
-        state = json.loads((ckpt / "state.json").read_text())
-        self.model.policy.load_state_dict(policy_files.load_state_dict(self.out / "policy.npz"))
+        where, steps = _checkpoint_of(self.out)
+        state = json.loads((where / "state.json").read_text())
+        stamps = {"state.json": state["num_timesteps"],
+                  "policy.json": json.loads((where / "policy.json").read_text())["num_timesteps"],
+                  **{name: policy_files.saved_step(where / name) for name in ("policy.npz", "obs_rms.npz")}}
+        mixed = {name: n for name, n in stamps.items() if n != steps}
+        if mixed:
+            raise ValueError(f"the checkpoint {where.name} is of env step {steps}, but "
+                             + ", ".join(f"{name} of {n}" for name, n in mixed.items()) + f" ({where})")
+        self.model.policy.load_state_dict(policy_files.load_state_dict(where / "policy.npz"))
         if "log_ent_coef" in state:
             with torch.no_grad():
                 self.model.log_ent_coef.fill_(state["log_ent_coef"])
-        policy_files.load_optimizers(ckpt / "optimizers.npz", _optimizers(self.model))
-        rms = policy_files.load_obs_rms(self.out / "obs_rms.npz")
+        policy_files.load_optimizers(where / "optimizers.npz", _optimizers(self.model))
+        rms = policy_files.load_obs_rms(where / "obs_rms.npz")
         self.venv.obs_rms.mean, self.venv.obs_rms.var, self.venv.obs_rms.count = rms["mean"], rms["var"], rms["count"]
         buffer = getattr(self.model, "replay_buffer", None)
-        if buffer is not None and (ckpt / "replay_buffer.npz").exists():
-            _load_replay_buffer(ckpt / "replay_buffer.npz", buffer)
-        self.model.num_timesteps = state["num_timesteps"]
+        if buffer is not None:
+            if not (where / "replay_buffer.npz").exists():
+                raise ValueError(f"the checkpoint {where.name} of an off-policy run has no replay_buffer.npz "
+                                 f"({where})")
+            policy_files.load_replay_buffer(where / "replay_buffer.npz", buffer)
+        self.model.num_timesteps = steps
         self.updates_before = state["n_updates"]
         self.wall_time = state["wall_time"]
-        return state["num_timesteps"]
+        self.save_policy(steps)
+        return steps
 
     def close(self) -> None:
         self.venv.close()
@@ -261,25 +295,19 @@ def _optimizers(model: Any) -> dict[str, Any]:
     return {name: opt for name, opt in found.items() if opt is not None}
 
 
-_BUFFER_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
-
-
-def _save_replay_buffer(path: Path, buffer: Any) -> None:
-    size = buffer.buffer_size if buffer.full else buffer.pos
-    np.savez(path, pos=np.int64(buffer.pos), full=np.bool_(buffer.full),
-             **{name: getattr(buffer, name)[:size] for name in _BUFFER_ARRAYS})
-
-
-def _load_replay_buffer(path: Path, buffer: Any) -> None:
-    with np.load(path, allow_pickle=False) as f:
-        for name in _BUFFER_ARRAYS:
-            values = f[name]
-            getattr(buffer, name)[: len(values)] = values
-        buffer.pos, buffer.full = int(f["pos"]), bool(f["full"])
+def _checkpoint_of(out: Path) -> tuple[Path, int]:
+    found = policy_files.latest_checkpoint(out / CHECKPOINT)
+    if found is None:
+        raise ValueError(f"no checkpoint to resume from ({out / CHECKPOINT})")
+    return found
 
 
 def rollout(model: Any, venv: Any, normalize: Any = None) -> dict[str, Any]:
-    """One deterministic episode of `model` on the one-arm `venv`; the final info (ITSE, ISEX, ISEY, diverged)."""
+    """One deterministic episode of `model` on the one-arm `venv` (seeded 0): its ITSE, ISEX, ISEY and diverged.
+
+    A diverged episode scores inf, as in the engine (`puma_env.episodes.metrics`), not the finite sums it had
+    accrued when its state blew up.
+    """
     venv.seed(0)
     obs = venv.reset()
     while True:
@@ -287,7 +315,28 @@ def rollout(model: Any, venv: Any, normalize: Any = None) -> dict[str, Any]:
         obs, _, done, infos = venv.step(action)
         if done[0]:
             info = infos[0]
-            return {key: info[key] for key in ("itse", "isex", "isey", "diverged")}
+            diverged = bool(info["diverged"])
+            return {**{key: math.inf if diverged else float(info[key]) for key in ("itse", "isex", "isey")},
+                    "diverged": diverged}
+
+
+class ZeroAction:
+    """A policy that always acts 0: the base PID in "residual" mode, k0 in "gains", 0 V (no PID) in "voltage"."""
+
+    def __init__(self, action_size: int):
+        self.action_size = action_size
+
+    def predict(self, obs: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
+        return np.zeros((len(obs), self.action_size), np.float32), None
+
+
+def baseline_label(action_mode: str, gains_source: str, feedforward: str | None = None) -> str:
+    """What action 0 is in `action_mode`, as the label of its score beside a policy's."""
+    if action_mode == "residual":
+        return f"base PID ({gains_source})"
+    if action_mode == "gains":
+        return "untuned PID (action 0)"
+    return "feedforward alone, no PID (action 0)" if feedforward else "0 V, no PID (action 0)"
 
 
 def _progress_callback(run: PolicyRun, total: int, eval_freq: int, quiet: bool) -> Any:
@@ -305,7 +354,7 @@ def _progress_callback(run: PolicyRun, total: int, eval_freq: int, quiet: bool) 
             self.wall_before = run.wall_time
             self.next_eval = (self.num_timesteps // eval_freq + 1) * eval_freq
             self.bar = _bar(total, self.num_timesteps, quiet)
-            if not (run.out / "progress.csv").exists():
+            if not (run.out / "progress.csv").exists():  # a new run: trim_progress removed any stale one
                 self._evaluate()
 
         def _evaluate(self, replace_same_steps: bool = False) -> None:
@@ -352,10 +401,41 @@ def _append_csv(path: Path, row: list[Any], replace_same_steps: bool = False) ->
 
 
 def read_progress(path: str | Path) -> list[dict[str, float]]:
-    """The rows of a progress.csv, as floats."""
+    """The rows of a progress.csv, as floats (a diverged evaluation's scores are inf).
+
+    Raises:
+        ValueError: the env steps of the rows do not increase (the file of a run that an older version resumed
+            after a kill, whose rows then repeated: resume it once with this version to cut them back).
+    """
     with Path(path).open() as fh:
-        return [{k: float(v) if k != "eval_diverged" else v == "True" for k, v in row.items()}
+        rows = [{k: float(v) if k != "eval_diverged" else v == "True" for k, v in row.items()}
                 for row in csv.DictReader(fh)]
+    for before, row in itertools.pairwise(rows):
+        if row["env_steps"] <= before["env_steps"]:
+            raise ValueError(f"progress.csv's env_steps must increase, got {row['env_steps']:.0f} after "
+                             f"{before['env_steps']:.0f} ({path})")
+    return rows
+
+
+def trim_progress(path: Path, last_step: int | None) -> None:
+    """Cut progress.csv back to a resumed run's checkpoint: no row after `last_step` (None: no checkpoint, no row).
+
+    A row repeating earlier env steps (left by a kill between an evaluation and its checkpoint, then resumed by
+    an older version) supersedes the rows it repeats: it belongs to the run that went on.
+    """
+    if not path.exists():
+        return
+    with path.open(newline="") as fh:
+        rows = list(csv.reader(fh))[1:]
+    kept: list[list[str]] = []
+    for row in rows:
+        steps = int(row[0])
+        kept = [k for k in kept if int(k[0]) < steps] + [row]
+    kept = [] if last_step is None else [k for k in kept if int(k[0]) <= last_step]
+    if not kept:
+        path.unlink()
+    elif kept != rows:
+        write_csv(path, PROGRESS_COLUMNS, kept)
 
 
 def base_reference(action_mode: str, base_gains: str, preset: str) -> tuple[np.ndarray, str]:
@@ -373,7 +453,7 @@ def train(
     trajectory: str = "circle",
     disturbance: bool = False,
     base_gains: str = "tuned",
-    seed: int = 0,
+    seed: int | None = None,
     out: str | Path = "runs/sb3",
     resume: bool = False,
     overwrite: bool = False,
@@ -390,6 +470,7 @@ def train(
         timesteps: env steps of the whole run (a resumed run trains the rest).
         base_gains: the residual's PID: "tuned" (the preset's best committed gains), "untuned", "table1"
             or a gains.json.
+        seed: the run's seed (default 0); a resumed run keeps its own and refuses another.
         eval_freq: env steps between evaluations (default: hyperparams.json).
         env_options: further options of the environment (`gym.make("Puma560Track-v0", **options)`).
     """
@@ -406,11 +487,13 @@ def train(
                    "action_mode": action_mode, **env_options}
     torch.set_num_threads(1)
     with run_directory(out, resume=resume, overwrite=overwrite) as out:
-        saved = _saved_settings(out, algo, env_options) if resume else None
+        saved = _saved_settings(out, algo, env_options, seed) if resume else None
         if saved is not None:
             hp, gains, gains_spec = saved["hyperparams"], np.asarray(saved["base_gains"]), saved["base_gains_source"]
+            seed = saved["seed"]
         else:
             gains, gains_spec = base_reference(action_mode, base_gains, preset)
+            seed = 0 if seed is None else seed
         if action_mode != "gains":
             env_options.setdefault("voltage_scale", hp["env"]["voltage_scale"])
         _, episode_options = tracking_options(**env_options)
@@ -422,33 +505,36 @@ def train(
         run = PolicyRun(settings, out, nthread=nthread)
         try:
             done = run.load_checkpoint() if saved is not None else 0
+            trim_progress(out / "progress.csv", done if saved is not None else None)
             if done < timesteps:
                 callback = _progress_callback(run, int(timesteps), eval_freq, quiet)
                 run.model.learn(total_timesteps=int(timesteps) - done, callback=callback,
                                 reset_num_timesteps=done == 0)
             score = read_progress(out / "progress.csv")[-1]
             score = {key: score[f"eval_{key}"] for key in ("itse", "isex", "isey", "diverged")}
-            run.save_policy(run.model.num_timesteps)
+            baseline = rollout(ZeroAction(run.eval_env.action_space.shape[0]), run.eval_env)
         finally:
             run.close()
-        summary = _summary(settings, score, base, gains_spec, run.model.num_timesteps, run.wall_time)
+        summary = _summary(settings, score, baseline, run.model.num_timesteps, run.wall_time)
         write_text(out / "evaluation.json", json.dumps(summary, indent=2, default=_jsonable) + "\n")
     return summary
 
 
-def _saved_settings(out: Path, algo: str, env_options: dict[str, Any]) -> dict[str, Any] | None:
-    """The settings of the run `out` holds (None: no checkpoint yet), refused if it is another problem.
+def _saved_settings(out: Path, algo: str, env_options: dict[str, Any], seed: int | None) -> dict[str, Any] | None:
+    """The settings of the run `out` holds (None: no checkpoint yet), refused if it is another problem or seed.
 
-    A resumed run keeps its own hyperparameters and base gains, whatever hyperparams.json or `--base-gains tuned`
-    say now.
+    A resumed run keeps its own hyperparameters, base gains and seed, whatever hyperparams.json or
+    `--base-gains tuned` say now; `seed` None takes the run's.
     """
-    if not (out / "checkpoint" / "state.json").exists():
+    found = policy_files.latest_checkpoint(out / CHECKPOINT)
+    if found is None:
         return None
-    saved = json.loads((out / "policy.json").read_text())
+    saved = json.loads((found[0] / "policy.json").read_text())
     options = dict(env_options)
     if options["action_mode"] != "gains":
         options.setdefault("voltage_scale", saved["hyperparams"]["env"]["voltage_scale"])
-    asked = json.loads(json.dumps({"algo": algo, "env_options": options}, default=_jsonable))
+    asked = {"algo": algo, "env_options": options, **({} if seed is None else {"seed": seed})}
+    asked = json.loads(json.dumps(asked, default=_jsonable))
     for key, value in asked.items():
         if saved[key] != value:
             raise ValueError(f"--resume: the run in this directory has {key} {saved[key]!r}, not {value!r} ({out})")
@@ -481,13 +567,13 @@ def control_steps(env_options: dict[str, Any]) -> int:
         batch.close()
 
 
-def _summary(settings: dict[str, Any], score: dict[str, Any], base: Any, gains_spec: str, steps: int,
+def _summary(settings: dict[str, Any], score: dict[str, Any], baseline: dict[str, Any], steps: int,
              wall_time: float) -> dict[str, Any]:
-    mode = settings["env_options"]["action_mode"]
-    base_label = f"base PID ({gains_spec})" if mode == "residual" else "untuned PID (action 0)"
-    scores = {f"{settings['algo']} policy ({mode})": score,
-              base_label: {"itse": float(base.itse[0]), "isex": float(base.isex[0]), "isey": float(base.isey[0]),
-                           "diverged": bool(base.diverged[0])}}
+    """evaluation.json's contents: the policy's last evaluation beside action 0's on the same episode."""
+    options = settings["env_options"]
+    mode = options["action_mode"]
+    label = baseline_label(mode, settings["base_gains_source"], options.get("feedforward"))
+    scores = {f"{settings['algo']} policy ({mode})": score, label: baseline}
     return {"algo": settings["algo"], "action_mode": mode, "timesteps": steps, "seed": settings["seed"],
             "wall_time": wall_time, "env_options": settings["env_options"], "scores": scores}
 
