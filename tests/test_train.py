@@ -3,9 +3,11 @@
 import csv
 import importlib.util
 import json
+import signal
 import subprocess
 import sys
 import zipfile
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -165,3 +167,74 @@ def test_train_and_evaluate_commands(tmp_path):
     shown = subprocess.run([*cmd, "evaluate", "--policy", str(out), "--trajectory", "circle", "--disturbance"],
                            capture_output=True, text=True, check=True)
     assert "circle+D (paper preset)" in shown.stdout and "base PID (tuned)" in shown.stdout
+
+
+KILLED_TRAINING = Path(__file__).with_name("killed_training.py")
+KILL_POINTS = [("ppo", "progress.csv"), ("ppo", "checkpoint/step-*/policy.npz"),
+               ("ppo", "checkpoint/step-*/state.json"), ("ppo", "checkpoint/latest.json"),
+               ("ppo", "obs_rms.npz"), ("ppo", "policy.json"), ("sac", "checkpoint/step-*/replay_buffer.npz")]
+"""(algorithm, file written when the run is killed): every file of an evaluation's save, the replay buffer's too."""
+RUNS = {"ppo": (256, 128), "sac": (128, 64)}
+"""Per algorithm: env steps of the run and between evaluations (three evaluations, the kill in the second)."""
+
+
+@needs_sb3
+@pytest.mark.parametrize(("algo", "pattern"), KILL_POINTS)
+def test_a_run_killed_while_writing_any_file_resumes_to_files_that_agree(tmp_path, algo, pattern):
+    """SIGKILL in the middle of a file's write (its temporary copy cut to half), then --resume: the run finishes
+    with one env step count in every file, progress rows unique and increasing, and the seed it started with."""
+    from puma_env.envs.policy_files import latest_checkpoint, saved_step
+    from puma_env.envs.saved_policy import load_policy
+    from puma_env.envs.train import read_progress, train
+
+    out = tmp_path / "run"
+    timesteps, eval_freq = RUNS[algo]
+    killed = subprocess.run([sys.executable, str(KILLED_TRAINING), str(out), algo, str(timesteps), str(eval_freq),
+                             "3", pattern, "2"], capture_output=True, text=True)
+    assert killed.returncode == -signal.SIGKILL, killed.stderr
+    with (out / "progress.csv").open() as fh:
+        before = [int(row["env_steps"]) for row in csv.DictReader(fh)]
+    summary = train(algo, "residual", timesteps, out=out, eval_freq=eval_freq, quiet=True, resume=True, nthread=1,
+                    **SHORT)
+    steps = [int(row["env_steps"]) for row in read_progress(out / "progress.csv")]
+    assert steps == [0, eval_freq, timesteps], f"rows before the resume: {before}"
+    checkpoint, at = latest_checkpoint(out / "checkpoint")
+    assert at == timesteps
+    assert sorted(p.name for p in (out / "checkpoint").iterdir()) == sorted(["latest.json", checkpoint.name])
+    for where in (out, checkpoint):
+        assert json.loads((where / "policy.json").read_text())["num_timesteps"] == timesteps
+        assert saved_step(where / "policy.npz") == saved_step(where / "obs_rms.npz") == timesteps
+    assert json.loads((checkpoint / "state.json").read_text())["num_timesteps"] == timesteps
+    assert summary["timesteps"] == timesteps and summary["seed"] == 3
+    assert json.loads((out / "policy.json").read_text())["seed"] == 3
+    assert json.loads((out / "evaluation.json").read_text())["seed"] == 3
+    policy = load_policy(out)
+    assert policy.score(**SHORT)["itse"] == summary["scores"][f"{algo} policy (residual)"]["itse"]
+
+
+@needs_sb3
+def test_a_resumed_run_refuses_another_seed_naming_both(tmp_path):
+    from puma_env.envs.train import train
+
+    out = tmp_path / "run"
+    killed = subprocess.run([sys.executable, str(KILLED_TRAINING), str(out), "ppo", "256", "128", "3", "progress.csv",
+                             "2"], capture_output=True, text=True)
+    assert killed.returncode == -signal.SIGKILL, killed.stderr
+    with pytest.raises(ValueError, match=r"^--resume: the run in this directory has seed 3, not 0 \("):
+        train("ppo", "residual", 256, out=out, eval_freq=128, quiet=True, resume=True, seed=0, **SHORT)
+
+
+def test_progress_is_cut_back_to_the_checkpoint_and_repeated_rows_refused(tmp_path):
+    from puma_env.envs.train import PROGRESS_COLUMNS, read_progress, trim_progress
+    from puma_env.rundir import write_csv
+
+    path = tmp_path / "progress.csv"
+    rows = [[steps, 1.0, itse, 0.0, 0.0, False] for steps, itse in ((0, 5.0), (16, 4.0), (32, 3.0), (32, 2.5),
+                                                                   (48, 2.0))]
+    write_csv(path, PROGRESS_COLUMNS, rows)
+    with pytest.raises(ValueError, match=r"env_steps must increase, got 32 after 32"):
+        read_progress(path)
+    trim_progress(path, 32)
+    assert [(r["env_steps"], r["eval_itse"]) for r in read_progress(path)] == [(0, 5.0), (16, 4.0), (32, 2.5)]
+    trim_progress(path, None)
+    assert not path.exists(), "no checkpoint: the run starts over, with no row"

@@ -141,14 +141,16 @@ def new_checkpoint(root: str | Path, num_timesteps: int) -> Path:
 
 
 def commit_checkpoint(root: str | Path, directory: Path, num_timesteps: int) -> None:
-    """Make the complete checkpoint `directory` the run's: one atomic replace of `latest.json`, then remove every
-    other directory under `root` (older checkpoints, and any left half-written by a killed process)."""
+    """Make the complete checkpoint `directory` the run's: one atomic replace of `latest.json`, then remove
+    everything else under `root` (older checkpoints, and what a killed process left half-written)."""
     root = Path(root)
     write_text(root / CHECKPOINT_POINTER, json.dumps({"directory": directory.name,
                                                       "num_timesteps": int(num_timesteps)}) + "\n")
     for entry in root.iterdir():
         if entry.is_dir() and entry.name != directory.name:
             shutil.rmtree(entry)
+        elif entry.is_file() and entry.name != CHECKPOINT_POINTER:
+            entry.unlink()
 
 
 def latest_checkpoint(root: str | Path) -> tuple[Path, int] | None:
