@@ -120,3 +120,40 @@ def test_attributes_shared_by_the_batch_are_set_for_all_arms_only():
     venv.reset()
     first = venv.get_attr("np_random", indices=[1])[0]
     assert first.uniform() == gym.utils.seeding.np_random(6)[0].uniform()
+
+
+def test_env_method_reset_with_indices_restarts_those_arms_only_as_in_a_dummy_vec_env():
+    """Against a DummyVecEnv of gym.make environments: `env_method("reset", indices=...)` restarts only the arms
+    named (with or without a seed), returns each one's (observation, info), and every arm then steps alike."""
+    batched, dummy = _pair(3, action_mode="residual", initial_noise=0.05, **SHORT)
+    for venv in (batched, dummy):
+        venv.seed(7)
+        venv.reset()
+    rng = np.random.default_rng(1)
+
+    def step_both():
+        actions = rng.uniform(-0.3, 0.3, (3, 6)).astype(np.float32)
+        out_b, out_d = batched.step(actions), dummy.step(actions)
+        for x, y in zip(out_b[:3], out_d[:3], strict=True):
+            np.testing.assert_array_equal(x, y)
+        _assert_infos_equal(out_b[3], out_d[3])
+        return out_b[0]
+
+    for _ in range(4):
+        before = step_both()
+    for call in ({"indices": [0]}, {"indices": [2], "seed": 11}, {"indices": [0, 1]}):
+        got, want = batched.env_method("reset", **call), dummy.env_method("reset", **call)
+        assert len(got) == len(want) == len(call["indices"])
+        for (obs_b, info_b), (obs_d, info_d) in zip(got, want, strict=True):
+            np.testing.assert_array_equal(obs_b, obs_d)
+            _assert_infos_equal([info_b], [info_d])
+        after = step_both()
+        untouched = [i for i in range(3) if i not in call["indices"]]
+        assert all(after[i][36] > before[i][36] for i in untouched), "the other arms went on with their episodes"
+        assert [after[i][36] for i in call["indices"]] == pytest.approx([0.01 / 0.12] * len(call["indices"])), \
+            "the arms named started over"
+        before = after
+    assert batched.get_attr("np_random", indices=[2])[0].bit_generator.state == \
+        dummy.get_attr("np_random", indices=[2])[0].bit_generator.state
+    batched.close()
+    dummy.close()

@@ -238,3 +238,82 @@ def test_progress_is_cut_back_to_the_checkpoint_and_repeated_rows_refused(tmp_pa
     assert [(r["env_steps"], r["eval_itse"]) for r in read_progress(path)] == [(0, 5.0), (16, 4.0), (32, 2.5)]
     trim_progress(path, None)
     assert not path.exists(), "no checkpoint: the run starts over, with no row"
+
+
+@needs_sb3
+def test_a_diverged_evaluation_scores_inf_and_the_voltage_baseline_is_zero_volts(tmp_path, monkeypatch):
+    """Voltage mode at 100 kV per unit: the untrained policy's evaluation blows up. Its score is inf everywhere (not
+    the finite ITSE accrued until then), and the row beside it is what action 0 is here, 0 V and no PID, scored
+    as a plain Gymnasium episode of zero actions scores it."""
+    from killed_training import small
+
+    import puma_env.envs.train as train_module
+    from puma_env.envs.sb3 import Puma560SB3VecEnv
+
+    full = train_module.hyperparameters
+    monkeypatch.setattr(train_module, "hyperparameters", lambda name: small(full(name), name))
+    options = {"action_mode": "voltage", "voltage_scale": 1e5, **SHORT}
+
+    class FullVoltage:
+        def predict(self, obs, deterministic=True):
+            return np.ones((len(obs), 6), np.float32), None
+
+    venv = Puma560SB3VecEnv(1, nthread=1, **options)
+    venv.seed(0)
+    venv.reset()
+    while True:
+        _, _, done, infos = venv.step(np.ones((1, 6), np.float32))
+        if done[0]:
+            break
+    assert infos[0]["diverged"] and np.isfinite(infos[0]["itse"]), "the env reports the ITSE accrued so far"
+    score = train_module.rollout(FullVoltage(), venv)
+    assert score == {"itse": np.inf, "isex": np.inf, "isey": np.inf, "diverged": True}
+    venv.close()
+
+    out = tmp_path / "run"
+    summary = train_module.train("ppo", "voltage", 256, out=out, eval_freq=128, quiet=True, nthread=1,
+                                 voltage_scale=1e5, duration=0.3)
+    rows = train_module.read_progress(out / "progress.csv")
+    assert all(r["eval_diverged"] and r["eval_itse"] == np.inf for r in rows)
+    written = json.loads((out / "evaluation.json").read_text())["scores"]
+    assert written["ppo policy (voltage)"]["itse"] == np.inf and summary["scores"]["ppo policy (voltage)"]["diverged"]
+    env = gym.make("Puma560Track-v0", **options)
+    env.reset(seed=0)
+    done = False
+    while not done:
+        _, _, terminated, truncated, info = env.step(np.zeros(6, np.float32))
+        done = terminated or truncated
+    assert not info["diverged"]
+    assert written["0 V, no PID (action 0)"]["itse"] == pytest.approx(info["itse"], rel=1e-12)
+
+
+@needs_sb3
+def test_a_saved_zero_residual_scores_exactly_its_base_pid_nominal_unless_randomization_is_asked(tmp_path):
+    """The committed paper TD3 policy with its residual layer zeroed and training-only options in its
+    policy.json: scored nominal (as the engine scores the base gains), and equal to its base on any episode."""
+    import shutil
+
+    from puma_env.envs.saved_policy import load_policy
+    from puma_env.episodes.engine import Episode
+
+    policy_dir = tmp_path / "zero"
+    shutil.copytree(Path(__file__).parents[1] / "docs/results/rl/policies/paper-td3-residual", policy_dir)
+    with np.load(policy_dir / "policy.npz", allow_pickle=False) as f:
+        arrays = {name: f[name] for name in f.files}
+    for name in ("actor.mu.4.weight", "actor.mu.4.bias"):
+        arrays[name] = np.zeros_like(arrays[name])
+    np.savez(policy_dir / "policy.npz", **arrays)
+    settings = json.loads((policy_dir / "policy.json").read_text())
+    randomize = {"payload": [0.5, 2.5], "friction_scale": [0.8, 1.2]}
+    settings["env_options"].update(duration=0.3, randomize=randomize, initial_noise=0.05)
+    (policy_dir / "policy.json").write_text(json.dumps(settings))
+    policy = load_policy(policy_dir)
+    nominal = policy.compare()
+    assert list(nominal) == ["td3 policy (residual)", "base PID (tuned)"]
+    scores = list(nominal.values())
+    assert scores[0] == scores[1]
+    engine = Episode(preset="paper", trajectory="butterfly", disturbance=True, duration=0.3).run(policy.base_gains)
+    assert scores[1]["itse"] == pytest.approx(float(engine.itse[0]), rel=1e-9)
+    randomized = list(policy.compare(randomize=randomize, initial_noise=0.05).values())
+    assert randomized[0] == randomized[1]
+    assert randomized[1]["itse"] != pytest.approx(scores[1]["itse"], rel=1e-3), "the draw changed the episode"
