@@ -277,6 +277,10 @@ def test_a_diverged_evaluation_scores_inf_and_the_voltage_baseline_is_zero_volts
     assert all(r["eval_diverged"] and r["eval_itse"] == np.inf for r in rows)
     written = json.loads((out / "evaluation.json").read_text())["scores"]
     assert written["ppo policy (voltage)"]["itse"] == np.inf and summary["scores"]["ppo policy (voltage)"]["diverged"]
+    spec = importlib.util.spec_from_file_location("rl_study", Path(__file__).parents[1] / "benchmarks/rl_study.py")
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+    assert study._final(out)["itse"] == np.inf, "the study ranks algorithms by this final score"
     env = gym.make("Puma560Track-v0", **options)
     env.reset(seed=0)
     done = False

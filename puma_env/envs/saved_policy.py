@@ -77,8 +77,9 @@ class SavedPolicy:
         self.action_mode = self.env_options["action_mode"]
         from puma_env.envs.sb3 import Puma560SB3VecEnv  # gymnasium and SB3: once the files have been checked
 
+        training = {**self.env_options, **({"gains": self.base_gains} if self.action_mode == "residual" else {})}
         try:
-            shell = Puma560SB3VecEnv(1, nthread=1, **self._options({}))
+            shell = Puma560SB3VecEnv(1, nthread=1, **training)
         except (TypeError, ValueError) as err:
             raise ValueError(f"policy.json's env_options make no environment: {_flat(err)} ({settings_file})") from None
         try:
