@@ -194,6 +194,10 @@ def test_a_run_killed_while_writing_any_file_resumes_to_files_that_agree(tmp_pat
     assert killed.returncode == -signal.SIGKILL, killed.stderr
     with (out / "progress.csv").open() as fh:
         before = [int(row["env_steps"]) for row in csv.DictReader(fh)]
+    if "/" not in pattern and pattern != "progress.csv":  # killed among the top-level policy files: a mix
+        with pytest.raises(ValueError, match=r"the policy files come from different saves: policy.json of env step "
+                                             rf"(0|{eval_freq}), policy.npz of env step {eval_freq}"):
+            load_policy(out)
     summary = train(algo, "residual", timesteps, out=out, eval_freq=eval_freq, quiet=True, resume=True, nthread=1,
                     **SHORT)
     steps = [int(row["env_steps"]) for row in read_progress(out / "progress.csv")]
@@ -321,3 +325,13 @@ def test_a_saved_zero_residual_scores_exactly_its_base_pid_nominal_unless_random
     randomized = list(policy.compare(randomize=randomize, initial_noise=0.05).values())
     assert randomized[0] == randomized[1]
     assert randomized[1]["itse"] != pytest.approx(scores[1]["itse"], rel=1e-3), "the draw changed the episode"
+
+
+def test_a_checkpoint_of_the_older_in_place_layout_is_refused(tmp_path):
+    from puma_env.envs.policy_files import latest_checkpoint
+
+    (tmp_path / "checkpoint").mkdir()
+    assert latest_checkpoint(tmp_path / "checkpoint") is None
+    (tmp_path / "checkpoint" / "state.json").write_text("{}")
+    with pytest.raises(ValueError, match="layout of an older version"):
+        latest_checkpoint(tmp_path / "checkpoint")
