@@ -114,8 +114,10 @@ def test_attributes_shared_by_the_batch_are_set_for_all_arms_only():
     venv = Puma560SB3VecEnv(2, nthread=1, **SHORT)
     venv.set_attr("note", "x")
     assert venv.get_attr("note") == ["x", "x"]
-    with pytest.raises(ValueError, match="shared by all 2 arms"):
+    with pytest.raises(ValueError, match=r"shared by all 2 arms of the batch: set it for all indices, got \[0\]"):
         venv.set_attr("note", "y", indices=[0])
+    with pytest.raises(ValueError, match=r"'seed' acts on all 2 arms of the batch at once: call it for all indices"):
+        venv.env_method("seed", 3, indices=[1])
     venv.seed(5)
     venv.reset()
     first = venv.get_attr("np_random", indices=[1])[0]

@@ -28,9 +28,11 @@ The N arms are not separate objects, but `get_attr`, `set_attr` and
 its environments: `env_method("reset", indices=[i], seed=...)` restarts arm i
 only and returns its `(observation, info)` as `Puma560Track-v0.reset` does,
 and `np_random` is each arm's own generator. Every other attribute and method
-is the adapter's, the same for every arm: reading one gives its value once
-per index, setting one must set it for all arms. `env_is_wrapped` is False
-for every arm (no Gymnasium wrapper sits inside).
+is the adapter's, shared by all arms: reading one gives its value once per
+index; setting one, or calling a method, acts on all arms at once, so it must
+name every index (another set is a ValueError, not a silent change of arms it
+did not name). `env_is_wrapped` is False for every arm (no Gymnasium wrapper
+sits inside).
 """
 
 from __future__ import annotations
@@ -146,10 +148,12 @@ class Puma560SB3VecEnv(VecEnv):
             for i in targets:
                 self._rngs[i] = value
             return
-        if sorted(targets) != list(range(self.num_envs)):
-            raise ValueError(f"{attr_name!r} is shared by all {self.num_envs} arms of the batch: set it for all "
-                             f"indices, got {targets}")
+        self._check_all(targets, f"{attr_name!r} is shared by all {self.num_envs} arms of the batch: set it")
         setattr(self, attr_name, value)
+
+    def _check_all(self, targets: list[int], what: str) -> None:
+        if sorted(targets) != list(range(self.num_envs)):
+            raise ValueError(f"{what} for all indices, got {targets}")
 
     def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None,
                    **method_kwargs: Any) -> list[Any]:
@@ -157,7 +161,9 @@ class Puma560SB3VecEnv(VecEnv):
         if method_name in _PER_ARM_METHODS:
             return [self._reset_arm(i, *method_args, **method_kwargs) for i in targets]
         method = getattr(self, method_name)
-        return [method(*method_args, **method_kwargs) for _ in targets]
+        self._check_all(targets, f"{method_name!r} acts on all {self.num_envs} arms of the batch at once: call it")
+        result = method(*method_args, **method_kwargs)
+        return [result for _ in targets]
 
     def _reset_arm(self, i: int, *, seed: int | None = None, options: dict | None = None) -> tuple[np.ndarray, dict]:
         """Restart arm i alone, as `Puma560Track-v0.reset(seed=seed)` would (a seed replaces its generator).
