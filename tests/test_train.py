@@ -3,9 +3,11 @@
 import csv
 import importlib.util
 import json
+import signal
 import subprocess
 import sys
 import zipfile
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -120,28 +122,32 @@ def test_optimizer_state_round_trips_through_npz(tmp_path):
 
 @needs_sb3
 def test_train_writes_a_policy_directory_that_loads_without_pickle_and_resumes(tmp_path):
+    from puma_env.envs.policy_files import latest_checkpoint
     from puma_env.envs.saved_policy import load_policy
     from puma_env.envs.train import train
 
     out = tmp_path / "run"
     first = train("ppo", "residual", 4096, out=out, eval_freq=4096, quiet=True, **SHORT)
-    for name in ("policy.npz", "obs_rms.npz", "checkpoint/optimizers.npz"):
-        with np.load(out / name, allow_pickle=False) as f:  # raises if an object array (a pickle) is inside
+    checkpoint, steps = latest_checkpoint(out / "checkpoint")
+    assert steps == 4096
+    for path in (out / "policy.npz", out / "obs_rms.npz", checkpoint / "optimizers.npz"):
+        with np.load(path, allow_pickle=False) as f:  # raises if an object array (a pickle) is inside
             assert f.files
-        assert zipfile.is_zipfile(out / name)
+        assert zipfile.is_zipfile(path)
     json.loads((out / "policy.json").read_text())
     assert json.loads((out / "base_gains.json").read_text())["source"] == "tuned"
     policy = load_policy(out)
     assert policy.obs_rms["count"] > 4096, "the statistics of every observation seen in training"
     assert policy.score()["itse"] == first["scores"]["ppo policy (residual)"]["itse"]
     # SB3's PPO counts an update per epoch: 10 epochs per rollout of 16 arms x 256 steps (hyperparams.json).
-    assert json.loads((out / "checkpoint" / "state.json").read_text())["n_updates"] == 10
+    assert json.loads((checkpoint / "state.json").read_text())["n_updates"] == 10
 
     resumed = train("ppo", "residual", 8192, out=out, eval_freq=4096, quiet=True, resume=True, **SHORT)
     with (out / "progress.csv").open() as fh:
         rows = list(csv.DictReader(fh))
     assert [int(r["env_steps"]) for r in rows] == [0, 4096, 8192]
-    assert json.loads((out / "checkpoint" / "state.json").read_text())["n_updates"] == 20, "counted on from 10"
+    checkpoint, steps = latest_checkpoint(out / "checkpoint")
+    assert json.loads((checkpoint / "state.json").read_text())["n_updates"] == 20, "counted on from 10"
     base = resumed["scores"]["base PID (tuned)"]["itse"]
     assert float(rows[0]["eval_itse"]) == pytest.approx(base, rel=1e-9), "step 0 is the base PID"
     with pytest.raises(RuntimeError, match="already holds a run"):
@@ -161,3 +167,171 @@ def test_train_and_evaluate_commands(tmp_path):
     shown = subprocess.run([*cmd, "evaluate", "--policy", str(out), "--trajectory", "circle", "--disturbance"],
                            capture_output=True, text=True, check=True)
     assert "circle+D (paper preset)" in shown.stdout and "base PID (tuned)" in shown.stdout
+
+
+KILLED_TRAINING = Path(__file__).with_name("killed_training.py")
+KILL_POINTS = [("ppo", "progress.csv"), ("ppo", "checkpoint/step-*/policy.npz"),
+               ("ppo", "checkpoint/step-*/state.json"), ("ppo", "checkpoint/latest.json"),
+               ("ppo", "obs_rms.npz"), ("ppo", "policy.json"), ("sac", "checkpoint/step-*/replay_buffer.npz")]
+"""(algorithm, file written when the run is killed): every file of an evaluation's save, the replay buffer's too."""
+RUNS = {"ppo": (256, 128), "sac": (128, 64)}
+"""Per algorithm: env steps of the run and between evaluations (three evaluations, the kill in the second)."""
+
+
+@needs_sb3
+@pytest.mark.parametrize(("algo", "pattern"), KILL_POINTS)
+def test_a_run_killed_while_writing_any_file_resumes_to_files_that_agree(tmp_path, algo, pattern):
+    """SIGKILL in the middle of a file's write (its temporary copy cut to half), then --resume: the run finishes
+    with one env step count in every file, progress rows unique and increasing, and the seed it started with."""
+    from puma_env.envs.policy_files import latest_checkpoint, saved_step
+    from puma_env.envs.saved_policy import load_policy
+    from puma_env.envs.train import read_progress, train
+
+    out = tmp_path / "run"
+    timesteps, eval_freq = RUNS[algo]
+    killed = subprocess.run([sys.executable, str(KILLED_TRAINING), str(out), algo, str(timesteps), str(eval_freq),
+                             "3", pattern, "2"], capture_output=True, text=True)
+    assert killed.returncode == -signal.SIGKILL, killed.stderr
+    with (out / "progress.csv").open() as fh:
+        before = [int(row["env_steps"]) for row in csv.DictReader(fh)]
+    if "/" not in pattern and pattern != "progress.csv":  # killed among the top-level policy files: a mix
+        with pytest.raises(ValueError, match=r"the policy files come from different saves: policy.json of env step "
+                                             rf"(0|{eval_freq}), policy.npz of env step {eval_freq}"):
+            load_policy(out)
+    summary = train(algo, "residual", timesteps, out=out, eval_freq=eval_freq, quiet=True, resume=True, nthread=1,
+                    **SHORT)
+    steps = [int(row["env_steps"]) for row in read_progress(out / "progress.csv")]
+    assert steps == [0, eval_freq, timesteps], f"rows before the resume: {before}"
+    checkpoint, at = latest_checkpoint(out / "checkpoint")
+    assert at == timesteps
+    assert sorted(p.name for p in (out / "checkpoint").iterdir()) == sorted(["latest.json", checkpoint.name])
+    for where in (out, checkpoint):
+        assert json.loads((where / "policy.json").read_text())["num_timesteps"] == timesteps
+        assert saved_step(where / "policy.npz") == saved_step(where / "obs_rms.npz") == timesteps
+    assert json.loads((checkpoint / "state.json").read_text())["num_timesteps"] == timesteps
+    assert summary["timesteps"] == timesteps and summary["seed"] == 3
+    assert json.loads((out / "policy.json").read_text())["seed"] == 3
+    assert json.loads((out / "evaluation.json").read_text())["seed"] == 3
+    policy = load_policy(out)
+    assert policy.score(**SHORT)["itse"] == summary["scores"][f"{algo} policy (residual)"]["itse"]
+
+
+@needs_sb3
+def test_a_resumed_run_refuses_another_seed_naming_both(tmp_path):
+    from puma_env.envs.train import train
+
+    out = tmp_path / "run"
+    killed = subprocess.run([sys.executable, str(KILLED_TRAINING), str(out), "ppo", "256", "128", "3", "progress.csv",
+                             "2"], capture_output=True, text=True)
+    assert killed.returncode == -signal.SIGKILL, killed.stderr
+    with pytest.raises(ValueError, match=r"^--resume: the run in this directory has seed 3, not 0 \("):
+        train("ppo", "residual", 256, out=out, eval_freq=128, quiet=True, resume=True, seed=0, **SHORT)
+
+
+def test_progress_is_cut_back_to_the_checkpoint_and_repeated_rows_refused(tmp_path):
+    from puma_env.envs.train import PROGRESS_COLUMNS, read_progress, trim_progress
+    from puma_env.rundir import write_csv
+
+    path = tmp_path / "progress.csv"
+    rows = [[steps, 1.0, itse, 0.0, 0.0, False] for steps, itse in ((0, 5.0), (16, 4.0), (32, 3.0), (32, 2.5),
+                                                                   (48, 2.0))]
+    write_csv(path, PROGRESS_COLUMNS, rows)
+    with pytest.raises(ValueError, match=r"env_steps must increase, got 32 after 32"):
+        read_progress(path)
+    trim_progress(path, 32)
+    assert [(r["env_steps"], r["eval_itse"]) for r in read_progress(path)] == [(0, 5.0), (16, 4.0), (32, 2.5)]
+    trim_progress(path, None)
+    assert not path.exists(), "no checkpoint: the run starts over, with no row"
+
+
+@needs_sb3
+def test_a_diverged_evaluation_scores_inf_and_the_voltage_baseline_is_zero_volts(tmp_path, monkeypatch):
+    """Voltage mode at 100 kV per unit: the untrained policy's evaluation blows up. Its score is inf everywhere (not
+    the finite ITSE accrued until then), and the row beside it is what action 0 is here, 0 V and no PID, scored
+    as a plain Gymnasium episode of zero actions scores it."""
+    from killed_training import small
+
+    import puma_env.envs.train as train_module
+    from puma_env.envs.sb3 import Puma560SB3VecEnv
+
+    full = train_module.hyperparameters
+    monkeypatch.setattr(train_module, "hyperparameters", lambda name: small(full(name), name))
+    options = {"action_mode": "voltage", "voltage_scale": 1e5, **SHORT}
+
+    class FullVoltage:
+        def predict(self, obs, deterministic=True):
+            return np.ones((len(obs), 6), np.float32), None
+
+    venv = Puma560SB3VecEnv(1, nthread=1, **options)
+    venv.seed(0)
+    venv.reset()
+    while True:
+        _, _, done, infos = venv.step(np.ones((1, 6), np.float32))
+        if done[0]:
+            break
+    assert infos[0]["diverged"] and np.isfinite(infos[0]["itse"]), "the env reports the ITSE accrued so far"
+    score = train_module.rollout(FullVoltage(), venv)
+    assert score == {"itse": np.inf, "isex": np.inf, "isey": np.inf, "diverged": True}
+    venv.close()
+
+    out = tmp_path / "run"
+    summary = train_module.train("ppo", "voltage", 256, out=out, eval_freq=128, quiet=True, nthread=1,
+                                 voltage_scale=1e5, duration=0.3)
+    rows = train_module.read_progress(out / "progress.csv")
+    assert all(r["eval_diverged"] and r["eval_itse"] == np.inf for r in rows)
+    written = json.loads((out / "evaluation.json").read_text())["scores"]
+    assert written["ppo policy (voltage)"]["itse"] == np.inf and summary["scores"]["ppo policy (voltage)"]["diverged"]
+    spec = importlib.util.spec_from_file_location("rl_study", Path(__file__).parents[1] / "benchmarks/rl_study.py")
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+    assert study._final(out)["itse"] == np.inf, "the study ranks algorithms by this final score"
+    env = gym.make("Puma560Track-v0", **options)
+    env.reset(seed=0)
+    done = False
+    while not done:
+        _, _, terminated, truncated, info = env.step(np.zeros(6, np.float32))
+        done = terminated or truncated
+    assert not info["diverged"]
+    assert written["0 V, no PID (action 0)"]["itse"] == pytest.approx(info["itse"], rel=1e-12)
+
+
+@needs_sb3
+def test_a_saved_zero_residual_scores_exactly_its_base_pid_nominal_unless_randomization_is_asked(tmp_path):
+    """The committed paper TD3 policy with its residual layer zeroed and training-only options in its
+    policy.json: scored nominal (as the engine scores the base gains), and equal to its base on any episode."""
+    import shutil
+
+    from puma_env.envs.saved_policy import load_policy
+    from puma_env.episodes.engine import Episode
+
+    policy_dir = tmp_path / "zero"
+    shutil.copytree(Path(__file__).parents[1] / "docs/results/rl/policies/paper-td3-residual", policy_dir)
+    with np.load(policy_dir / "policy.npz", allow_pickle=False) as f:
+        arrays = {name: f[name] for name in f.files}
+    for name in ("actor.mu.4.weight", "actor.mu.4.bias"):
+        arrays[name] = np.zeros_like(arrays[name])
+    np.savez(policy_dir / "policy.npz", **arrays)
+    settings = json.loads((policy_dir / "policy.json").read_text())
+    randomize = {"payload": [0.5, 2.5], "friction_scale": [0.8, 1.2]}
+    settings["env_options"].update(duration=0.3, randomize=randomize, initial_noise=0.05)
+    (policy_dir / "policy.json").write_text(json.dumps(settings))
+    policy = load_policy(policy_dir)
+    nominal = policy.compare()
+    assert list(nominal) == ["td3 policy (residual)", "base PID (tuned)"]
+    scores = list(nominal.values())
+    assert scores[0] == scores[1]
+    engine = Episode(preset="paper", trajectory="butterfly", disturbance=True, duration=0.3).run(policy.base_gains)
+    assert scores[1]["itse"] == pytest.approx(float(engine.itse[0]), rel=1e-9)
+    randomized = list(policy.compare(randomize=randomize, initial_noise=0.05).values())
+    assert randomized[0] == randomized[1]
+    assert randomized[1]["itse"] != pytest.approx(scores[1]["itse"], rel=1e-3), "the draw changed the episode"
+
+
+def test_a_checkpoint_of_the_older_in_place_layout_is_refused(tmp_path):
+    from puma_env.envs.policy_files import latest_checkpoint
+
+    (tmp_path / "checkpoint").mkdir()
+    assert latest_checkpoint(tmp_path / "checkpoint") is None
+    (tmp_path / "checkpoint" / "state.json").write_text("{}")
+    with pytest.raises(ValueError, match="layout of an older version"):
+        latest_checkpoint(tmp_path / "checkpoint")
