@@ -177,9 +177,12 @@ def _feedforward(args: argparse.Namespace) -> dict:
     return {} if args.feedforward is None else {"feedforward": args.feedforward}
 
 
-def _seed_options() -> argparse.ArgumentParser:
+def _seed_options(default: int | None = 0) -> argparse.ArgumentParser:
+    """`--seed`; each call makes its own action, so one command's default does not become another's."""
     parser, group = _parent("randomness")
-    group.add_argument("--seed", type=_non_negative_int, default=0, help="same seed, same result at any thread count")
+    group.add_argument("--seed", type=_non_negative_int, default=default,
+                       help="same seed, same result at any thread count"
+                            + (" (default: 0, or a resumed run's own)" if default is None else ""))
     return parser
 
 
@@ -539,9 +542,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "whole arm) or 'free'")
 
     tr = command("train", _train, "train a Stable-Baselines3 policy on the batched simulation (needs the 'rl' "
-                 "extra; settings: puma_env/envs/hyperparams.json)", scenario, preset, feedforward, seed,
-                 compute)
-    tr.set_defaults(seed=None)  # train's own default (0): a resumed run keeps its seed unless --seed is given
+                 "extra; settings: puma_env/envs/hyperparams.json)", scenario, preset, feedforward,
+                 _seed_options(default=None), compute)
     tr.add_argument("--algo", default="ppo", choices=ALGOS)
     tr.add_argument("--action-mode", default="residual", choices=ACTION_MODES,
                     help="residual (default): voltages added to the PID at --base-gains; gains: gain scheduling; "

@@ -162,3 +162,14 @@ def test_an_interrupted_tune_says_how_to_resume_and_resumes_to_the_uninterrupted
         (theirs["gains"], theirs["itse"], theirs["nfev"], theirs["nit"])
     history = [line.split(",")[1:3] for line in (out / "history.csv").read_text().splitlines()]
     assert history == [line.split(",")[1:3] for line in (uninterrupted / "history.csv").read_text().splitlines()]
+
+
+def test_each_command_keeps_its_own_seed_default():
+    """train's --seed defaults to None (a resumed run keeps its own); tune's stays 0: argparse parents share their
+    actions, so one command's default must not be set on a shared one."""
+    from puma_env.cli import build_parser
+
+    parser = build_parser()
+    assert parser.parse_args(["tune", "--method", "ga"]).seed == 0
+    assert parser.parse_args(["train"]).seed is None
+    assert parser.parse_args(["tune", "--method", "ga"]).seed == 0
