@@ -155,6 +155,8 @@ CASES = [
     Bad("negative-budget", lambda _: tune("ga", generations=-3), ValueError,
         r"generations must be a positive integer.*got -3"),
     Bad("zero-seeds", lambda tmp: reproduce(tmp / "r", seeds=0), ValueError, r"seeds must be a positive integer"),
+    Bad("reproduce-scenario-path", lambda tmp: reproduce(tmp / "r", scenario={"trajectory": "circle", "payload": 1.0}),
+        ValueError, r"scenario cannot set trajectory: the reproduction's paths and D are the paper's"),
     Bad("out-of-reach-trajectory", lambda _: Episode(trajectory=lambda t: np.tile([3.0, 0.0, 1.0], (len(t), 1)),
                                                      duration=0.5),
         ValueError, r"trajectory infeasible at t = 0.000 s: out of reach"),
