@@ -34,8 +34,10 @@ log = logging.getLogger(__name__)
 LOCK_NAME = "run.lock"
 """The lock file inside a run directory, holding the pid of the process that runs there."""
 RUN_KINDS = {"reproduce": ("REPORT.md", "runs"), "train": ("progress.csv",),
-             "tune": ("gains.json", "history.csv", "checkpoint.jsonl", "checkpoint.pkl")}
-"""The entries whose presence says a directory holds a run of `reproduce`, `train` or `tune`."""
+             "tune": ("gains.json", "history.csv", "checkpoint.jsonl", "checkpoint.pkl"),
+             "bench": ("evaluations.jsonl",)}
+"""The entries whose presence says a directory holds a run of `reproduce`, `train`, `tune` or an observed
+benchmark run (`puma_env.benchmark.observe`)."""
 RUN_FILES = tuple(name for names in RUN_KINDS.values() for name in names)
 """Entries whose presence says a directory already holds a run (of any kind)."""
 

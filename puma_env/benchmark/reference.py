@@ -1,0 +1,40 @@
+"""f_best of a problem, the value its targets f_best·(1 + ε) are relative to, and where it comes from.
+
+f_best is the lowest ITSE known on the problem: the shipped tuned gains' on that scenario
+(`puma_env/episodes/tuned_gains/<preset>.json`, key "itse") or the archive's best run, whichever is lower.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+
+import numpy as np
+
+from puma_env.benchmark.archive import archive_best, read_archive
+from puma_env.benchmark.suite import split_name
+from puma_env.episodes.gains import TUNED_GAINS_DIR
+from tuners.runtime import EPSILONS, targets
+
+
+@dataclass(frozen=True)
+class BestKnown:
+    """f_best (an ITSE) and a sentence naming its source."""
+
+    value: float
+    source: str
+
+
+def best_known(name: str) -> BestKnown:
+    """The problem's f_best: the lower of the shipped tuned gains' ITSE and the archive's best run."""
+    preset, scenario = split_name(name)
+    shipped = json.loads((TUNED_GAINS_DIR / f"{preset}.json").read_text())["itse"].get(scenario, np.inf)
+    archived, run = archive_best(read_archive(), name)
+    if archived < shipped:
+        return BestKnown(float(archived), f"archive: {run}")
+    return BestKnown(float(shipped), f"shipped tuned gains (tuned_gains/{preset}.json)")
+
+
+def target_values(f_best: float) -> np.ndarray:
+    """The targets f_best·(1 + ε) for ε in `tuners.runtime.EPSILONS`, the reports' ladder."""
+    return targets(f_best, EPSILONS)
