@@ -1,4 +1,4 @@
-"""The `puma560` command: info, tune, evaluate, analyze, render, train, reproduce.
+"""The `puma560` command: info, tune, evaluate, analyze, render, train, reproduce, bench.
 
 Exit codes: 0 done; 1 a runtime error, printed as one line `puma560: error: <what> (<where>)`; 2 an
 argument error, with the usage (argparse's); 130 interrupted by SIGINT (Ctrl-C) and 143 by SIGTERM, after
@@ -30,6 +30,7 @@ from puma_env.episodes.setup import ROBUST, options_record
 from puma_env.episodes.tracking import ACTION_MODES
 from puma_env.episodes.trajectories import NAMED as TRAJECTORIES
 from puma_env.model import kinematics, params
+from puma_env.benchmark.suite import problems
 from puma_env.model.load import load_model
 from puma_env.reproduction.paper import SCENARIOS
 from puma_env.rundir import run_kind
@@ -471,6 +472,29 @@ def _reproduce(args: argparse.Namespace) -> None:
     print(f"wrote {out}/REPORT.md with its tables, figures{' and videos' if args.videos else ''}")
 
 
+def _bench_problems(_: argparse.Namespace) -> None:
+    from puma_env.benchmark import problem
+    from puma_env.reproduction.runtime_report import markdown_table
+
+    rows = []
+    for name in problems():
+        with problem(name) as p:
+            bound = "none" if p.ms_bound is None else f"Ms <= {p.ms_bound:g} per joint"
+            rows.append([name, p.dimension, bound, p.f_best, p.f_best_source])
+    print("\n".join(markdown_table(["problem", "dimension", "constraint", "f_best", "f_best source"], rows)))
+
+
+def _bench_compare(args: argparse.Namespace) -> None:
+    from puma_env.benchmark import compare
+
+    comparison = compare(args.runs, args.problem, args.out)
+    print(f"{comparison.problem}: ERT in evaluations (episodes) to f_best·(1 + ε)")
+    print(comparison.table)
+    if comparison.beaten:
+        print(f"a compared run beat the problem's f_best: the targets are relative to its value {comparison.rows[0][3]}")
+    print(f"wrote {comparison.csv} and {comparison.ecdf}")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The `puma560` argument parser: commands built from the shared option groups."""
     scenario, seed, budget, preset = _scenario_options(), _seed_options(), _budget_options(), _preset_options()
@@ -566,6 +590,22 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--seeds", type=_positive_int, help="seeds per method (default: 2 quick, 5 full)")
     rp.add_argument("--tune-on", default="circle", choices=list(SCENARIOS))
     rp.add_argument("--videos", action=argparse.BooleanOptionalAction, default=True, help="render the MP4 videos")
+
+    bench = sub.add_parser("bench", help="the tuning problems as a benchmark suite for any optimizer (docs: "
+                           "benchmark your optimizer)", description="the tuning problems as a benchmark suite")
+    bench_sub = bench.add_subparsers(dest="bench_command", required=True)
+    listing = bench_sub.add_parser("problems", help="the suite's problems, their constraint and f_best",
+                                   parents=[messages])
+    listing.set_defaults(func=_bench_problems)
+    compared = bench_sub.add_parser("compare", help="ERT table and ECDF of observed runs beside the archive's "
+                                    "reference runs", parents=[messages])
+    compared.set_defaults(func=_bench_compare)
+    compared.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run directories written by "
+                          "puma_env.benchmark.observe")
+    compared.add_argument("--problem", choices=problems(), help="compare the runs of this problem (needed when the "
+                          "runs are of several)")
+    compared.add_argument("--out", default="benchmark-compare",
+                          help="directory for ert.csv and the ECDF figure (default: benchmark-compare)")
     return parser
 
 

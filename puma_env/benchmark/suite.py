@@ -14,13 +14,12 @@ from types import MappingProxyType
 
 from puma_env.episodes.presets import PRESETS
 from puma_env.reproduction.paper import SCENARIOS
-from puma_env.reproduction.tuning import scenario_name
 
 PROBLEMS: Mapping[str, Mapping[str, object]] = MappingProxyType({
-    f"{preset}/{scenario_name(trajectory, disturbance)}": MappingProxyType(
+    f"{preset}/{scenario}": MappingProxyType(
         {"trajectory": trajectory, "disturbance": disturbance, "preset": preset, "duration": None})
     for preset in sorted(PRESETS, key=lambda p: p != "hardware")
-    for trajectory, disturbance in SCENARIOS.values()
+    for scenario, (trajectory, disturbance) in SCENARIOS.items()
 })
 """{problem name: its episode options (read-only)}: the hardware problems first, then the paper's."""
 
