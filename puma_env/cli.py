@@ -21,6 +21,7 @@ from collections.abc import Callable, Iterator
 import mujoco
 import numpy as np
 
+from puma_env.benchmark.suite import problems
 from puma_env.envs.render import MAX_HEIGHT, MAX_WIDTH
 from puma_env.envs.train import ALGOS
 from puma_env.episodes.controllers import CONTROLLERS, load_gains
@@ -30,7 +31,6 @@ from puma_env.episodes.setup import ROBUST, options_record
 from puma_env.episodes.tracking import ACTION_MODES
 from puma_env.episodes.trajectories import NAMED as TRAJECTORIES
 from puma_env.model import kinematics, params
-from puma_env.benchmark.suite import problems
 from puma_env.model.load import load_model
 from puma_env.reproduction.paper import SCENARIOS
 from puma_env.rundir import run_kind
@@ -491,7 +491,8 @@ def _bench_compare(args: argparse.Namespace) -> None:
     print(f"{comparison.problem}: ERT in evaluations (episodes) to f_best·(1 + ε)")
     print(comparison.table)
     if comparison.beaten:
-        print(f"a compared run beat the problem's f_best: the targets are relative to its value {comparison.rows[0][3]}")
+        print(f"a compared run beat the problem's f_best: the targets are relative to its value "
+              f"{comparison.rows[0][3]}")
     print(f"wrote {comparison.csv} and {comparison.ecdf}")
 
 
