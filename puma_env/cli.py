@@ -21,7 +21,6 @@ from collections.abc import Callable, Iterator
 import mujoco
 import numpy as np
 
-from puma_env.benchmark.suite import problems
 from puma_env.envs.render import MAX_HEIGHT, MAX_WIDTH
 from puma_env.envs.train import ALGOS
 from puma_env.episodes.controllers import CONTROLLERS, load_gains
@@ -473,7 +472,7 @@ def _reproduce(args: argparse.Namespace) -> None:
 
 
 def _bench_problems(_: argparse.Namespace) -> None:
-    from puma_env.benchmark import problem
+    from puma_env.benchmark import problem, problems
     from puma_env.reproduction.runtime_report import markdown_table
 
     rows = []
@@ -487,7 +486,7 @@ def _bench_problems(_: argparse.Namespace) -> None:
 def _bench_compare(args: argparse.Namespace) -> None:
     from puma_env.benchmark import compare
 
-    comparison = compare(args.runs, args.problem, args.out)
+    comparison = compare(args.runs, args.problem, args.out, *([args.archive] if args.archive else []))
     print(f"{comparison.problem}: ERT in evaluations (episodes) to f_best·(1 + ε)")
     print(comparison.table)
     if comparison.beaten:
@@ -603,10 +602,12 @@ def build_parser() -> argparse.ArgumentParser:
     compared.set_defaults(func=_bench_compare)
     compared.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run directories written by "
                           "puma_env.benchmark.observe")
-    compared.add_argument("--problem", choices=problems(), help="compare the runs of this problem (needed when the "
-                          "runs are of several)")
+    compared.add_argument("--problem", help="compare the runs of this problem (needed when the runs are of several; "
+                          "`puma560 bench problems` lists them)")
     compared.add_argument("--out", default="benchmark-compare",
                           help="directory for ert.csv and the ECDF figure (default: benchmark-compare)")
+    compared.add_argument("--archive", help="the reference runs' CSV, as "
+                          "benchmarks/archive_runs.py writes it (default: the package's archive)")
     return parser
 
 

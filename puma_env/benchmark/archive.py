@@ -8,7 +8,8 @@
 a target; evaluations: the count when the best so far fell to `best`, an ITSE). Best-so-far values are all
 that runtime to target needs, so any target's ERT and the ECDF follow from the file. A value the tuners
 score above `VIOLATION_SCORE` (a gain set breaking the Ms bound, ranked by its violation) is no ITSE: before
-a run's first feasible point its best is inf, and no row is kept for it.
+a run's first feasible point its best is inf. A run that found no feasible point at all has one row, best
+inf at the evaluations it spent, so that its budget still counts against its method's ERT.
 
 The file is regenerated from `benchmarks/bench_tuners.py` run files by `benchmarks/archive_runs.py`, never
 written by hand; only whole-path runs (`_full` in the file name) belong in it, since those are the suite's
@@ -82,7 +83,8 @@ def bench_run(path: Path) -> RecordedRun | None:
 def write_archive(runs: Iterable[RecordedRun], path: Path = ARCHIVE) -> int:
     """Write the runs' improvements as the archive CSV (sorted by problem, method, seed); the rows written."""
     rows = [[r.problem, r.method, r.seed, r.budget, r.nfev, i.nfev, i.best]
-            for r in sorted(runs, key=lambda r: (r.problem, r.method, r.seed)) for i in r.history]
+            for r in sorted(runs, key=lambda r: (r.problem, r.method, r.seed))
+            for i in r.history or (Improvement(r.nfev, np.inf),)]
     write_csv(path, HEADER, rows)
     return len(rows)
 
@@ -111,5 +113,5 @@ def read_archive(path: Path = ARCHIVE) -> dict[str, dict[str, list[RecordedRun]]
 def archive_best(archive: Mapping[str, Mapping[str, list[RecordedRun]]], problem: str) -> tuple[float, str]:
     """(the lowest ITSE any archived run found on the problem, which run found it) or (inf, "") if none."""
     found = [(r.history[-1].best, f"{r.method} seed {r.seed}") for runs in archive.get(problem, {}).values()
-             for r in runs if r.history]
+             for r in runs if r.history and np.isfinite(r.history[-1].best)]
     return min(found, default=(np.inf, ""))

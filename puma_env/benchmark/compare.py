@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from puma_env.benchmark.archive import Improvement, RecordedRun, read_archive
+from puma_env.benchmark.archive import ARCHIVE, Improvement, RecordedRun, read_archive
 from puma_env.benchmark.reference import best_known
 from puma_env.benchmark.runlog import RunLog, read_run
 from puma_env.benchmark.suite import problem_options, split_name
@@ -49,9 +49,10 @@ def observed_run(log: RunLog) -> RecordedRun:
 
 
 def compare(run_dirs: Sequence[str | os.PathLike], problem: str | None = None,
-            out: str | os.PathLike | None = None) -> Comparison:
+            out: str | os.PathLike | None = None, archive: str | os.PathLike = ARCHIVE) -> Comparison:
     """ERT rows of the observed runs beside the archive's methods on their problem, and with `out` the table as
-    CSV (`ert.csv`) and the ECDF figure (`ecdf_<problem>.png`) written there.
+    CSV (`ert.csv`) and the ECDF figure (`ecdf_<problem>.png`) written there. `archive`: the reference runs'
+    CSV (default: the package's; another one, written by `benchmarks/archive_runs.py`, also sets f_best).
 
     Raises:
         ValueError: no runs, a directory that is not a run, runs of several problems without `problem`, or no run
@@ -74,14 +75,14 @@ def compare(run_dirs: Sequence[str | os.PathLike], problem: str | None = None,
     observed: dict[str, list[RecordedRun]] = {}
     for log in logs:
         observed.setdefault(log.header["optimizer"], []).append(observed_run(log))
-    archived = read_archive().get(name, {})
+    archived = read_archive(Path(archive)).get(name, {})
     clash = sorted(set(observed) & set(archived))
     if clash:
         raise ValueError(f"observed optimizer names {', '.join(clash)} are also the archive's methods: name the "
                          "runs otherwise")
     _, scenario = split_name(name)
     groups = {scenario: {**observed, **archived}}
-    f_best = best_known(name).value
+    f_best = best_known(name, Path(archive)).value
     rows = [[name, *row[1:]] for row in ert_rows(groups, known_best={scenario: f_best})]
     header = ["problem", *ert_header()[1:]]
     table = "\n".join(markdown_table(header, rows))

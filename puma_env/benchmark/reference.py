@@ -8,10 +8,11 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
-from puma_env.benchmark.archive import archive_best, read_archive
+from puma_env.benchmark.archive import ARCHIVE, archive_best, read_archive
 from puma_env.benchmark.suite import split_name
 from puma_env.episodes.gains import TUNED_GAINS_DIR
 from tuners.runtime import EPSILONS, targets
@@ -25,11 +26,12 @@ class BestKnown:
     source: str
 
 
-def best_known(name: str) -> BestKnown:
-    """The problem's f_best: the lower of the shipped tuned gains' ITSE and the archive's best run."""
+def best_known(name: str, archive: Path = ARCHIVE) -> BestKnown:
+    """The problem's f_best: the lower of the shipped tuned gains' ITSE and the best run of `archive` (default:
+    the package's)."""
     preset, scenario = split_name(name)
     shipped = json.loads((TUNED_GAINS_DIR / f"{preset}.json").read_text())["itse"].get(scenario, np.inf)
-    archived, run = archive_best(read_archive(), name)
+    archived, run = archive_best(read_archive(archive), name)
     if archived < shipped:
         return BestKnown(float(archived), f"archive: {run}")
     return BestKnown(float(shipped), f"shipped tuned gains (tuned_gains/{preset}.json)")
