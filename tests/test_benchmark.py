@@ -263,7 +263,7 @@ def test_compare_needs_a_problem_for_runs_of_several(tmp_path):
                                                              optimizer="x") as f:
             f(p.x0)
     dirs = [tmp_path / "paper-circle", tmp_path / "paper-butterfly"]
-    with pytest.raises(ValueError, match="different problems .*paper/butterfly: .*paper/circle: .*--problem"):
+    with pytest.raises(ValueError, match=r"different problems .*paper/butterfly: .*paper/circle: .*--problem"):
         benchmark.compare(dirs)
     comparison = benchmark.compare(dirs, problem="paper/circle")
     assert comparison.problem == "paper/circle" and comparison.rows[0][1] == "x"

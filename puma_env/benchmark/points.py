@@ -38,5 +38,6 @@ def checked_points(X: object, lower: np.ndarray, upper: np.ndarray,
     if outside.any():
         row, col = (int(i) for i in np.argwhere(outside)[0])
         raise ValueError(f"row {row}, coordinate {col} ({names[col]}) = {float(points[row, col])!r} is outside the "
-                         f"bounds [{float(lower[col])!r}, {float(upper[col])!r}]; points outside the box are refused, not clipped")
+                         f"bounds [{float(lower[col])!r}, {float(upper[col])!r}]; points outside the box are refused, "
+                         "not clipped")
     return points, single
