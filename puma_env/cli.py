@@ -593,7 +593,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     bench = sub.add_parser("bench", help="the tuning problems as a benchmark suite for any optimizer (docs: "
                            "benchmark your optimizer)", description="the tuning problems as a benchmark suite")
-    bench_sub = bench.add_subparsers(dest="bench_command", required=True)
+    bench_sub = bench.add_subparsers(dest="bench_command", required=True, metavar="{problems,compare}")
     listing = bench_sub.add_parser("problems", help="the suite's problems, their constraint and f_best",
                                    parents=[messages])
     listing.set_defaults(func=_bench_problems)

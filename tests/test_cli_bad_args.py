@@ -79,6 +79,7 @@ def _write_files(root: Path) -> None:
     (root / "empty-dir").mkdir()
     for name, text in PATH_FILES.items():
         (root / name).write_text(text)
+    _write_bench_runs(root)
     if HAS_SB3:
         _write_policies(root)
 
@@ -404,8 +405,94 @@ def _info_cases() -> list[Case]:
     ]
 
 
+def _bench_header(**change: object) -> str:
+    header = {"format": "puma560-benchmark-run", "version": 1, "problem": "hardware/circle", "optimizer": "mine",
+              "optimizer_version": "", "seed": 1, "puma560_version": "0.1.0"}
+    return json.dumps({k: v for k, v in (header | change).items() if v is not ...}) + "\n"
+
+
+BATCH = json.dumps({"points": [[100.0] * 18], "values": [0.5], "evaluations": 1, "best": 0.5}) + "\n"
+BENCH_RUNS = {
+    "run-circle": _bench_header() + BATCH,
+    "run-paper": _bench_header(problem="paper/circle") + BATCH,
+    "run-empty": "",
+    "run-no-newline": _bench_header().rstrip("\n"),
+    "run-junk": "{not json\n",
+    "run-list": "[1, 2]\n",
+    "run-format": _bench_header(format="tuners-checkpoint"),
+    "run-version": _bench_header(version=2),
+    "run-no-problem": _bench_header(problem=...),
+    "run-no-seed": _bench_header(seed=...),
+    "run-seed-text": _bench_header(seed="one"),
+    "run-seed-bool": _bench_header(seed=True),
+    "run-optimizer-number": _bench_header(optimizer=5),
+    "run-unknown-problem": _bench_header(problem="hardware/square") + BATCH,
+    "run-archive-name": _bench_header(optimizer="cma") + BATCH,
+    "run-batch-junk": _bench_header() + "{not json\n",
+    "run-batch-keys": _bench_header() + json.dumps({"points": [[1.0] * 18]}) + "\n",
+    "run-batch-text": _bench_header() + BATCH.replace("0.5]", '"a"]'),
+    "run-batch-ragged": _bench_header() + json.dumps({"points": [[1.0] * 18, [1.0]], "values": [1, 2],
+                                                      "evaluations": 2, "best": 1}) + "\n",
+    "run-batch-count": _bench_header() + BATCH.replace('"evaluations": 1', '"evaluations": 3'),
+    "run-batch-float-count": _bench_header() + BATCH.replace('"evaluations": 1', '"evaluations": 1.0'),
+    "run-batch-rising": _bench_header() + BATCH + BATCH.replace('"evaluations": 1', '"evaluations": 2').replace(
+        '"best": 0.5', '"best": 0.7'),
+    "run-batch-nan": _bench_header() + BATCH.replace('"best": 0.5', '"best": NaN'),
+}
+"""Run directories of `puma_env.benchmark.observe`, two good and the rest broken once each."""
+ARCHIVES = {"archive-junk.csv": "not,an,archive\n",
+            "archive-row.csv": "problem,method,seed,budget,spent,evaluations,best\nhardware/circle,cma,x,1,1,1,1\n",
+            "archive-empty.csv": ""}
+
+
+def _write_bench_runs(root: Path) -> None:
+    for name, text in BENCH_RUNS.items():
+        (root / name).mkdir()
+        (root / name / "evaluations.jsonl").write_text(text)
+    (root / "run-binary").mkdir()
+    (root / "run-binary" / "evaluations.jsonl").write_bytes(bytes(range(256)))
+    (root / "run-file-is-dir").mkdir()
+    (root / "run-file-is-dir" / "evaluations.jsonl").mkdir()
+    for name, text in ARCHIVES.items():
+        (root / name).write_text(text)
+
+
+def _bench_cases() -> list[Case]:
+    base = ("bench", "compare", "--out", "compare-out", "--quiet")
+    broken = [name for name in BENCH_RUNS if name not in ("run-circle", "run-paper")]
+    cases = [Case((*base, name), name) for name in broken]
+    cases += [Case((*base, "run-circle", name), name) for name in ("run-binary", "run-file-is-dir", "run-junk")]
+    cases += [
+        _case("{problems,compare}", "bench"),
+        _case("invalid choice: 'nope'", "bench", "nope"),
+        _case("invalid choice: 'COMPARE'", "bench", "COMPARE"),
+        _case("RUN_DIR", *base),
+        _case("never-made", *base, "never-made"),
+        _case("afile", *base, "afile"),
+        _case("empty-dir", *base, "empty-dir"),
+        _case("tune-run", *base, "tune-run"),
+        _case("a-directory.json", *base, "a-directory.json"),
+        _case("--problem", *base, "run-circle", "run-paper"),
+        _case("nope", *base, "run-circle", "--problem", "nope"),
+        _case("''", *base, "run-circle", "--problem", ""),
+        _case("paper/butterfly", *base, "run-circle", "--problem", "paper/butterfly"),
+        _case("--problem", *base, "run-circle", "--problem"),
+        _case("missing.csv", *base, "run-circle", "--archive", "missing.csv"),
+        _case("a-directory.json", *base, "run-circle", "--archive", "a-directory.json"),
+        _case("afile", "bench", "compare", "run-circle", "--out", "afile", "--quiet"),
+        _case("--bogus", *base, "run-circle", "--bogus"),
+        _case("--quiet", *base, "run-circle", "--quiet=yes"),
+        _case("extra", "bench", "problems", "extra"),
+        _case("--bogus", "bench", "problems", "--bogus"),
+        _case("--out", "bench", "problems", "--out", "x"),
+    ]
+    cases += [Case((*base, "run-circle", "--archive", name), name) for name in ARCHIVES]
+    return cases
+
+
 TABLE = {"info": _info_cases, "tune": _tune_cases, "evaluate": _evaluate_cases, "render": _render_cases,
-         "train": _train_cases, "reproduce": _reproduce_cases, "analyze": _analyze_cases}
+         "train": _train_cases, "reproduce": _reproduce_cases, "analyze": _analyze_cases,
+         "bench": _bench_cases}
 
 
 def test_the_table_has_cases_for_every_command_of_the_parser():
@@ -460,6 +547,7 @@ def test_every_bad_argument_ends_in_one_message_naming_it(command, workdir, monk
     (("tune", "--method", "ga", "--seed", "-1"), "argument --seed"),
     (("render", "--out", "v.txt"), "argument --out"),
     (("evaluate", "--policy", "policies/policy-json-without-algo"), "policy.json"),
+    (("bench", "compare", "run-circle", "run-paper"), "--problem"),
 ])
 def test_as_a_process_a_bad_argument_is_one_line_and_no_traceback(argv, names, workdir):
     if "--policy" in argv and not HAS_SB3:

@@ -61,6 +61,11 @@ def compare(run_dirs: Sequence[str | os.PathLike], problem: str | None = None,
     if not run_dirs:
         raise ValueError("compare needs at least one run directory")
     logs = [read_run(d) for d in run_dirs]
+    for log in logs:
+        try:
+            problem_options(log.header["problem"])
+        except ValueError as error:
+            raise ValueError(f"{log.path}: {error}") from None
     if problem is not None:
         problem_options(problem)
         logs = [log for log in logs if log.header["problem"] == problem]
@@ -71,15 +76,15 @@ def compare(run_dirs: Sequence[str | os.PathLike], problem: str | None = None,
         where = "; ".join(f"{n}: {', '.join(str(g.path) for g in logs if g.header['problem'] == n)}" for n in names)
         raise ValueError(f"the runs are of different problems ({where}); choose one with --problem")
     name = names[0]
-    problem_options(name)
     observed: dict[str, list[RecordedRun]] = {}
     for log in logs:
         observed.setdefault(log.header["optimizer"], []).append(observed_run(log))
     archived = read_archive(Path(archive)).get(name, {})
     clash = sorted(set(observed) & set(archived))
     if clash:
-        raise ValueError(f"observed optimizer names {', '.join(clash)} are also the archive's methods: name the "
-                         "runs otherwise")
+        where = ", ".join(str(log.path) for log in logs if log.header["optimizer"] in clash)
+        raise ValueError(f"the observed optimizer names {', '.join(clash)} are also the archive's methods: name "
+                         f"those runs ({where}) otherwise")
     _, scenario = split_name(name)
     groups = {scenario: {**observed, **archived}}
     f_best = best_known(name, Path(archive)).value

@@ -105,9 +105,20 @@ def read_run(directory: str | os.PathLike) -> RunLog:
     missing = [f for f in HEADER_FIELDS if f not in header]
     if missing:
         raise ValueError(f"{path}: the header lacks {', '.join(missing)}")
-    batches = tuple(_batch(path, number, _parse(path, number, line))
-                    for number, line in enumerate(complete[1:], start=2))
-    return RunLog(directory, header, batches, len(data) - len(torn))
+    for field in ("problem", "optimizer", "optimizer_version"):
+        if not isinstance(header[field], str):
+            raise ValueError(f"{path}: the header's {field} must be a string, got {header[field]!r}")
+    if header["seed"] is not None and (isinstance(header["seed"], bool) or not isinstance(header["seed"], int)):
+        raise ValueError(f"{path}: the header's seed must be an integer or null, got {header['seed']!r}")
+    batches: list[Batch] = []
+    for number, line in enumerate(complete[1:], start=2):
+        batch = _batch(path, number, _parse(path, number, line))
+        before = batches[-1] if batches else Batch(np.empty((0, 0)), np.empty(0), 0, float("inf"))
+        if batch.evaluations != before.evaluations + len(batch.values) or not batch.best <= before.best:
+            raise ValueError(f"{path}: line {number} does not follow the line before it (its count must grow by its "
+                             f"{len(batch.values)} points and its best must not rise)")
+        batches.append(batch)
+    return RunLog(directory, header, tuple(batches), len(data) - len(torn))
 
 
 def _parse(path: Path, number: int, line: bytes) -> object:
@@ -131,4 +142,6 @@ def _batch(path: Path, number: int, record: object) -> Batch:
             or not isinstance(evaluations, int)):
         raise ValueError(f"{where}: points (n, d), values (n,) and an integer count expected, got shapes "
                          f"{points.shape} and {values.shape}")
+    if np.isnan(values).any() or np.isnan(best):
+        raise ValueError(f"{where}: a value or the best is NaN (a failed point's value is inf)")
     return Batch(points, values, evaluations, best)
