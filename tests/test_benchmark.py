@@ -5,6 +5,7 @@ tuners' objective for the values, the tuners' Ms check for the constraint, and `
 from __future__ import annotations
 
 import csv
+import importlib.util
 import json
 import subprocess
 import sys
@@ -194,6 +195,14 @@ def test_observe_writes_every_batch_resumes_and_refuses_another_run(tmp_path, ha
         benchmark.observe(hardware, tmp_path / "tune", optimizer="mine")
 
 
+def bench_tuners():
+    """benchmarks/bench_tuners.py as a module (it is a script, not part of the package)."""
+    spec = importlib.util.spec_from_file_location("bench_tuners", ROOT / "benchmarks" / "bench_tuners.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
 def _bench_json_runs(directory: Path) -> dict[str, list[SimpleNamespace]]:
     """The runs of `bench_tuners.py` files, read as bench_tuners.py reads them: {method: [runs]}."""
     runs: dict[str, list[SimpleNamespace]] = {}
@@ -206,9 +215,10 @@ def _bench_json_runs(directory: Path) -> dict[str, list[SimpleNamespace]]:
 
 def test_a_random_search_on_the_public_api_compares_beside_the_archive(tmp_path, capsys):
     bench = tmp_path / "bench"
-    subprocess.run([sys.executable, str(ROOT / "benchmarks" / "bench_tuners.py"), "--duration", "0", "--presets",
-                    "hardware", "--methods", "least-squares", "per-joint", "cma", "--seeds", "2", "--budget", "12",
-                    "--out", str(bench)], check=True, capture_output=True, cwd=ROOT)
+    bench.mkdir()
+    for method in ("least-squares", "per-joint", "cma"):
+        for seed in (1, 2):  # what `bench_tuners.py --duration 0 --presets hardware --seeds 2 --budget 12` runs
+            bench_tuners()._run(method, "hardware", seed, 12, bench, saved_only=False, duration=None)
     archive = tmp_path / "runs.csv"
     subprocess.run([sys.executable, str(ROOT / "benchmarks" / "archive_runs.py"), "--runs", str(bench),
                     "--archive", str(archive)], check=True, capture_output=True, cwd=ROOT)
