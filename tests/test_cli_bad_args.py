@@ -416,6 +416,7 @@ BENCH_RUNS = {
     "run-circle": _bench_header() + BATCH,
     "run-paper": _bench_header(problem="paper/circle") + BATCH,
     "run-empty": "",
+    "run-header-only": _bench_header(),
     "run-no-newline": _bench_header().rstrip("\n"),
     "run-junk": "{not json\n",
     "run-list": "[1, 2]\n",

@@ -55,8 +55,8 @@ def compare(run_dirs: Sequence[str | os.PathLike], problem: str | None = None,
     CSV (default: the package's; another one, written by `benchmarks/archive_runs.py`, also sets f_best).
 
     Raises:
-        ValueError: no runs, a directory that is not a run, runs of several problems without `problem`, or no run
-            of `problem`.
+        ValueError: no runs, a directory that is not a run or holds no evaluations, runs of several problems
+            without `problem`, no run of `problem`, or an observed optimizer named like an archived method.
     """
     if not run_dirs:
         raise ValueError("compare needs at least one run directory")
@@ -66,6 +66,8 @@ def compare(run_dirs: Sequence[str | os.PathLike], problem: str | None = None,
             problem_options(log.header["problem"])
         except ValueError as error:
             raise ValueError(f"{log.path}: {error}") from None
+        if not log.batches:
+            raise ValueError(f"{log.path}: the run has no evaluations yet")
     if problem is not None:
         problem_options(problem)
         logs = [log for log in logs if log.header["problem"] == problem]
@@ -74,7 +76,8 @@ def compare(run_dirs: Sequence[str | os.PathLike], problem: str | None = None,
     names = sorted({log.header["problem"] for log in logs})
     if len(names) > 1:
         where = "; ".join(f"{n}: {', '.join(str(g.path) for g in logs if g.header['problem'] == n)}" for n in names)
-        raise ValueError(f"the runs are of different problems ({where}); choose one with --problem")
+        raise ValueError(f"the runs are of different problems ({where}); choose one with --problem "
+                         "(Python: problem=...)")
     name = names[0]
     observed: dict[str, list[RecordedRun]] = {}
     for log in logs:
