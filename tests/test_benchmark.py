@@ -277,3 +277,13 @@ def test_compare_needs_a_problem_for_runs_of_several(tmp_path):
         benchmark.compare(dirs)
     comparison = benchmark.compare(dirs, problem="paper/circle")
     assert comparison.problem == "paper/circle" and comparison.rows[0][1] == "x"
+
+
+def test_bench_problems_prints_every_problem_with_its_f_best(capsys):
+    assert main(["bench", "problems", "--quiet"]) == 0
+    rows = [line.split(" | ") for line in capsys.readouterr().out.splitlines() if line.startswith("| ")][1:]
+    assert [row[0].lstrip("| ") for row in rows] == NAMES
+    for row in rows:
+        with benchmark.problem(row[0].lstrip("| ")) as p:
+            assert float(row[3]) == pytest.approx(p.f_best, rel=1e-3)
+            assert row[2] == ("none" if p.ms_bound is None else f"Ms <= {p.ms_bound:g} per joint")
