@@ -183,8 +183,11 @@ def test_observe_writes_every_batch_resumes_and_refuses_another_run(tmp_path, ha
     with benchmark.observe(hardware, run, optimizer="mine", seed=7, version="1.2") as f:
         assert f.evaluations == 4 and f.best == batches[1]["best"]
         f(X[:2])
+        r = f.residuals(X[:1])
+        assert np.sum(r**2) == pytest.approx(hardware(X[0]), rel=1e-9)
     log = benchmark.read_run(run)
-    assert [b.evaluations for b in log.batches] == [3, 4, 6] and log.best <= batches[1]["best"]
+    assert [b.evaluations for b in log.batches] == [3, 4, 6, 7] and log.best <= batches[1]["best"]
+    assert log.batches[-1].values[0] == pytest.approx(hardware(X[0]), rel=1e-9)
     for field, value in (("optimizer", "other"), ("seed", 8), ("version", "2.0")):
         asked = {"optimizer": "mine", "seed": 7, "version": "1.2", field: value}
         with pytest.raises(RunDirectoryError, match=f"{'optimizer_version' if field == 'version' else field}: "):

@@ -2,6 +2,7 @@
 
     with problem("hardware/circle") as p, observe(p, "runs/rs-1", optimizer="random-search", seed=1) as f:
         values = f(X)   # the same values as p(X), counted by p, and appended to runs/rs-1/evaluations.jsonl
+        r = f.residuals(X)  # p.residuals(X), logged as their values (each row's sum of squares)
 
 The run directory holds one run (`puma_env.benchmark.runlog` describes its format) and a lock for as long
 as it is observed, so two processes cannot write one run. Reopening a directory that holds a run of the
@@ -72,15 +73,30 @@ class Observed:
 
     def __call__(self, X: object) -> np.ndarray | float:
         """The problem's values of X (as `BenchmarkProblem.__call__`), logged as one batch."""
+        self._check_open()
+        values = self.problem(X)
+        self._log(X, np.atleast_1d(np.asarray(values, dtype=float)))
+        return values
+
+    def residuals(self, X: object) -> np.ndarray:
+        """The problem's residuals of X (as `BenchmarkProblem.residuals`); logged as one batch of their values,
+        each row's sum of squares (inf for a row of inf)."""
+        self._check_open()
+        residuals = self.problem.residuals(X)
+        rows = np.atleast_2d(residuals)
+        finite = np.isfinite(rows).all(axis=1)
+        self._log(X, np.where(finite, np.sum(np.where(finite[:, None], rows, 0.0) ** 2, axis=1), np.inf))
+        return residuals
+
+    def _check_open(self) -> None:
         if self.path is None:
             raise RuntimeError("this observer is closed")
-        values = self.problem(X)
-        batch = np.atleast_1d(np.asarray(values, dtype=float))
-        self.evaluations += len(batch)
-        self.best = float(min(self.best, batch.min()))
-        append_line(self.path, batch_line(np.atleast_2d(np.asarray(X, dtype=float)), batch, self.evaluations,
+
+    def _log(self, X: object, values: np.ndarray) -> None:
+        self.evaluations += len(values)
+        self.best = float(min(self.best, values.min()))
+        append_line(self.path, batch_line(np.atleast_2d(np.asarray(X, dtype=float)), values, self.evaluations,
                                           self.best))
-        return values
 
     def close(self) -> None:
         """Release the run directory's lock (idempotent); the problem stays open."""
