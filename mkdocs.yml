@@ -63,6 +63,7 @@ nav:
       - Use the hardware preset: how-to/hardware-preset.md
       - Model-based control: how-to/model-based-control.md
       - Your own optimizer: how-to/your-own-optimizer.md
+      - Benchmark your optimizer: benchmark.md
       - Compare methods by runtime to target: how-to/compare-by-runtime.md
       - Render a video: how-to/render.md
       - Run on a cluster: cluster.md
