@@ -601,9 +601,21 @@ def _locked(path):
     return False
 
 
+@pytest.fixture
+def keyboard_interrupt_on_sigint():
+    """SIGINT raises KeyboardInterrupt in the main thread, as in a terminal, whatever handler the test runner's
+    process had (a worker of pytest-xdist may not have Python's own)."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 @pytest.mark.parametrize("ending", ["a run fails", "Ctrl-C"])
 def test_reproduce_on_the_cluster_stops_its_tuning_runs_before_it_unlocks_its_directory(cluster, tmp_path,
-                                                                                         monkeypatch, ending):
+                                                                                         monkeypatch, ending,
+                                                                                         keyboard_interrupt_on_sigint):
     from puma_env.reproduction import reproduce as reproduction
     from puma_env.reproduction.tuning import TuningStopped
     from puma_env.rundir import LOCK_NAME
