@@ -73,3 +73,25 @@ def test_the_readme_keeps_the_quick_start_commands():
     assert ("python3 -m venv .venv && . .venv/bin/activate && pip install -e . && "
             "puma560 reproduce --quick --out results") in readme
     assert 'python3 -m venv .venv && . .venv/bin/activate && pip install -e ".[test]" && python -m pytest' in readme
+
+
+def test_the_cli_reference_lists_every_command_and_flag_of_the_parser():
+    """The site's CLI page is rendered from the parser (docs/hooks/cli.py): every command, nested subcommands
+    (`bench compare`) included, has its section, and every flag of each appears in it."""
+    import importlib.util
+
+    from puma_env.cli import build_parser
+
+    spec = importlib.util.spec_from_file_location("cli_hook", ROOT / "docs" / "hooks" / "cli.py")
+    hook = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hook)
+    parser = build_parser()
+    page = hook.render(parser)
+    names = [name for name, _ in hook.commands(parser)]
+    assert {"tune", "analyze", "bench", "bench compare", "bench problems"} <= set(names)
+    sections = page.split("\n## ")[1:]
+    for name, command in hook.commands(parser):
+        section = next(s for s in sections if s.split("\n", 1)[0] == name)
+        for action in command._actions:
+            for flag in [] if action.dest == "help" else action.option_strings:
+                assert f"`{flag}`" in section, (name, flag)

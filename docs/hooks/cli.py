@@ -33,21 +33,37 @@ def on_page_markdown(markdown: str, page: Page, config: MkDocsConfig, files: Fil
 
 
 def render(parser: argparse.ArgumentParser) -> str:
-    """Markdown for every subcommand of `parser`, in the order the parser lists them."""
-    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    """Markdown for every command of `parser` (a command's own subcommands, `bench compare`, as sections of their
+    own), in the order the parser lists them."""
+    sub = _subcommands(parser)
     lines = [f"`{parser.prog}` has {len(sub.choices)} commands: "
              + ", ".join(f"[`{name}`](#{name})" for name in sub.choices) + ".", ""]
-    for name, command in sub.choices.items():
+    for name, command in commands(parser):
         lines += [f"## {name}", "", _cell(command.description or ""), "", "```text",
                   command.format_usage().strip(), "```", ""]
         for group in command._action_groups:
-            actions = [a for a in group._group_actions if not isinstance(a, argparse._HelpAction)]
+            actions = [a for a in group._group_actions
+                       if not isinstance(a, argparse._HelpAction | argparse._SubParsersAction)]
             if not actions:
                 continue
             lines += [f"**{group.title}**", "", "| flag | value | default | what |", "|---|---|---|---|"]
             lines += [_row(action) for action in actions]
             lines.append("")
     return "\n".join(lines)
+
+
+def commands(parser: argparse.ArgumentParser, prefix: str = "") -> list[tuple[str, argparse.ArgumentParser]]:
+    """(name, parser) of every command and nested subcommand ("bench compare"), depth first in the parser's order."""
+    sub = _subcommands(parser)
+    found = []
+    for name, command in ({} if sub is None else sub.choices).items():
+        found.append((prefix + name, command))
+        found += commands(command, prefix + name + " ")
+    return found
+
+
+def _subcommands(parser: argparse.ArgumentParser) -> argparse._SubParsersAction | None:
+    return next((a for a in parser._actions if isinstance(a, argparse._SubParsersAction)), None)
 
 
 def _row(action: argparse.Action) -> str:
