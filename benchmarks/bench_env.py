@@ -14,6 +14,9 @@ python benchmarks/bench_env.py            (about 3 minutes)
 python benchmarks/bench_env.py --no-train (the env figures only)
 python benchmarks/bench_env.py --preset hardware --action-mode residual --adapter-only
                                           (the hardware preset's figures, training on the adapter only)
+python benchmarks/bench_env.py --preset hardware --ppo-envs 16 64 256
+                                          (PPO only, on the adapter beside DummyVecEnv at each count: where
+                                          SB3's per-step work is shared by more arms)
 """
 
 from __future__ import annotations
@@ -111,6 +114,22 @@ def _training_steps_per_second(algo: str, kind: str, n: int, preset: str, sb3_de
     return (model.num_timesteps - warmup) / elapsed
 
 
+def _ppo_table(preset: str, counts: list[int]) -> None:
+    """PPO end to end on the adapter beside DummyVecEnv at each env count (the same rollout of PPO_ROLLOUT steps)."""
+    import torch
+
+    torch.set_num_threads(1)
+    print(f"PPO end to end, env steps per second ({preset} preset, circle, residual; 2 rollouts of {PPO_ROLLOUT} "
+          "steps and their updates):")
+    print("| envs | Puma560SB3VecEnv | DummyVecEnv | adapter / DummyVecEnv |")
+    print("|---|---|---|---|")
+    for n in counts:
+        rates = {kind: _training_steps_per_second("ppo", kind, n, preset) for kind in ("Puma560SB3VecEnv",
+                                                                                     "DummyVecEnv")}
+        print(f"| {n} | {rates['Puma560SB3VecEnv']:,.0f} | {rates['DummyVecEnv']:,.0f} | "
+              f"{rates['Puma560SB3VecEnv'] / rates['DummyVecEnv']:.2f}x |", flush=True)
+
+
 def _training_table(preset: str, adapter_only: bool) -> None:
     import torch
 
@@ -141,9 +160,14 @@ def main() -> None:
     parser.add_argument("--preset", choices=("paper", "hardware"), default="paper", help="the episodes' preset")
     parser.add_argument("--action-mode", choices=("gains", "voltage", "residual"), default="gains",
                         help="the action mode of the env figures (training is always residual)")
+    parser.add_argument("--ppo-envs", type=int, nargs="+", metavar="N",
+                        help="only PPO's end-to-end rate at these env counts, adapter beside DummyVecEnv")
     parser.add_argument("--adapter-only", action="store_true",
                         help="train on Puma560SB3VecEnv only, PPO, SAC and TD3 at hyperparams.json's num_envs")
     args = parser.parse_args()
+    if args.ppo_envs:
+        _ppo_table(args.preset, args.ppo_envs)
+        return
     print(f"{os.cpu_count()} cores; {args.preset} preset; one env step = 10 ms of simulated time (10 physics steps); "
           f"best of {REPEATS}")
     print(f"single environment: {_single_steps_per_second(args.preset):,.0f} steps/s")
