@@ -48,10 +48,11 @@ class BenchmarkProblem:
         preset = str(self.options["preset"])
         self._box = search_box(preset)
         self.lower = _read_only(self._box.lower)
-        """Lower bounds of the gains: the preset's box [k0/3, 3·k0] (volts per rad, per rad·s, per rad/s)."""
+        """Lower bounds of the gains, the preset's box (paper: [k0/3, 3·k0]; hardware: the box its Ms bound sets,
+        docs/hardware.md), in V/rad, V/(rad·s) and V·s/rad."""
         self.upper = _read_only(self._box.upper)
         self.x0 = _read_only(untuned_gains("pid", preset))
-        """k0, the untuned gains every shipped method starts from (u = 0.5 in the unit cube)."""
+        """k0, the untuned gains the shipped methods start from (the unit cube's centre under the paper preset)."""
         self.gain_names = gain_names("pid")
         known = best_known(name)
         self.f_best = known.value
