@@ -27,7 +27,7 @@ from puma_env.episodes.controllers import CONTROLLERS, load_gains
 from puma_env.episodes.feedforward import FEEDFORWARDS
 from puma_env.episodes.presets import PRESETS
 from puma_env.episodes.setup import ROBUST, describe_scenario, options_record
-from puma_env.episodes.tracking import ACTION_MODES
+from puma_env.episodes.tracking import ACTION_MODES, OBSERVATIONS
 from puma_env.episodes.trajectories import NAMED as TRAJECTORIES
 from puma_env.model import kinematics, params
 from puma_env.model.load import load_model
@@ -418,6 +418,8 @@ def _train(args: argparse.Namespace) -> None:
 
     _check_run_directory(args.out, "train", args)
     options = {} if args.voltage_scale is None else {"voltage_scale": args.voltage_scale}
+    if args.observation is not None:
+        options["observation"] = args.observation
     scenario = scenario_options(args)
     summary = train(args.algo, args.action_mode, args.timesteps, trajectory=scenario.pop("trajectory"),
                     disturbance=args.disturbance, seed=args.seed, out=args.out, base_gains=args.base_gains,
@@ -578,6 +580,9 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--timesteps", type=_positive_int, default=100_000, help="env steps of the whole run")
     tr.add_argument("--eval-freq", type=_positive_int, help="env steps between evaluations (default: hyperparams)")
     tr.add_argument("--voltage-scale", type=_positive_float, help="volts per unit of action (default: hyperparams)")
+    tr.add_argument("--observation", choices=OBSERVATIONS, help="what the policy sees: 'measured' (the servo's "
+                    "encoder angle, filtered derivative and integrator; the hardware preset's default) or 'true' "
+                    "(the simulated state; the paper preset's default and only choice)")
     tr.add_argument("--out", default="runs/sb3", help="the run directory (a policy directory)")
     flags = tr.add_mutually_exclusive_group()
     flags.add_argument("--resume", action="store_true", help="continue the run that --out holds")

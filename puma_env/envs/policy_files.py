@@ -47,7 +47,16 @@ STEP_ARRAY = "num_timesteps"
 """The array of `policy.npz` and `obs_rms.npz` holding the env steps of the save (no tensor has this name)."""
 CHECKPOINT_POINTER = "latest.json"
 """The file under a run's `checkpoint/` that names its complete checkpoint directory and its env steps."""
+UNRECORDED_OBSERVATION = "true"
+"""The observation (`TrackingOptions.observation`) of a policy.json whose env_options name none: policies
+saved before the option existed were trained on the true state, whatever the preset."""
 REPLAY_BUFFER_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
+
+
+def recorded_env_options(env_options: dict[str, Any]) -> dict[str, Any]:
+    """policy.json's env_options as the environment needs them: with the observation the policy saw,
+    `UNRECORDED_OBSERVATION` where the file names none."""
+    return {"observation": UNRECORDED_OBSERVATION, **env_options}
 
 
 def save_state_dict(path: str | Path, state: dict[str, Any], num_timesteps: int) -> None:

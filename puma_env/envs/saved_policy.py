@@ -72,7 +72,7 @@ class SavedPolicy:
         self.base_gains = read_gains_file(d / "base_gains.json", len(GAIN_NAMES), check_gains)
         source = _read_json(d / "base_gains.json").get("source")
         self.base_source = source if isinstance(source, str) else str(d / "base_gains.json")
-        self.env_options = dict(s["env_options"])
+        self.env_options = policy_files.recorded_env_options(s["env_options"])
         self.algo = s["algo"]
         self.action_mode = self.env_options["action_mode"]
         from puma_env.envs.sb3 import Puma560SB3VecEnv  # gymnasium and SB3: once the files have been checked

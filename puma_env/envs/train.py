@@ -46,7 +46,7 @@ import numpy as np
 from puma_env.envs import policy_files
 from puma_env.episodes.engine import Episode
 from puma_env.episodes.gains import load_gains
-from puma_env.episodes.tracking import tracking_options
+from puma_env.episodes.tracking import default_observation, tracking_options
 from puma_env.rundir import run_directory, write_csv, write_text
 
 ALGOS = ("ppo", "sac", "td3")
@@ -491,12 +491,14 @@ def train(
         if saved is not None:
             hp, gains, gains_spec = saved["hyperparams"], np.asarray(saved["base_gains"]), saved["base_gains_source"]
             seed = saved["seed"]
+            env_options.setdefault("observation", saved["env_options"]["observation"])
         else:
             gains, gains_spec = base_reference(action_mode, base_gains, preset)
             seed = 0 if seed is None else seed
         if action_mode != "gains":
             env_options.setdefault("voltage_scale", hp["env"]["voltage_scale"])
         _, episode_options = tracking_options(**env_options)
+        env_options.setdefault("observation", default_observation(episode_options))
         with Episode(episode_options) as episode:
             base = episode.run(gains)
         settings = _settings(algo, seed, timesteps, env_options, gains, gains_spec, base, hp)
@@ -530,7 +532,9 @@ def _saved_settings(out: Path, algo: str, env_options: dict[str, Any], seed: int
     if found is None:
         return None
     saved = json.loads((found[0] / "policy.json").read_text())
+    saved["env_options"] = policy_files.recorded_env_options(saved["env_options"])
     options = dict(env_options)
+    options.setdefault("observation", saved["env_options"]["observation"])
     if options["action_mode"] != "gains":
         options.setdefault("voltage_scale", saved["hyperparams"]["env"]["voltage_scale"])
     asked = {"algo": algo, "env_options": options, **({} if seed is None else {"seed": seed})}

@@ -68,6 +68,10 @@ if TYPE_CHECKING:
     from puma_env.episodes.servo import ServoLaw
 
 ACTION_MODES = ("gains", "voltage", "residual")
+OBSERVATIONS = ("measured", "true")
+"""Where an observation's q, q̇, e and ∫e come from: "measured", what the digital servo's law measured at
+its last sample (the encoder angle, its filtered difference, the law's own integrator); "true", the
+simulated state and a rectangle-rule integral of the true error (the paper's PID's view)."""
 DEFAULT_CONTROL_DT = 0.01
 """The agent acts every 10 ms (10 physics steps): 100 Hz, the rate of a PUMA's
 supervisory controller, and short enough for gain scheduling within the
@@ -98,6 +102,9 @@ class TrackingOptions:
         initial_noise: each joint starts offset uniformly within ±initial_noise, rad.
         randomize: domain randomization, {name: (low, high)} of the parameters drawn per
             reset (`puma_env.episodes.randomization`); None (default) draws nothing.
+        observation: one of `OBSERVATIONS`, or None (default): "measured" where the servo law holds a
+            measurement (`measures_arm`: the hardware preset), else "true". "measured" elsewhere is refused:
+            the paper's PID has no sensor model, so there is nothing else to observe.
     """
 
     action_mode: str = "gains"
@@ -106,6 +113,7 @@ class TrackingOptions:
     gains: np.ndarray | None = None
     initial_noise: float = 0.0
     randomize: Mapping[str, tuple[float, float]] | None = None
+    observation: str | None = None
 
     def __post_init__(self) -> None:
         check_real("control_dt", self.control_dt, "a positive multiple of the timestep, s")
@@ -113,10 +121,26 @@ class TrackingOptions:
         check_real("initial_noise", self.initial_noise, "a non-negative angle in rad")
         if not isinstance(self.action_mode, str) or self.action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {', '.join(ACTION_MODES)}, got {self.action_mode!r}")
+        if self.observation is not None and (not isinstance(self.observation, str)
+                                             or self.observation not in OBSERVATIONS):
+            raise ValueError(f"observation must be one of {', '.join(OBSERVATIONS)} or None, got "
+                             f"{self.observation!r}")
         if not (np.isfinite(self.voltage_scale) and self.voltage_scale > 0):
             raise ValueError(f"voltage_scale must be a positive number of volts, got {self.voltage_scale!r}")
         if not (np.isfinite(self.initial_noise) and self.initial_noise >= 0):
             raise ValueError(f"initial_noise must be a non-negative angle in rad, got {self.initial_noise!r}")
+
+
+def measures_arm(options: EpisodeOptions) -> bool:
+    """Whether the episode's servo law holds what it measured: the servo runs (`uses_servo`) with the
+    derivative filter, whose state is the last decoded angle and the filtered velocity (as under the
+    hardware preset). Without the filter the law keeps no measurement to observe."""
+    return uses_servo(options) and options.derivative_filter is not None
+
+
+def default_observation(options: EpisodeOptions) -> str:
+    """The observation of `TrackingOptions.observation` None: "measured" where `measures_arm`, else "true"."""
+    return "measured" if measures_arm(options) else "true"
 
 
 def tracking_options(**options: Any) -> tuple[TrackingOptions, EpisodeOptions]:
@@ -154,6 +178,11 @@ class TrackingBatch:
         self.voltage_scale = float(t.voltage_scale)
         self.initial_noise = float(t.initial_noise)
         self.randomization = None if t.randomize is None else Randomization.of(t.randomize)
+        self.observation = default_observation(o) if t.observation is None else t.observation
+        if self.observation == "measured" and not measures_arm(o):
+            raise ValueError(f"observation 'measured' needs the servo's measurement (the hardware preset, or a "
+                             f"servo with derivative_filter set); preset {o.preset!r} with derivative_filter "
+                             f"{o.derivative_filter!r} has none: use observation 'true'")
         if self.randomization is not None and self.randomization.changes_disturbance and o.disturbance in (None, False):
             raise ValueError("randomize: disturbance_scale and disturbance_phase need a disturbance (disturbance=True "
                              "or a callable)")
@@ -406,13 +435,23 @@ class TrackingBatch:
         return np.concatenate([setpoints.reshape(idx.size, n, -1), torques], axis=2)
 
     def observations(self) -> np.ndarray:
-        """(N, 37): q, q̇, q_ref, q̇_ref, e, ∫e dt (rad, rad/s, rad·s), then t/duration."""
+        """(N, 37): q, q̇, q_ref, q̇_ref, e = q_ref - q, ∫e dt (rad, rad/s, rad·s), then t/duration.
+
+        q_ref and q̇_ref are the reference at the current sample k. With `observation` "true", q and q̇
+        are the state at k and ∫e the rectangle rule of the true error over samples 0..k-1. With
+        "measured", all three are the servo law's state, read, not recomputed: q the angle it decoded from
+        the encoder counts at its last sample k-1 (at a reset, the reading of the start), q̇ its filtered
+        difference, ∫e its integrator (with its anti-windup and clamp).
+        """
         k = np.minimum(self.step_index, self.nsteps)
-        q = self.state[:, self._qpos]
-        qd = self.state[:, self._qvel]
+        if self.observation == "measured":
+            law = self.servo_law
+            q, qd, integral = law.last_measurement, law.velocity, law.integral
+        else:
+            q, qd, integral = self.state[:, self._qpos], self.state[:, self._qvel], self.integral
         q_ref, qd_ref = self.setup.reference.q[k], self.setup.reference.qd[k]
         phase = (k / self.nsteps)[:, None]
-        return np.concatenate([q, qd, q_ref, qd_ref, q_ref - q, self.integral, phase], axis=1)
+        return np.concatenate([q, qd, q_ref, qd_ref, q_ref - q, integral, phase], axis=1)
 
     def infos(self) -> dict[str, np.ndarray]:
         """Running scores and positions of every episode: arrays with leading dimension N."""
