@@ -52,11 +52,30 @@ class Puma560TrackEnv(gym.Env):
     |---|---|---|
     | 0-5 | joint angles q | rad |
     | 6-11 | joint velocities q̇ | rad/s |
-    | 12-17 | reference q_ref at the current time | rad |
+    | 12-17 | reference q_ref at the current sample | rad |
     | 18-23 | reference velocities q̇_ref | rad/s |
-    | 24-29 | joint errors e = q_ref - q | rad |
-    | 30-35 | integral of the errors ∫e dt since t = 0 (rectangle rule, unclamped) | rad·s |
+    | 24-29 | joint errors e = q_ref - q (entries 12-17 minus 0-5) | rad |
+    | 30-35 | integral of the errors ∫e dt since t = 0 | rad·s |
     | 36 | phase of the trajectory t / duration | 1 |
+
+    Where q, q̇ and ∫e come from is the `observation` option; the reference
+    and the phase are the same in both:
+
+    | | `observation="true"` | `observation="measured"` |
+    |---|---|---|
+    | default of | the paper preset (its only choice) | the hardware preset |
+    | q | the simulated joint angles now | the servo's encoder reading at its last sample, 1 ms ago (a) |
+    | q̇ | the simulated joint velocities now | the servo's filtered difference of its readings |
+    | ∫e | rectangle rule of the true error, unclamped | the servo's own integrator, with its anti-windup and clamp |
+
+    (a) the angles decoded from the encoder counts (at a reset, the start's
+    reading): on the encoder grid, joint 6 through the wrist coupling.
+
+    "measured" is what the PID it is compared with sees: no sensor a real
+    PUMA lacks. The paper's PID has no sensor model, so "measured" with the
+    paper preset (or any episode whose servo has no `derivative_filter`) is
+    refused. A saved policy whose policy.json names no observation was
+    trained on "true" and loads with it.
 
     ## Rewards
 
@@ -98,7 +117,8 @@ class Puma560TrackEnv(gym.Env):
     `control_dt=0.01`, `voltage_scale=40.0`, `gains=None`, `initial_noise=0.0`,
     `randomize=None`: domain randomization of payload, link masses, friction and
     the disturbance's amplitude and phase, drawn per reset from `np_random` and
-    reported in `info`, `puma_env.episodes.randomization`)
+    reported in `info`, `puma_env.episodes.randomization`; `observation=None`:
+    the preset's, see the observation space)
     and of the engine's `puma_env.EpisodeOptions` (`trajectory="circle"`,
     `disturbance=False`, `duration`, `rotation`, `config`, `initial_q`,
     `disturbance_joints`, `voltage_limit`, `integral_limit`, and the model's
