@@ -121,6 +121,7 @@ def _ppo_table(preset: str, counts: list[int]) -> None:
     torch.set_num_threads(1)
     print(f"PPO end to end, env steps per second ({preset} preset, circle, residual; 2 rollouts of {PPO_ROLLOUT} "
           "steps and their updates):")
+    _training_steps_per_second("ppo", "Puma560SB3VecEnv", counts[0], preset)  # untimed: compiles the servo loop
     print("| envs | Puma560SB3VecEnv | DummyVecEnv | adapter / DummyVecEnv |")
     print("|---|---|---|---|")
     for n in counts:
