@@ -2,7 +2,7 @@
 
 A report written by `puma560 reproduce` has the table for every method's best seed. A committed report
 (docs/results/, docs/results/hardware/) keeps only some gain sets: the untuned k0, the paper's Table I, GA-GPS's
-best seed (table1.csv) and, where the shipped tuned gains came from this report, their method's best seed.
+best seed (table1.csv) and, in best_gains.json beside it where there is one, other methods' best seeds.
 This script scores those, and MIGO's design (deterministic, so the same as the report's run would give), without
 repeating any tuning run; it writes control_terms.csv and puts the section into REPORT.md before its figures,
 replacing an older one.
@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from puma_env.episodes.gains import TABLE1_GAINS, TUNED_GAINS_DIR, untuned_gains
+from puma_env.episodes.gains import TABLE1_GAINS, untuned_gains
 from puma_env.episodes.setup import EpisodeOptions
 from puma_env.reproduction import control_terms
 from puma_env.reproduction.report import git_commit
@@ -38,11 +38,12 @@ def committed_gains(report_dir: Path, preset: str) -> tuple[dict[str, np.ndarray
     ga_gps = np.array([float(r[k]) for k in ("kp", "ki", "kd") for r in table1])
     gains = {"untuned": untuned_gains(preset), "ga-gps": ga_gps}
     sources = ["GA-GPS's best seed from table1.csv"]
-    shipped = json.loads((TUNED_GAINS_DIR / f"{preset}.json").read_text())
-    if shipped["method"] != "ga-gps":
-        gains[shipped["method"]] = np.asarray(shipped["gains"], dtype=float)
-        sources.append(f"{shipped['method']}'s best seed, shipped as the preset's tuned gains "
-                       f"(puma_env/episodes/tuned_gains/{preset}.json)")
+    kept = report_dir / "best_gains.json"
+    if kept.exists():
+        for label, values in json.loads(kept.read_text()).items():
+            if label != "source":
+                gains[label] = np.asarray(values, dtype=float)
+                sources.append(f"{label}'s best seed ({kept.name})")
     gains["migo"] = tune("migo", "circle", preset=preset, quiet=True).result.x
     sources.append("MIGO's design, computed again (it draws no random numbers and runs no episode to design)")
     gains["table1"] = TABLE1_GAINS.copy()
