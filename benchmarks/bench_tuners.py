@@ -44,7 +44,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from puma_env.episodes.engine import Episode
-from puma_env.episodes.gains import TUNED_GAINS_DIR, untuned_gains
+from puma_env.episodes.gains import tuned_itse, untuned_gains
 from puma_env.reproduction.runtime_report import (
     ert_header,
     ert_rows,
@@ -110,7 +110,7 @@ def known_best(preset: str, label: str, duration: float | None) -> dict[str, flo
     """{label: the shipped tuned gains' ITSE there} on whole paths (their ITSE is of whole paths), else {}."""
     if duration is not None:
         return {}
-    shipped = json.loads((TUNED_GAINS_DIR / f"{preset}.json").read_text())["itse"]
+    shipped = tuned_itse(preset)
     return {label: shipped[label]} if label in shipped else {}
 
 
@@ -218,7 +218,7 @@ def migo_design(presets: list[str]) -> None:
         start = time.perf_counter()
         result = minimize(MIGO(), lambda X: np.zeros(len(X)), box, loops=loops)
         seconds = time.perf_counter() - start
-        shipped = json.loads((TUNED_GAINS_DIR / f"{preset}.json").read_text())["itse"]
+        shipped = tuned_itse(preset)
         scores = evaluate_scenarios(result.x, preset=preset)
         print(f"\n{preset}: MIGO design in {seconds:.1f} s, Ms bound {result.extra['ms_bound']:g}, Ms per joint "
               f"{np.array2string(np.array(result.extra['ms']), precision=4)}")

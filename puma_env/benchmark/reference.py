@@ -6,7 +6,6 @@ f_best is the lowest ITSE known on the problem: the shipped tuned gains' on that
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -14,7 +13,7 @@ import numpy as np
 
 from puma_env.benchmark.archive import ARCHIVE, archive_best, read_archive
 from puma_env.benchmark.suite import split_name
-from puma_env.episodes.gains import TUNED_GAINS_DIR
+from puma_env.episodes.gains import tuned_itse
 from tuners.runtime import EPSILONS, targets
 
 
@@ -30,7 +29,7 @@ def best_known(name: str, archive: Path = ARCHIVE) -> BestKnown:
     """The problem's f_best: the lower of the shipped tuned gains' ITSE and the best run of `archive` (default:
     the package's)."""
     preset, scenario = split_name(name)
-    shipped = json.loads((TUNED_GAINS_DIR / f"{preset}.json").read_text())["itse"].get(scenario, np.inf)
+    shipped = tuned_itse(preset).get(scenario, np.inf)
     archived, run = archive_best(read_archive(archive), name)
     if archived < shipped:
         return BestKnown(float(archived), f"archive: {run}")

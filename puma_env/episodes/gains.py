@@ -112,6 +112,13 @@ def tuned_gains(preset: str = "paper") -> np.ndarray:
     return check_gains(np.asarray(json.loads((TUNED_GAINS_DIR / f"{preset}.json").read_text())["gains"]))[0]
 
 
+def tuned_itse(preset: str = "paper") -> dict[str, float]:
+    """The ITSE the preset's shipped tuned gains score on each of the paper's four scenarios (whole paths), as
+    their file records it: {"circle": ..., "circle+D": ..., "butterfly": ..., "butterfly+D": ...}."""
+    check_preset(preset)
+    return json.loads((TUNED_GAINS_DIR / f"{preset}.json").read_text())["itse"]
+
+
 def check_gains_spec(spec: object, allowed: str) -> str | os.PathLike:
     """A gains spec is a name or a path; `allowed` lists the names the caller takes besides a file."""
     if not isinstance(spec, str | os.PathLike):

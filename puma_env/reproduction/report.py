@@ -108,7 +108,7 @@ def _options(rep: Reproduction) -> EpisodeOptions:
 
 def _ms_bound(rep: Reproduction) -> float | None:
     """The preset's bound on each joint loop's maximum sensitivity (`EpisodeOptions.ms_bound`), None without one."""
-    return EpisodeOptions(preset=rep.preset).ms_bound
+    return _options(rep).ms_bound
 
 
 def _breaks(rep: Reproduction, label: str) -> bool:
