@@ -26,6 +26,9 @@ from puma_env.envs.train import ALGOS
 from puma_env.episodes.controllers import CONTROLLERS, load_gains
 from puma_env.episodes.feedforward import FEEDFORWARDS
 from puma_env.episodes.presets import PRESETS
+from puma_env.episodes.randomization import MODEL_ERROR
+from puma_env.episodes.randomization import PARAMETERS as RANDOMIZED
+from puma_env.episodes.randomization import UNITS as RANDOMIZED_UNITS
 from puma_env.episodes.setup import ROBUST, describe_scenario, options_record
 from puma_env.episodes.tracking import ACTION_MODES, OBSERVATIONS
 from puma_env.episodes.trajectories import NAMED as TRAJECTORIES
@@ -115,6 +118,19 @@ def _video(text: str) -> str:
     except ValueError as err:
         raise argparse.ArgumentTypeError(str(err)) from None
     return text
+
+
+def _ranges(spec: dict[str, tuple[float, float]]) -> str:
+    return ", ".join(f"{name} {low:g}-{high:g} {RANDOMIZED_UNITS[name]}" for name, (low, high) in spec.items())
+
+
+def _randomize(text: str) -> dict[str, tuple[float, float]]:
+    from puma_env.episodes.randomization import parse_randomize
+
+    try:
+        return parse_randomize(text)
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
 
 
 def _parent(title: str) -> tuple[argparse.ArgumentParser, ArgumentGroup]:
@@ -420,6 +436,8 @@ def _train(args: argparse.Namespace) -> None:
     options = {} if args.voltage_scale is None else {"voltage_scale": args.voltage_scale}
     if args.observation is not None:
         options["observation"] = args.observation
+    if args.randomize is not None:
+        options["randomize"] = args.randomize
     scenario = scenario_options(args)
     summary = train(args.algo, args.action_mode, args.timesteps, trajectory=scenario.pop("trajectory"),
                     disturbance=args.disturbance, seed=args.seed, out=args.out, base_gains=args.base_gains,
@@ -583,6 +601,10 @@ def build_parser() -> argparse.ArgumentParser:
     tr.add_argument("--observation", choices=OBSERVATIONS, help="what the policy sees: 'measured' (the servo's "
                     "encoder angle, filtered derivative and integrator; the hardware preset's default) or 'true' "
                     "(the simulated state; the paper preset's default and only choice)")
+    tr.add_argument("--randomize", type=_randomize, metavar="RANGES",
+                    help="domain randomization, drawn at every reset of a training arm (never in scoring): "
+                         f"'model-error' ({_ranges(MODEL_ERROR)}) or NAME=LOW:HIGH[,...] with NAME one of "
+                         f"{', '.join(RANDOMIZED)}")
     tr.add_argument("--out", default="runs/sb3", help="the run directory (a policy directory)")
     flags = tr.add_mutually_exclusive_group()
     flags.add_argument("--resume", action="store_true", help="continue the run that --out holds")

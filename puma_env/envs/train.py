@@ -333,7 +333,7 @@ class ZeroAction:
 def baseline_label(action_mode: str, gains_source: str, feedforward: str | None = None) -> str:
     """What action 0 is in `action_mode`, as the label of its score beside a policy's."""
     if action_mode == "residual":
-        return f"base PID ({gains_source})"
+        return f"base PID ({gains_source})" + (f" + {feedforward} feedforward" if feedforward else "")
     if action_mode == "gains":
         return "untuned PID (action 0)"
     return "feedforward alone, no PID (action 0)" if feedforward else "0 V, no PID (action 0)"

@@ -286,7 +286,8 @@ class TrackingBatch:
         inputs = "voltage" if self.servo is not None else _INPUTS[self.action_mode]
         for i in rows:
             overrides = {name: self.variation[name][i] for name in MODEL_PARAMETERS if name in self.variation}
-            self.models[i] = load_model(o, inputs=inputs, controller=controller, **overrides)
+            self.models[i] = load_model(o, inputs=inputs, controller=controller,
+                                        payload_body="payload" in self.variation, **overrides)
             if self.servo is not None:
                 from puma_env.episodes.native import check_step_memory  # numba: servo episodes only
 

@@ -24,6 +24,7 @@ def load_model(
     *,
     inputs: str = "voltage",
     controller: np.ndarray | None = None,
+    payload_body: bool = False,
     **overrides: bool | float,
 ) -> mujoco.MjModel:
     """The compiled MJCF of `assets/puma560.xml`, with options applied.
@@ -45,6 +46,8 @@ def load_model(
         controller: with a PID input, the on-board controller's values per
             joint, (6, 6) (`puma_env.episodes.pid.controller_settings` maps the
             paper's voltage gains onto them); required with a PID, refused without.
+        payload_body: the payload's body even at 0 kg (`build_mjcf`).
         overrides: fields of `ModelOptions` replacing those of `options`.
     """
-    return mujoco.MjModel.from_xml_string(build_mjcf(options, inputs=inputs, controller=controller, **overrides))
+    return mujoco.MjModel.from_xml_string(build_mjcf(options, inputs=inputs, controller=controller,
+                                                     payload_body=payload_body, **overrides))

@@ -98,6 +98,7 @@ def build_mjcf(
     *,
     inputs: str = "voltage",
     controller: np.ndarray | None = None,
+    payload_body: bool = False,
     **overrides: bool | float,
 ) -> str:
     """The MJCF text of the PUMA 560 with voltage-driven DC motors.
@@ -107,6 +108,8 @@ def build_mjcf(
         inputs: the motors' control inputs, one of `INPUTS`.
         controller: with a PID in `inputs`, MuJoCo `controller` values per
             joint, (6, 6), from `puma_env.episodes.pid.controller_settings`.
+        payload_body: the payload's body even at 0 kg (it is left out by default), so that models whose payload
+            is drawn from a range that includes 0 all have the same bodies.
         overrides: fields of `ModelOptions` replacing those of `options`
             (`build_mjcf(friction=False)`).
     """
@@ -181,7 +184,7 @@ def build_mjcf(
         parent = body
 
     _sub(parent, "site", name="tool", pos=_fmt(0, 0, params.TOOL_OFFSET), size="0.01", rgba="1 0.3 0.1 1")
-    if o.payload > 0:
+    if o.payload > 0 or payload_body:
         load = _sub(parent, "body", name=PAYLOAD_BODY, pos=_fmt(0, 0, params.TOOL_OFFSET))
         _sub(load, "inertial", pos="0 0 0", mass=_fmt(o.payload), diaginertia="0 0 0")
         _sub(load, "geom", class_="visual", type="box", size="0.04 0.04 0.04", material="joint")
