@@ -1,31 +1,38 @@
-"""The RL study: learned controllers measured against the tuned PID, written to docs/results/rl/.
+"""The RL study: learned controllers measured against the tuned PID and PID + feedforward, in docs/results/rl/.
 
 Runs, each in its own resumable directory under `--runs` (default `<out>/runs/`, not committed: a policy
 directory of `puma560 train` with its checkpoint), `--jobs` at a time, each on one core:
 
-* per preset, `ppo`, `sac` and `td3` in residual mode over the study's base, `<out>/base_gains_<preset>.json`:
-  a copy of the preset's shipped tuned gains (`--base-gains tuned`) taken when the study first starts, so
-  that a later refresh of the shipped gains changes neither the runs nor the baselines they are measured
-  against; on the main scenario, butterfly+D, for `--seeds` seeds and `TIMESTEPS` env steps each (`--timesteps`
-  sets one budget for all);
-* per preset, the best of them (lowest median final ITSE) again in "gains" and "voltage" modes;
+* per preset, `--algos` in residual mode over the study's base, `<out>/base_gains_<preset>.json`: a copy of
+  the preset's shipped tuned gains (`--base-gains tuned`) taken when the study first starts, so that a later
+  refresh of the shipped gains changes neither the runs nor the baselines they are measured against; on the
+  main scenario, butterfly+D, for `--seeds` seeds and `TIMESTEPS` env steps each (`--budget ALGO=STEPS` sets
+  others);
+* per preset, the best of them (lowest median final ITSE) again as a residual over the base PID plus the
+  inverse-dynamics feedforward, trained under model error (`KINDS["residual+ff"]`: payload, link masses,
+  friction and the disturbance drawn at every reset), unless `--no-feedforward-residual`;
+* per preset, the best algorithm again in "gains" and "voltage" modes, unless `--no-modes`;
 * per preset, the per-joint tuner on the same scenario (for the cost comparison).
 
-Then `<out>/REPORT.md` with the learning curves (`figures/learning_curves_<preset>.png`: median eval
-ITSE against env steps, the min-max band over seeds, and the untuned and tuned PID as horizontal
-lines, and the tuned PID with the inverse-dynamics feedforward; every evaluation point in `curves.csv`),
-the final table (`final.csv`), the generalization of each preset's best residual policy
-(`generalization.csv`: circle+D, payload 2.5 kg, link masses x0.8 and x1.2, the step-and-chirp
-disturbance, each beside the tuned PID), and the cost (`cost.csv`: episodes of experience against
-the per-joint tuner's episodes to reach the same ITSE). Each preset's best residual policy is copied
-to `<out>/policies/<preset>-<algo>-residual/`.
+Every policy sees what the preset's PID sees (`observation` at the environment's default: the servo's
+measurements under the hardware preset). Then `<out>/REPORT.md`, one section per preset, with the learning
+curves (`figures/learning_curves_<preset>.png`: median eval ITSE against env steps, the min-max band over
+seeds, each run also relative to its own base; every evaluation point in `curves.csv`), the final table
+(`final.csv`), the robustness table (`robustness.csv`: every run's policies on butterfly+D and on each of
+`SCENARIOS`, beside the tuned PID and the tuned PID + feedforward on the same episodes), the study's targets
+(`TARGET_GAIN`), and the cost (`cost.csv`: episodes of experience against the per-joint tuner's episodes to reach
+the same ITSE). Each kind's best policy (the best seed of its best algorithm) is copied with its base gains to
+`<out>/policies/<preset>-<algo>-<kind>/`.
+
+A study of some presets (`--presets`) rewrites only their sections of the report and their rows of the CSV
+files: the other presets' stay as they were, each section naming the command and commit that made it.
 
 Stopped at any point, the same command continues: finished runs are read back, a run in progress
 resumes from its last evaluation's checkpoint.
 
     python benchmarks/rl_study.py --out docs/results/rl --jobs 2        # the study
     python benchmarks/rl_study.py --out /tmp/pilot --presets hardware --algos ppo --seeds 1 \\
-        --timesteps 40960 --no-modes                                     # a pilot
+        --budget ppo=40960 --no-modes                                    # a pilot
 """
 
 from __future__ import annotations
@@ -35,7 +42,6 @@ import csv
 import datetime
 import json
 import logging
-import platform
 import shutil
 import subprocess
 import sys
@@ -50,6 +56,7 @@ from puma_env.episodes.disturbance import load_step_and_chirp
 from puma_env.episodes.engine import Episode
 from puma_env.episodes.gains import TUNED_GAINS_DIR, load_gains
 from puma_env.episodes.presets import PRESETS
+from puma_env.episodes.randomization import MODEL_ERROR
 from puma_env.reproduction.tuning import tune
 from puma_env.rundir import write_csv, write_text
 
@@ -58,26 +65,41 @@ log = logging.getLogger("rl_study")
 SCENARIO = {"trajectory": "butterfly", "disturbance": True}
 """The main scenario: every run trains and is evaluated on it."""
 TIMESTEPS = {"ppo": 300_000, "sac": 60_000, "td3": 60_000}
-"""Env steps per run: 477 butterfly episodes for PPO, 95 for SAC and TD3. Measured in the committed study
-(hyperparams.json version 3, four runs sharing this machine's 2 cores, evaluations included): PPO ran at
-260-300 env steps/s a run and SAC and TD3 at 53-62 (their 4 gradient steps per step of 16 arms bound them), so
-a run of either took 16-19 min, and the study about 2 h of both cores. At 300k steps each, the off-policy
-runs alone would take it past 6 h; the curves are plotted against env steps, so every algorithm can be
-compared at 60k."""
+"""Default env steps per run (the committed paper rows' budgets): 477 butterfly episodes for PPO, 95 for SAC and
+TD3, whose 4 gradient steps per step of 16 arms make them 5-10x slower per env step (`--budget` sets others)."""
 SEEDS = 3
 TARGET_GAIN = 0.3
-"""The study's target: the best residual policy's median ITSE at least 30% below the tuned PID's."""
+"""The study's target: a residual's median ITSE at least 30% below its base's (the tuned PID, or the tuned PID +
+feedforward under which it was trained)."""
 TUNER_EPISODES = 3000
 """The per-joint tuner's budget on the main scenario (it reaches 1.01x its best within it on the circle)."""
-GENERALIZATION = {
+FEEDFORWARD = "inverse_dynamics"
+KINDS = {"residual": {}, "residual+ff": {"feedforward": FEEDFORWARD, "randomize": MODEL_ERROR}}
+"""The residual policies: over the study's base PID; over that PID plus the inverse-dynamics feedforward of the
+nominal model, trained under model error (`MODEL_ERROR`, drawn at every reset; scoring is nominal)."""
+BASE_OF = {"residual": "tuned PID", "residual+ff": "tuned PID + feedforward", "gains": "tuned PID",
+           "voltage": "tuned PID"}
+"""The baseline each kind of run is measured against: the controller it starts from (gains and voltage runs: the
+tuned PID they would replace)."""
+SCENARIOS = {
     "butterfly+D (training)": {},
     "circle+D": {"trajectory": "circle"},
+    "payload 1 kg": {"payload": 1.0},
     "payload 2.5 kg": {"payload": 2.5},
     "link masses x0.8": {"mass_scale": 0.8},
     "link masses x1.2": {"mass_scale": 1.2},
+    "friction x0.8": {"friction_scale": 0.8},
+    "friction x1.2": {"friction_scale": 1.2},
     "step + chirp disturbance": {"disturbance": load_step_and_chirp},
 }
-"""Scenarios the best residual policy of each preset is scored on, trained on butterfly+D only."""
+"""The robustness scenarios: each a change of the main scenario, scored with randomization off."""
+WRITTEN_CSV = {
+    "final.csv": ["preset", "run", "seed", "itse", "isex", "isey", "wall_time", "env_steps"],
+    "curves.csv": ["preset", "run", "seed", "env_steps", "wall_time", "eval_itse", "eval_isex", "eval_isey"],
+    "robustness.csv": ["preset", "run", "scenario", "seed", "policy_itse", "tuned_pid_itse", "tuned_pid_ff_itse"],
+    "cost.csv": ["preset", "run", "final_itse", "rl_episodes", "tuner_episodes"],
+}
+"""The study's tables, each with a first column of presets: a study of some presets keeps the others' rows."""
 
 
 def study_base(out: Path, preset: str) -> Path:
@@ -89,8 +111,12 @@ def study_base(out: Path, preset: str) -> Path:
     return base
 
 
+def _slug(mode: str) -> str:
+    return mode.replace("+", "-")
+
+
 def _run_dir(runs: Path, preset: str, algo: str, mode: str, seed: int) -> Path:
-    return runs / f"{preset}-{algo}-{mode}-s{seed}"
+    return runs / f"{preset}-{algo}-{_slug(mode)}-s{seed}"
 
 
 def _train_one(where: Path, base: Path, preset: str, algo: str, mode: str, seed: int, timesteps: int) -> str:
@@ -98,15 +124,16 @@ def _train_one(where: Path, base: Path, preset: str, algo: str, mode: str, seed:
     import torch
 
     torch.set_num_threads(1)
-    summary = train(algo, mode, timesteps, preset=preset, base_gains=str(base), seed=seed, out=where, resume=True,
-                    quiet=True, nthread=1, **SCENARIO)
+    action_mode = "residual" if mode in KINDS else mode
+    summary = train(algo, action_mode, timesteps, preset=preset, base_gains=str(base), seed=seed, out=where,
+                    resume=True, quiet=True, nthread=1, **SCENARIO, **KINDS.get(mode, {}))
     return f"{where.name}: eval ITSE {next(iter(summary['scores'].values()))['itse']:.4g} after {timesteps:,} steps"
 
 
 def _train_all(specs: list[tuple[str, str, str, int]], args: argparse.Namespace,
                share: float = 1.0) -> dict[tuple, Path]:
     """Train (or read back) every run of `specs` (preset, algo, mode, seed), `args.jobs` at a time, each for
-    `share` of its algorithm's budget (`_budget`)."""
+    `share` of its algorithm's budget (`args.budget`)."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -114,14 +141,22 @@ def _train_all(specs: list[tuple[str, str, str, int]], args: argparse.Namespace,
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=args.jobs, mp_context=context) as pool:
         futures = [pool.submit(_train_one, where[spec], study_base(Path(args.out), spec[0]), *spec,
-                               round(share * _budget(spec[1], args))) for spec in specs]
+                               round(share * args.budget[spec[1]])) for spec in specs]
         for future in as_completed(futures):
             log.info("%s", future.result())
     return where
 
 
-def _budget(algo: str, args: argparse.Namespace) -> int:
-    return TIMESTEPS[algo] if args.timesteps is None else args.timesteps
+def _budgets(pairs: list[str]) -> dict[str, int]:
+    """`TIMESTEPS` with the `--budget ALGO=STEPS` pairs applied."""
+    budget = dict(TIMESTEPS)
+    for pair in pairs:
+        algo, _, steps = pair.partition("=")
+        if algo not in ALGOS or not steps.isdigit() or int(steps) < 1:
+            raise SystemExit(f"--budget: {pair!r} is not ALGO=STEPS with ALGO one of {', '.join(ALGOS)} and STEPS "
+                             "a positive integer")
+        budget[algo] = int(steps)
+    return budget
 
 
 def _final(run: Path) -> dict[str, float]:
@@ -137,7 +172,7 @@ def _median_range(values: list[float]) -> str:
 
 
 BASELINES = {"untuned PID": ("untuned", None), "tuned PID": ("base", None),
-             "tuned PID + feedforward": ("base", "inverse_dynamics")}
+             "tuned PID + feedforward": ("base", FEEDFORWARD)}
 """The horizontal lines of the learning curves: (gains, feedforward) on the main scenario; "base" is the
 study's residual base (`study_base`)."""
 
@@ -150,25 +185,28 @@ def _baselines(preset: str, base: Path) -> dict[str, float]:
     return scores
 
 
+def _mode(label: str) -> str:
+    return label.split(" ", 1)[1]
+
+
 def _learning_curves(out: Path, preset: str, groups: dict[str, list[Path]], baselines: dict[str, float]) -> Path:
     fig = Figure(figsize=(12, 4.5))
     whole, near = fig.subplots(1, 2)
     for label, runs in groups.items():
         steps, values = _curves(runs)
-        for ax, scale in ((whole, 1.0), (near, baselines["tuned PID"])):
+        for ax, scale in ((whole, 1.0), (near, baselines[BASE_OF[_mode(label)]])):
             line, = ax.plot(steps, np.median(values, axis=0) / scale, label=f"{label} (median of {len(runs)})")
             ax.fill_between(steps, values.min(axis=0) / scale, values.max(axis=0) / scale, color=line.get_color(),
                             alpha=0.2)
     for (label, itse), style in zip(baselines.items(), (":", "--", "-."), strict=True):
         whole.axhline(itse, color="k", linestyle=style, label=f"{label} ({itse:.4g})")
-        if label != "untuned PID":
-            near.axhline(itse / baselines["tuned PID"], color="k", linestyle=style, label=label)
+    near.axhline(1.0, color="k", linestyle="--", label="the run's base")
     near.axhline(1.0 - TARGET_GAIN, color="tab:red", linestyle=(0, (1, 3)),
-                 label=f"target: {100 * TARGET_GAIN:.0f}% below the tuned PID")
+                 label=f"target: {100 * TARGET_GAIN:.0f}% below the base")
     near.set_ylim(0.0, 1.5)
     whole.set_yscale("log")
     whole.set_ylabel("eval ITSE (butterfly+D)")
-    near.set_ylabel("eval ITSE / tuned PID's ITSE")
+    near.set_ylabel("eval ITSE / its base's ITSE (residual: tuned PID; residual+ff: tuned PID + feedforward)")
     for ax in (whole, near):
         ax.set_xlabel("env steps")
         ax.legend(fontsize=8)
@@ -179,7 +217,7 @@ def _learning_curves(out: Path, preset: str, groups: dict[str, list[Path]], base
     return path
 
 
-def _tuner_cost(out: Path, preset: str, targets: dict[str, float], args: argparse.Namespace) -> dict[str, float]:
+def _tuner_cost(preset: str, targets: dict[str, float], args: argparse.Namespace) -> dict[str, float]:
     """Episodes the per-joint tuner, on the main scenario, needs to first reach each target ITSE (inf: never)."""
     where = args.runs / f"{preset}-per-joint-tuner"
     tune("per-joint", SCENARIO["trajectory"], SCENARIO["disturbance"], seed=0, max_evals=TUNER_EPISODES, out=where,
@@ -205,115 +243,219 @@ def _episodes_to(runs: list[Path], target: float, steps_per_episode: float) -> f
     return float(steps[reached[0]] / steps_per_episode) if reached.size else float("inf")
 
 
+def _robustness(groups: dict[str, list[Path]]) -> dict[str, dict[str, list[float]]]:
+    """{scenario: {run label (policy ITSE per seed) or "tuned PID" / "tuned PID + feedforward": [ITSE]}}, every
+    score a step-wise episode of `SCENARIOS`' options, randomization off.
+
+    The two baselines are action 0 of a policy over the plain base PID, with and without the feedforward, so
+    that they run on the same episodes as the policies.
+    """
+    plain = next(runs[0] for label, runs in groups.items() if _mode(label) == "residual")
+    reference = load_policy(plain)
+    table: dict[str, dict[str, list[float]]] = {}
+    for name, overrides in SCENARIOS.items():
+        row = {"tuned PID": [reference.base_score(**overrides)["itse"]],
+               "tuned PID + feedforward": [reference.base_score(**overrides, feedforward=FEEDFORWARD)["itse"]]}
+        for label, runs in groups.items():
+            row[label] = [load_policy(r).score(**overrides)["itse"] for r in runs]
+        table[name] = row
+        log.info("robustness: %s scored", name)
+    return table
+
+
+def _robustness_lines(table: dict[str, dict[str, list[float]]]) -> list[str]:
+    labels = list(next(iter(table.values())))
+    lines = ["| controller | " + " | ".join(table) + " |", "|---" * (len(table) + 1) + "|"]
+    for label in labels:
+        lines.append(f"| {label} | " + " | ".join(f"{np.median(row[label]):.4g}" for row in table.values()) + " |")
+    return lines
+
+
+def _target_lines(finals_of: dict[str, list[dict[str, float]]], baselines: dict[str, float],
+                  table: dict[str, dict[str, list[float]]]) -> list[str]:
+    """The study's targets for the residual kinds (median over seeds), met or missed and by how much."""
+    lines = []
+    for kind in KINDS:
+        labels = [label for label in finals_of if _mode(label) == kind]
+        if not labels:
+            continue
+        best = min(labels, key=lambda label: np.median([f["itse"] for f in finals_of[label]]))
+        itse = float(np.median([f["itse"] for f in finals_of[best]]))
+        base = BASE_OF[kind]
+        goal = (1.0 - TARGET_GAIN) * baselines[base]
+        verdict = "met" if itse <= goal else f"missed: {100 * (itse / goal - 1):.1f}% above the target"
+        line = (f"* {best}: median ITSE {itse:.4g} on butterfly+D, {100 * (itse / baselines[base] - 1):+.1f}% "
+                f"against the {base} ({baselines[base]:.4g}); target {goal:.4g} (30% below): {verdict}.")
+        if kind == "residual+ff":
+            worse = [name for name, row in table.items()
+                     if np.median(row[best]) >= np.median(row["tuned PID + feedforward"])]
+            line += (" Lower than the tuned PID + feedforward on every robustness scenario." if not worse else
+                     f" Not lower than the tuned PID + feedforward on: {', '.join(worse)}.")
+        lines.append(line)
+    return lines
+
+
+def _provenance(args: argparse.Namespace, preset: str, algos: list[str]) -> list[str]:
+    budgets = ", ".join(f"{algo} {args.budget[algo]:,}" for algo in algos)
+    return [f"* Produced by: `python benchmarks/rl_study.py {' '.join(args.argv)}`",
+            f"* Commit: {_commit()}; {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC; {args.jobs} runs at "
+            "a time, one core each",
+            f"* Scenario: butterfly+D (train and evaluate); env steps per run: {budgets} (a gains or voltage run: "
+            f"{args.mode_share:g} of its algorithm's); seeds 0..{args.seeds - 1}; settings: "
+            "puma_env/envs/hyperparams.json; one deterministic evaluation episode per evaluation point",
+            f"* Observation: {_observation(preset)}", ""]
+
+
+def _observation(preset: str) -> str:
+    from puma_env.episodes.tracking import default_observation, tracking_options
+
+    _, options = tracking_options(preset=preset, **SCENARIO)
+    seen = default_observation(options)
+    return {"measured": "measured: the encoder's angle one sample late, the servo's filtered derivative and its "
+                        "integrator, as the PID sees them",
+            "true": "true: the simulated joint angles and speeds, as the PID sees them"}[seen]
+
+
+def _section(args: argparse.Namespace, preset: str, where: dict[tuple, Path]) -> tuple[list[str], dict[str, list]]:
+    """The report's section of `preset` and its rows of `WRITTEN_CSV`."""
+    out = Path(args.out)
+    rows: dict[str, list] = {name: [] for name in WRITTEN_CSV}
+    base = study_base(out, preset)
+    baselines = _baselines(preset, base)
+    groups: dict[str, list[Path]] = {}
+    for (p, algo, mode, _seed), run in where.items():
+        if p == preset:
+            groups.setdefault(f"{algo} {mode}", []).append(run)
+    finals_of = {label: [_final(r) for r in runs] for label, runs in groups.items()}
+    figure = _learning_curves(out, preset, groups, baselines)
+    lines = [f"## {preset} preset", "", *_provenance(args, preset, sorted({label.split()[0] for label in groups})),
+             "Baselines on butterfly+D: " + "; ".join(f"{k} {v:.4g}" for k, v in baselines.items())
+             + f" (the tuned PID is the residual's base, `{base.name}`).", "",
+             f"![learning curves]({figure.relative_to(out)})", "",
+             "| run | ITSE | ISEX | ISEY | wall time (s) | env steps/s | vs its base |",
+             "|---|---|---|---|---|---|---|"]
+    for label, fs in finals_of.items():
+        cells = [_median_range([f[k] for f in fs]) for k in ("itse", "isex", "isey")]
+        itse = float(np.median([f["itse"] for f in fs]))
+        wall = float(np.median([f["wall_time"] for f in fs]))
+        rate = float(np.median([f["steps_per_second"] for f in fs]))
+        base_label = BASE_OF[_mode(label)]
+        change = 100.0 * (itse / baselines[base_label] - 1.0)
+        lines.append(f"| {label} | {' | '.join(cells)} | {wall:.0f} | {rate:,.0f} | {change:+.1f}% ({base_label}) |")
+        rows["final.csv"] += [[preset, label, i, f["itse"], f["isex"], f["isey"], f["wall_time"], f["env_steps"]]
+                              for i, f in enumerate(fs)]
+        for i, run in enumerate(groups[label]):
+            rows["curves.csv"] += [[preset, label, i, row["env_steps"], row["wall_time"], row["eval_itse"],
+                                    row["eval_isex"], row["eval_isey"]] for row in read_progress(run / "progress.csv")]
+    table = _robustness(groups)
+    lines += ["", "Targets (median of the seeds):", "", *_target_lines(finals_of, baselines, table), "",
+              "Robustness: median ITSE over seeds of each run's policies, beside the tuned PID and the tuned PID + "
+              "feedforward on the same episodes (trained on butterfly+D only; scored with randomization off):", "",
+              *_robustness_lines(table), ""]
+    for name, row in table.items():
+        for label in groups:
+            rows["robustness.csv"] += [[preset, label, name, i, itse, row["tuned PID"][0],
+                                        row["tuned PID + feedforward"][0]] for i, itse in enumerate(row[label])]
+    for kind in KINDS:
+        labels = [label for label in groups if _mode(label) == kind]
+        if not labels:
+            continue
+        best = min(labels, key=lambda label: np.median([f["itse"] for f in finals_of[label]]))
+        best_run = min(groups[best], key=lambda r: _final(r)["itse"])
+        target = out / "policies" / f"{preset}-{best.split()[0]}-{_slug(kind)}"
+        target.mkdir(parents=True, exist_ok=True)
+        for name in POLICY_FILES:
+            shutil.copy2(best_run / name, target / name)
+        lines.append(f"* {best}: the best seed's policy is committed in `policies/{target.name}/` with its base "
+                     f"gains; `puma560 evaluate --policy {out.as_posix()}/policies/{target.name}` scores it.")
+    steps_per_episode = control_steps({"preset": preset, "action_mode": "residual", **SCENARIO})
+    medians = {label: float(np.median([f["itse"] for f in fs])) for label, fs in finals_of.items()}
+    tuner = _tuner_cost(preset, medians, args)
+    lines += ["", "Cost: episodes of experience until the median learning curve first reaches its final value "
+              "(RL: the first evaluation point at or below it, the base PID's own tuning not counted), beside "
+              "the episodes the per-joint tuner, tuning on butterfly+D from k0, takes until its best is at or "
+              f"below the same ITSE (inf: not within its {TUNER_EPISODES} episodes).", "",
+              "| run | final ITSE | RL episodes | per-joint tuner episodes |", "|---|---|---|---|"]
+    for label, itse in medians.items():
+        if itse >= baselines[BASE_OF[_mode(label)]]:
+            lines.append(f"| {label} | {itse:.4g} | no gain over its base | {tuner[label]:.0f} |")
+            rows["cost.csv"].append([preset, label, itse, float("nan"), tuner[label]])
+            continue
+        episodes = _episodes_to(groups[label], itse, steps_per_episode)
+        lines.append(f"| {label} | {itse:.4g} | {episodes:.0f} | {tuner[label]:.0f} |")
+        rows["cost.csv"].append([preset, label, itse, episodes, tuner[label]])
+    source = json.loads(base.read_text())["source"]
+    lines += ["", f"The tuned PID's gains (the residual's base) come from: {source}.", ""]
+    return lines, rows
+
+
+def _kept_sections(report: Path, presets: list[str]) -> dict[str, list[str]]:
+    """The sections ("## <preset> preset" to the next "## ") of the presets not in `presets` in an existing
+    report."""
+    if not report.exists():
+        return {}
+    kept: dict[str, list[str]] = {}
+    current = None
+    for line in report.read_text().splitlines():
+        if line.startswith("## "):
+            name = line[3:].removesuffix(" preset")
+            current = name if name in PRESETS and name not in presets else None
+        if current is not None:
+            kept.setdefault(current, []).append(line)
+    return kept
+
+
+def _kept_rows(path: Path, presets: list[str]) -> list[list[str]]:
+    if not path.exists():
+        return []
+    with path.open(newline="") as fh:
+        return [row for row in list(csv.reader(fh))[1:] if row[0] not in presets]
+
+
 def study(args: argparse.Namespace) -> Path:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    budgets = ", ".join(f"{algo} {_budget(algo, args):,}" for algo in args.algos)
-    mode_budget = ", ".join(f"{algo} {round(args.mode_share * _budget(algo, args)):,}" for algo in args.algos)
-    lines = [
-        "# Learned controllers against the tuned PID",
-        "",
-        f"* Produced by: `python benchmarks/rl_study.py {' '.join(args.argv)}`",
-        f"* Commit: {_commit()}; {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC; {platform.machine()}, "
-        f"Python {platform.python_version()}; {args.jobs} runs at a time, one core each",
-        f"* Scenario: butterfly+D (train and evaluate); env steps per run: {budgets} (a gains or voltage run of "
-        f"the best algorithm: {mode_budget}); seeds 0..{args.seeds - 1}; settings: puma_env/envs/hyperparams.json; one "
-        "deterministic evaluation episode per evaluation point",
-        "",
-    ]
     residual = [(preset, algo, "residual", seed) for preset in args.presets for algo in args.algos
                 for seed in range(args.seeds)]
     where = _train_all(residual, args)
     finals = {spec: _final(run) for spec, run in where.items()}
     best = {preset: min(args.algos, key=lambda a, p=preset: np.median(
         [finals[(p, a, "residual", s)]["itse"] for s in range(args.seeds)])) for preset in args.presets}
+    later = []
+    if args.feedforward_residual:
+        later += [(preset, best[preset], "residual+ff", seed) for preset in args.presets for seed in range(args.seeds)]
+    where.update(_train_all(later, args))
     if args.modes:
         modes = [(preset, best[preset], mode, seed) for preset in args.presets for mode in ("gains", "voltage")
                  for seed in range(args.seeds)]
         where.update(_train_all(modes, args, args.mode_share))
-    final_rows, gen_rows, cost_rows, curve_rows = [], [], [], []
+    kept = _kept_sections(out / "REPORT.md", args.presets)
+    sections: dict[str, list[str]] = dict(kept)
+    rows = {name: _kept_rows(out / name, args.presets) for name in WRITTEN_CSV}
     for preset in args.presets:
-        base = study_base(out, preset)
-        baselines = _baselines(preset, base)
-        groups: dict[str, list[Path]] = {}
-        for (p, algo, mode, _seed), run in where.items():
-            if p == preset:
-                groups.setdefault(f"{algo} {mode}", []).append(run)
-        finals_of = {label: [_final(r) for r in runs] for label, runs in groups.items()}
-        figure = _learning_curves(out, preset, groups, baselines)
-        lines += [f"## {preset} preset", "",
-                  "Baselines on butterfly+D: " + "; ".join(f"{k} {v:.4g}" for k, v in baselines.items())
-                  + f" (the tuned PID is the residual's base, `{base.name}`).", "",
-                  f"![learning curves]({figure.relative_to(out)})", "",
-                  "| run | ITSE | ISEX | ISEY | wall time (s) | env steps/s | vs tuned PID |",
-                  "|---|---|---|---|---|---|---|"]
-        for label, fs in finals_of.items():
-            cells = [_median_range([f[k] for f in fs]) for k in ("itse", "isex", "isey")]
-            itse = float(np.median([f["itse"] for f in fs]))
-            wall = float(np.median([f["wall_time"] for f in fs]))
-            rate = float(np.median([f["steps_per_second"] for f in fs]))
-            change = 100.0 * (itse / baselines["tuned PID"] - 1.0)
-            lines.append(f"| {label} | {' | '.join(cells)} | {wall:.0f} | {rate:,.0f} | {change:+.1f}% |")
-            final_rows += [[preset, label, i, f["itse"], f["isex"], f["isey"], f["wall_time"], f["env_steps"]]
-                           for i, f in enumerate(fs)]
-            for i, run in enumerate(groups[label]):
-                curve_rows += [[preset, label, i, row["env_steps"], row["wall_time"], row["eval_itse"],
-                                row["eval_isex"], row["eval_isey"]] for row in read_progress(run / "progress.csv")]
-        best_change = 100.0 * (np.median([f["itse"] for f in finals_of[f"{best[preset]} residual"]])
-                               / baselines["tuned PID"] - 1.0)
-        lines += ["", f"Best residual algorithm: {best[preset]}, median {best_change:+.1f}% ITSE against the tuned PID "
-                  "it starts from.", ""]
-        best_runs = groups[f"{best[preset]} residual"]
-        best_run = min(best_runs, key=lambda r: _final(r)["itse"])
-        target = out / "policies" / f"{preset}-{best[preset]}-residual"
-        target.mkdir(parents=True, exist_ok=True)
-        for name in POLICY_FILES:
-            shutil.copy2(best_run / name, target / name)
-        lines += [f"Generalization of the {best[preset]} residual policies (trained on butterfly+D), median "
-                  "[min, max] over seeds beside their base, the tuned PID (ratio > 1: the policy is better):", "",
-                  "| scenario | policy ITSE | tuned PID ITSE | ratio |", "|---|---|---|---|"]
-        for name, overrides in GENERALIZATION.items():
-            scores = [load_policy(r).compare(**overrides) for r in best_runs]
-            policy = [next(iter(s.values()))["itse"] for s in scores]
-            pid = list(scores[0].values())[1]["itse"]
-            lines.append(f"| {name} | {_median_range(policy)} | {pid:.4g} | {pid / np.median(policy):.3g}x |")
-            gen_rows += [[preset, best[preset], name, i, p, pid] for i, p in enumerate(policy)]
-        lines += ["", f"The best seed's policy is committed in `policies/{target.name}/`; "
-                  f"`puma560 evaluate --policy {out.as_posix()}/policies/{target.name}` scores it.", ""]
-        steps_per_episode = control_steps({"preset": preset, "action_mode": "residual", **SCENARIO})
-        medians = {label: float(np.median([f["itse"] for f in fs])) for label, fs in finals_of.items()}
-        tuner = _tuner_cost(out, preset, medians, args)
-        lines += ["Cost: episodes of experience until the median learning curve first reaches its final value "
-                  "(RL: the first evaluation point at or below it, the base PID's own tuning not counted), beside "
-                  "the episodes the per-joint tuner, tuning on butterfly+D from k0, takes until its best is at or "
-                  "below the same ITSE (inf: not within its "
-                  f"{TUNER_EPISODES} episodes).", "",
-                  "| run | final ITSE | RL episodes | per-joint tuner episodes |", "|---|---|---|---|"]
-        for label, itse in medians.items():
-            if itse >= baselines["tuned PID"]:
-                lines.append(f"| {label} | {itse:.4g} | no gain over the tuned PID | {tuner[label]:.0f} |")
-                cost_rows.append([preset, label, itse, float("nan"), tuner[label]])
-                continue
-            episodes = _episodes_to(groups[label], itse, steps_per_episode)
-            lines.append(f"| {label} | {itse:.4g} | {episodes:.0f} | {tuner[label]:.0f} |")
-            cost_rows.append([preset, label, itse, episodes, tuner[label]])
-        source = json.loads(base.read_text())["source"]
-        lines += ["", f"The tuned PID's gains (the residual's base) come from: {source}.", ""]
-    write_csv(out / "final.csv", ["preset", "run", "seed", "itse", "isex", "isey", "wall_time", "env_steps"],
-              final_rows)
-    write_csv(out / "curves.csv", ["preset", "run", "seed", "env_steps", "wall_time", "eval_itse", "eval_isex",
-                                   "eval_isey"], curve_rows)
-    write_csv(out / "generalization.csv", ["preset", "algo", "scenario", "seed", "policy_itse", "tuned_pid_itse"],
-              gen_rows)
-    write_csv(out / "cost.csv", ["preset", "run", "final_itse", "rl_episodes", "tuner_episodes"], cost_rows)
-    write_text(out / "REPORT.md", "\n".join(lines) + "\n")
+        sections[preset], new_rows = _section(args, preset, where)
+        for name, values in new_rows.items():
+            rows[name] += values
+    ran = ", ".join(args.presets)
+    lines = ["# Learned controllers against the tuned PID and PID + feedforward", "",
+             f"Each preset's section names the command and commit that made it; the last study ran the {ran} "
+             f"preset{'s' if len(args.presets) > 1 else ''}"
+             + (f", and kept the {', '.join(kept)} preset's section as it was." if len(kept) == 1 else
+                f", and kept the sections of the {', '.join(kept)} presets as they were." if kept else "."), ""]
+    for preset in PRESETS:
+        if preset in sections:
+            lines += sections[preset]
+    for name, columns in WRITTEN_CSV.items():
+        write_csv(out / name, columns, sorted(rows[name], key=lambda row: PRESETS.index(row[0]) if row[0] in PRESETS
+                                             else len(PRESETS)))
+    write_text(out / "REPORT.md", "\n".join(lines).rstrip("\n") + "\n")
     return out / "REPORT.md"
 
 
 def _commit() -> str:
     try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                              check=True).stdout.strip()
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True,
+                              cwd=Path(__file__).parent).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
 
@@ -324,17 +466,22 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--presets", nargs="+", default=list(PRESETS), choices=PRESETS)
     parser.add_argument("--algos", nargs="+", default=list(ALGOS), choices=ALGOS)
     parser.add_argument("--seeds", type=int, default=SEEDS)
-    parser.add_argument("--timesteps", type=int, help="one budget of env steps for every run (default: TIMESTEPS)")
+    parser.add_argument("--budget", nargs="+", default=[], metavar="ALGO=STEPS",
+                        help="env steps of each run of ALGO (default: TIMESTEPS)")
     parser.add_argument("--mode-share", type=float, default=1.0,
                         help="env steps of each gains and voltage run, as a share of its algorithm's budget")
     parser.add_argument("--runs", type=Path, help="the runs' directories (default: <out>/runs)")
     parser.add_argument("--jobs", type=int, default=1, help="runs at a time, each on one core")
+    parser.add_argument("--feedforward-residual", action=argparse.BooleanOptionalAction, default=True,
+                        help="also the best algorithm's residual over the tuned PID + feedforward, trained under "
+                             "model error")
     parser.add_argument("--modes", action=argparse.BooleanOptionalAction, default=True,
                         help="also run the best algorithm in gains and voltage modes")
     parser.add_argument("--quiet", action="store_true", help="only warnings and the report's path")
     argv = sys.argv[1:] if argv is None else argv
     args = parser.parse_args(argv)
     args.argv = argv
+    args.budget = _budgets(args.budget)
     if args.runs is None:
         args.runs = Path(args.out) / "runs"
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format="%(message)s")
