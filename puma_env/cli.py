@@ -455,10 +455,16 @@ def _evaluate_policy(args: argparse.Namespace) -> None:
     if args.trajectory is not None and args.trajectory not in TRAJECTORIES:
         raise ValueError(f"--trajectory with --policy must be one of {', '.join(TRAJECTORIES)} (a policy is "
                          f"scored on a named path), got {args.trajectory!r}")
-    overrides = {name: value for name, value in (("preset", args.preset), ("trajectory", args.trajectory),
-                                                 ("disturbance", args.disturbance)) if value is not None}
+    if args.feedforward is not None:
+        raise ValueError(f"--feedforward {args.feedforward} goes with --gains: a policy runs with the feedforward "
+                         f"it was trained with (policy.json's env_options)")
+    scenario = scenario_options(args)
+    overrides = {**scenario, **{name: value for name, value in (("preset", args.preset),
+                                                                ("disturbance", args.disturbance)) if value is not None}}
     scores = policy.compare(**overrides)
-    print(f"policy {args.policy} on {policy.scenario(**overrides)}:")
+    changed = {k: v for k, v in scenario.items() if k != "trajectory"}
+    print(f"policy {args.policy} on {policy.scenario(**overrides)}"
+          f"{', ' + describe_scenario(changed) if changed else ''}:")
     _print_policy_scores(scores)
 
 

@@ -192,6 +192,7 @@ POLICY_EDITS = {
 
 
 def _write_policies(root: Path) -> None:
+    shutil.copytree(POLICY, root / "policies" / "intact")
     for name, (edit, _) in POLICY_EDITS.items():
         shutil.copytree(POLICY, root / "policies" / name)
         edit(root / "policies" / name)
@@ -277,6 +278,8 @@ def _evaluate_cases() -> list[Case]:
     if HAS_SB3:
         cases += [Case(("evaluate", "--policy", f"policies/{name}"), names)
                   for name, (_, names) in POLICY_EDITS.items()]
+        cases += [_case("--feedforward", "evaluate", "--policy", "policies/intact", "--feedforward",
+                        "inverse_dynamics")]
     return cases + _scenario_cases(("evaluate", "--gains", "untuned"))
 
 
@@ -307,12 +310,19 @@ def _render_cases() -> list[Case]:
     return cases + _scenario_cases(base, tuple(f for f in SCENARIO_BAD if f != "--trajectory"), "--plane-height")
 
 
+RANDOMIZE_BAD = ["", "payload", "payload=1", "payload=a:b", "payload=-1:2", "mass_scale=0:1.2", "gravity=0:1",
+                 "mass_scale=1.2:0.8", "payload=0:1,payload=1:2", "model_error"]
+"""Bad `--randomize` values: no range, a malformed or negative one, an unknown or repeated name, a misspelled set."""
+
+
 def _train_cases() -> list[Case]:
     base = ("train", "--timesteps", "64", "--eval-freq", "64", "--quiet")
     cases = []
     for flag in ("--timesteps", "--eval-freq", "--nthread"):
         cases += _values(base, flag, POSITIVE_INT_BAD)
     cases += _values(base, "--seed", SEED_BAD) + _values(base, "--voltage-scale", POSITIVE_FLOAT_BAD)
+    cases += _values(base, "--randomize", RANDOMIZE_BAD)
+    cases += [_case("need a disturbance", *base, "--randomize", "model-error", "--out", "train-randomized")]
     for flag in ("--algo", "--action-mode", "--trajectory", "--preset", "--feedforward"):
         cases += _values(base, flag, CHOICE_BAD)
     cases += [Case((*base, "--base-gains", name, "--out", f"train-{i}"), name or "gains")

@@ -57,8 +57,10 @@ def test_off_by_default_and_bad_ranges_are_named():
     assert not set(RANGES) & set(info)
     with pytest.raises(ValueError, match="unknown parameters gravity"):
         gym.make("Puma560Track-v0", randomize={"gravity": (0, 1)})
-    with pytest.raises(ValueError, match=r"randomize\['payload'\] must lie above 0"):
-        gym.make("Puma560Track-v0", randomize={"payload": (0.0, 2.5)})
+    with pytest.raises(ValueError, match=r"randomize\['payload'\] must lie at or above 0 kg, got \(-0.5, 2.5\)"):
+        gym.make("Puma560Track-v0", randomize={"payload": (-0.5, 2.5)})
+    with pytest.raises(ValueError, match=r"randomize\['mass_scale'\] must lie above 0"):
+        gym.make("Puma560Track-v0", randomize={"mass_scale": (0.0, 1.2)})
     with pytest.raises(ValueError, match="low <= high"):
         gym.make("Puma560Track-v0", randomize={"mass_scale": (1.2, 0.8)})
     with pytest.raises(ValueError, match="need a disturbance"):
@@ -71,3 +73,31 @@ def test_hardware_preset_randomizes_through_the_servo():
     again, trace_again = _episode(env, 2)
     assert drawn == again
     np.testing.assert_array_equal(trace, trace_again)
+
+
+@pytest.mark.parametrize("preset", ["paper", "hardware"])
+def test_a_payload_drawn_from_a_range_that_starts_at_0_kg_is_no_mass_at_0_kg(preset):
+    """A payload range from 0 builds the payload's body in every arm, so that all arms have the same sizes; at
+    0 kg that body must weigh nothing: the episode is the nominal arm's, which has no such body."""
+    options = {**SHORT, "preset": preset}
+    zero = gym.make("Puma560Track-v0", randomize={"payload": (0.0, 0.0)}, **options)
+    info, trace = _run(zero, 5)
+    assert info["payload"] == 0.0
+    assert zero.unwrapped.batch.models[0].nbody == gym.make("Puma560Track-v0", **options).unwrapped.batch.model.nbody + 1
+    np.testing.assert_allclose(trace, _run(gym.make("Puma560Track-v0", **options), 5)[1], rtol=1e-12, atol=1e-12)
+    drawn = gym.make("Puma560Track-v0", randomize={"payload": (0.0, 2.5)}, **options)
+    masses = [_run(drawn, seed)[0]["payload"] for seed in range(4)]
+    assert all(0.0 <= m <= 2.5 for m in masses) and len(set(masses)) == 4
+
+
+def test_the_named_model_error_set_and_the_command_line_form():
+    from puma_env.episodes.randomization import MODEL_ERROR, parse_randomize
+
+    assert parse_randomize("model-error") == MODEL_ERROR
+    assert MODEL_ERROR["payload"] == (0.0, 2.5), "up to the PUMA 560's rated payload"
+    assert MODEL_ERROR["mass_scale"] == MODEL_ERROR["friction_scale"] == (0.8, 1.2)
+    assert parse_randomize("payload=0:2.5, disturbance_phase=-1:1") == {"payload": (0.0, 2.5),
+                                                                        "disturbance_phase": (-1.0, 1.0)}
+    for bad, named in (("payload=1", "'payload=1'"), ("gravity=0:1", "gravity"), ("payload=-1:1", "-1.0")):
+        with pytest.raises(ValueError, match=named):
+            parse_randomize(bad)

@@ -167,6 +167,45 @@ def test_train_and_evaluate_commands(tmp_path):
     shown = subprocess.run([*cmd, "evaluate", "--policy", str(out), "--trajectory", "circle", "--disturbance"],
                            capture_output=True, text=True, check=True)
     assert "circle+D (paper preset)" in shown.stdout and "base PID (tuned)" in shown.stdout
+    from puma_env.envs.saved_policy import load_policy
+
+    heavy = subprocess.run([*cmd, "evaluate", "--policy", str(out), "--payload", "2.5", "--mass-scale", "1.2"],
+                           capture_output=True, text=True, check=True)
+    assert "payload 2.5 kg" in heavy.stdout
+    expected = load_policy(out).compare(payload=2.5, mass_scale=1.2)
+    nominal = load_policy(out).compare()
+    for label, score in expected.items():
+        assert f"{score['itse']:.6g}" in heavy.stdout, "the scenario flags reach the policy's episode"
+        assert score["itse"] != pytest.approx(nominal[label]["itse"], rel=1e-3)
+
+
+@needs_sb3
+def test_a_residual_over_pid_and_feedforward_trains_under_model_error_and_scores_beside_pid_and_feedforward(tmp_path):
+    """The hardware preset's residual over the tuned PID + the inverse-dynamics feedforward, trained with
+    `--randomize model-error`: the ranges are kept in policy.json, the drawn arms differ, and the base it is scored
+    beside is the PID + feedforward on the nominal arm, as the engine runs it."""
+    from puma_env.envs.saved_policy import load_policy
+    from puma_env.episodes.engine import Episode
+    from puma_env.episodes.gains import load_gains
+    from puma_env.episodes.randomization import MODEL_ERROR
+
+    out = tmp_path / "ff"
+    done = subprocess.run([sys.executable, "-m", "puma_env.cli", "train", "--preset", "hardware", "--trajectory",
+                           "butterfly", "--disturbance", "--duration", "0.3", "--feedforward", "inverse_dynamics",
+                           "--randomize", "model-error", "--timesteps", "256", "--eval-freq", "256", "--quiet",
+                           "--out", str(out)], capture_output=True, text=True, check=True)
+    assert "base PID (tuned) + inverse_dynamics feedforward" in done.stdout
+    settings = json.loads((out / "policy.json").read_text())
+    assert settings["env_options"]["randomize"] == {k: list(v) for k, v in MODEL_ERROR.items()}
+    assert settings["env_options"]["observation"] == "measured"
+    policy = load_policy(out)
+    base = policy.base_score()["itse"]
+    with Episode(preset="hardware", trajectory="butterfly", disturbance=True, duration=0.3,
+                 feedforward="inverse_dynamics") as episode:
+        engine = float(episode.run(load_gains("tuned", "hardware")).itse[0])
+    assert base == pytest.approx(engine, rel=1e-6)
+    randomized = policy.base_score(randomize=MODEL_ERROR)["itse"]
+    assert randomized != pytest.approx(base, rel=1e-3), "the draw changes the arm and the disturbance"
 
 
 KILLED_TRAINING = Path(__file__).with_name("killed_training.py")
