@@ -74,9 +74,14 @@ feedforward under which it was trained)."""
 TUNER_EPISODES = 3000
 """The per-joint tuner's budget on the main scenario (it reaches 1.01x its best within it on the circle)."""
 FEEDFORWARD = "inverse_dynamics"
-KINDS = {"residual": {}, "residual+ff": {"feedforward": FEEDFORWARD, "randomize": MODEL_ERROR}}
+KINDS = {"residual": {}, "residual+ff": {"feedforward": FEEDFORWARD, "randomize": MODEL_ERROR, "voltage_scale": 2.0}}
 """The residual policies: over the study's base PID; over that PID plus the inverse-dynamics feedforward of the
-nominal model, trained under model error (`MODEL_ERROR`, drawn at every reset; scoring is nominal)."""
+nominal model, trained under model error (`MODEL_ERROR`, drawn at every reset; scoring is nominal), at 2 V per
+unit of action instead of hyperparams.json's 5 V: that base's errors are a seventh of the PID's, and at 5 V PPO's
+exploration (0.7 V) and steps drove its deterministic evaluation up, not down. Pilots (hardware, butterfly+D,
+seed 0, 300k env steps, eval ITSE against the base's 0.003897): 5 V, nominal training 0.00440 (+13%); 5 V under
+model error, three seeds of 1M steps, median 0.00442 (+13.5%); 2 V, nominal 0.00386 (-1%); 2 V under model error
+0.00379 (-3%, its best 0.00373 after 100k steps)."""
 BASE_OF = {"residual": "tuned PID", "residual+ff": "tuned PID + feedforward", "gains": "tuned PID",
            "voltage": "tuned PID"}
 """The baseline each kind of run is measured against: the controller it starts from (gains and voltage runs: the
@@ -91,8 +96,11 @@ SCENARIOS = {
     "friction x0.8": {"friction_scale": 0.8},
     "friction x1.2": {"friction_scale": 1.2},
     "step + chirp disturbance": {"disturbance": load_step_and_chirp},
+    "payload 2.5 kg, link masses x1.2": {"payload": 2.5, "mass_scale": 1.2},
 }
-"""The robustness scenarios: each a change of the main scenario, scored with randomization off."""
+"""The robustness scenarios: each a change of the main scenario, scored with randomization off. The last is the
+heaviest corner of `MODEL_ERROR`, where the hardware preset's tuned PID, with or without the feedforward, is
+several times worse than at either change alone."""
 WRITTEN_CSV = {
     "final.csv": ["preset", "run", "seed", "itse", "isex", "isey", "wall_time", "env_steps"],
     "curves.csv": ["preset", "run", "seed", "env_steps", "wall_time", "eval_itse", "eval_isex", "eval_isey"],
@@ -200,13 +208,14 @@ def _learning_curves(out: Path, preset: str, groups: dict[str, list[Path]], base
                             alpha=0.2)
     for (label, itse), style in zip(baselines.items(), (":", "--", "-."), strict=True):
         whole.axhline(itse, color="k", linestyle=style, label=f"{label} ({itse:.4g})")
-    near.axhline(1.0, color="k", linestyle="--", label="the run's base")
+    near.axhline(1.0, color="k", linestyle="--", label="the run's base (residual+ff: tuned PID + feedforward; the "
+                 "others: tuned PID)")
     near.axhline(1.0 - TARGET_GAIN, color="tab:red", linestyle=(0, (1, 3)),
                  label=f"target: {100 * TARGET_GAIN:.0f}% below the base")
     near.set_ylim(0.0, 1.5)
     whole.set_yscale("log")
     whole.set_ylabel("eval ITSE (butterfly+D)")
-    near.set_ylabel("eval ITSE / its base's ITSE (residual: tuned PID; residual+ff: tuned PID + feedforward)")
+    near.set_ylabel("eval ITSE / its base's ITSE")
     for ax in (whole, near):
         ax.set_xlabel("env steps")
         ax.legend(fontsize=8)
@@ -265,9 +274,9 @@ def _robustness(groups: dict[str, list[Path]]) -> dict[str, dict[str, list[float
 
 def _robustness_lines(table: dict[str, dict[str, list[float]]]) -> list[str]:
     labels = list(next(iter(table.values())))
-    lines = ["| controller | " + " | ".join(table) + " |", "|---" * (len(table) + 1) + "|"]
-    for label in labels:
-        lines.append(f"| {label} | " + " | ".join(f"{np.median(row[label]):.4g}" for row in table.values()) + " |")
+    lines = ["| scenario | " + " | ".join(labels) + " |", "|---" * (len(labels) + 1) + "|"]
+    for name, row in table.items():
+        lines.append(f"| {name} | " + " | ".join(f"{np.median(row[label]):.4g}" for label in labels) + " |")
     return lines
 
 
@@ -366,8 +375,10 @@ def _section(args: argparse.Namespace, preset: str, where: dict[tuple, Path]) ->
         target.mkdir(parents=True, exist_ok=True)
         for name in POLICY_FILES:
             shutil.copy2(best_run / name, target / name)
+        scores = list(load_policy(target).compare().values())
         lines.append(f"* {best}: the best seed's policy is committed in `policies/{target.name}/` with its base "
-                     f"gains; `puma560 evaluate --policy {out.as_posix()}/policies/{target.name}` scores it.")
+                     f"gains; `puma560 evaluate --policy {out.as_posix()}/policies/{target.name}` scores it: ITSE "
+                     f"{scores[0]['itse']:.6g} against its base's {scores[1]['itse']:.6g}.")
     steps_per_episode = control_steps({"preset": preset, "action_mode": "residual", **SCENARIO})
     medians = {label: float(np.median([f["itse"] for f in fs])) for label, fs in finals_of.items()}
     tuner = _tuner_cost(preset, medians, args)
@@ -384,7 +395,7 @@ def _section(args: argparse.Namespace, preset: str, where: dict[tuple, Path]) ->
         episodes = _episodes_to(groups[label], itse, steps_per_episode)
         lines.append(f"| {label} | {itse:.4g} | {episodes:.0f} | {tuner[label]:.0f} |")
         rows["cost.csv"].append([preset, label, itse, episodes, tuner[label]])
-    source = json.loads(base.read_text())["source"]
+    source = json.loads(base.read_text())["source"].rstrip(".")
     lines += ["", f"The tuned PID's gains (the residual's base) come from: {source}.", ""]
     return lines, rows
 

@@ -423,10 +423,11 @@ def _render(args: argparse.Namespace) -> None:
 
 
 def _print_policy_scores(scores: dict) -> None:
-    print(f"{'controller':34s} {'ITSE':>12s} {'ISEX':>10s} {'ISEY':>10s}")
+    width = max(34, *map(len, scores))
+    print(f"{'controller':{width}s} {'ITSE':>12s} {'ISEX':>10s} {'ISEY':>10s}")
     for label, s in scores.items():
         flag = "  diverged" if s["diverged"] else ""
-        print(f"{label:34s} {s['itse']:12.6g} {s['isex']:10.5g} {s['isey']:10.5g}{flag}")
+        print(f"{label:{width}s} {s['itse']:12.6g} {s['isex']:10.5g} {s['isey']:10.5g}{flag}")
 
 
 def _train(args: argparse.Namespace) -> None:

@@ -154,17 +154,17 @@ def test_true_observations_are_the_state_and_the_rectangle_rule(options):
 
 
 @needs_sb3
-def test_committed_hardware_policy_loads_with_true_observations(tmp_path):
+def test_the_committed_hardware_policy_sees_measurements_and_one_saved_before_the_option_sees_the_state(tmp_path):
     from puma_env.envs.saved_policy import load_policy
 
-    assert "observation" not in json.loads((POLICY / "policy.json").read_text())["env_options"]
-    assert load_policy(POLICY).env_options["observation"] == "true"
-    named = tmp_path / "named"
-    shutil.copytree(POLICY, named)
-    settings = json.loads((named / "policy.json").read_text())
-    settings["env_options"]["observation"] = "measured"
-    (named / "policy.json").write_text(json.dumps(settings))
-    assert load_policy(named).env_options["observation"] == "measured"
+    assert json.loads((POLICY / "policy.json").read_text())["env_options"]["observation"] == "measured"
+    assert load_policy(POLICY).env_options["observation"] == "measured"
+    older = tmp_path / "older"
+    shutil.copytree(POLICY, older)
+    settings = json.loads((older / "policy.json").read_text())
+    del settings["env_options"]["observation"]
+    (older / "policy.json").write_text(json.dumps(settings))
+    assert load_policy(older).env_options["observation"] == "true", "policies saved before the option saw the state"
 
 
 @needs_sb3
