@@ -337,7 +337,9 @@ def _section(args: argparse.Namespace, preset: str, where: dict[tuple, Path]) ->
             groups.setdefault(f"{algo} {mode}", []).append(run)
     finals_of = {label: [_final(r) for r in runs] for label, runs in groups.items()}
     figure = _learning_curves(out, preset, groups, baselines)
+    table = _robustness(groups)
     lines = [f"## {preset} preset", "", *_provenance(args, preset, sorted({label.split()[0] for label in groups})),
+             "Targets (median of the seeds):", "", *_target_lines(finals_of, baselines, table), "",
              "Baselines on butterfly+D: " + "; ".join(f"{k} {v:.4g}" for k, v in baselines.items())
              + f" (the tuned PID is the residual's base, `{base.name}`).", "",
              f"![learning curves]({figure.relative_to(out)})", "",
@@ -356,9 +358,7 @@ def _section(args: argparse.Namespace, preset: str, where: dict[tuple, Path]) ->
         for i, run in enumerate(groups[label]):
             rows["curves.csv"] += [[preset, label, i, row["env_steps"], row["wall_time"], row["eval_itse"],
                                     row["eval_isex"], row["eval_isey"]] for row in read_progress(run / "progress.csv")]
-    table = _robustness(groups)
-    lines += ["", "Targets (median of the seeds):", "", *_target_lines(finals_of, baselines, table), "",
-              "Robustness: median ITSE over seeds of each run's policies, beside the tuned PID and the tuned PID + "
+    lines += ["", "Robustness: median ITSE over seeds of each run's policies, beside the tuned PID and the tuned PID + "
               "feedforward on the same episodes (trained on butterfly+D only; scored with randomization off):", "",
               *_robustness_lines(table), ""]
     for name, row in table.items():
