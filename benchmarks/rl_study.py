@@ -218,7 +218,8 @@ def _learning_curves(out: Path, preset: str, groups: dict[str, list[Path]], base
     near.set_ylabel("eval ITSE / its base's ITSE")
     for ax in (whole, near):
         ax.set_xlabel("env steps")
-        ax.legend(fontsize=8)
+    whole.legend(fontsize=8)
+    near.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.15), ncol=2)
     fig.suptitle(f"{preset} preset: deterministic evaluation; band = min-max over seeds")
     path = out / "figures" / f"learning_curves_{preset}.png"
     path.parent.mkdir(parents=True, exist_ok=True)
