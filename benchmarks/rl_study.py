@@ -313,7 +313,11 @@ def _provenance(args: argparse.Namespace, preset: str, algos: list[str]) -> list
             f"* Scenario: butterfly+D (train and evaluate); env steps per run: {budgets} (a gains or voltage run: "
             f"{args.mode_share:g} of its algorithm's); seeds 0..{args.seeds - 1}; settings: "
             "puma_env/envs/hyperparams.json; one deterministic evaluation episode per evaluation point",
-            f"* Observation: {_observation(preset)}", ""]
+            f"* Observation: {_observation(preset)}",
+            *([f"* residual+ff: the {FEEDFORWARD} feedforward of the nominal model under the residual, trained under "
+               f"`--randomize model-error` ({', '.join(f'{k} {lo:g}-{hi:g}' for k, (lo, hi) in MODEL_ERROR.items())}"
+               f"), {KINDS['residual+ff']['voltage_scale']:g} V per unit of action (`KINDS` in "
+               "benchmarks/rl_study.py)"] if args.feedforward_residual else []), ""]
 
 
 def _observation(preset: str) -> str:
@@ -449,9 +453,10 @@ def study(args: argparse.Namespace) -> Path:
         for name, values in new_rows.items():
             rows[name] += values
     ran = ", ".join(args.presets)
+    reason = f" ({args.reason})" if args.reason else ""
     lines = ["# Learned controllers against the tuned PID and PID + feedforward", "",
              f"Each preset's section names the command and commit that made it; the last study ran the {ran} "
-             f"preset{'s' if len(args.presets) > 1 else ''}"
+             f"preset{'s' if len(args.presets) > 1 else ''}{reason}"
              + (f", and kept the {', '.join(kept)} preset's section as it was." if len(kept) == 1 else
                 f", and kept the sections of the {', '.join(kept)} presets as they were." if kept else "."), ""]
     for preset in PRESETS:
@@ -489,6 +494,8 @@ def main(argv: list[str] | None = None) -> None:
                              "model error")
     parser.add_argument("--modes", action=argparse.BooleanOptionalAction, default=True,
                         help="also run the best algorithm in gains and voltage modes")
+    parser.add_argument("--reason", help="why this study runs its presets again, for the report's opening (a study "
+                        "of some presets keeps the others' sections)")
     parser.add_argument("--quiet", action="store_true", help="only warnings and the report's path")
     argv = sys.argv[1:] if argv is None else argv
     args = parser.parse_args(argv)
