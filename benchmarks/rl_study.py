@@ -453,12 +453,12 @@ def study(args: argparse.Namespace) -> Path:
         for name, values in new_rows.items():
             rows[name] += values
     ran = ", ".join(args.presets)
-    reason = f" ({args.reason})" if args.reason else ""
     lines = ["# Learned controllers against the tuned PID and PID + feedforward", "",
              f"Each preset's section names the command and commit that made it; the last study ran the {ran} "
-             f"preset{'s' if len(args.presets) > 1 else ''}{reason}"
+             f"preset{'s' if len(args.presets) > 1 else ''}"
              + (f", and kept the {', '.join(kept)} preset's section as it was." if len(kept) == 1 else
-                f", and kept the sections of the {', '.join(kept)} presets as they were." if kept else "."), ""]
+                f", and kept the sections of the {', '.join(kept)} presets as they were." if kept else ".")
+             + (f" Why it ran: {args.reason}." if args.reason else ""), ""]
     for preset in PRESETS:
         if preset in sections:
             lines += sections[preset]

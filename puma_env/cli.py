@@ -460,8 +460,8 @@ def _evaluate_policy(args: argparse.Namespace) -> None:
         raise ValueError(f"--feedforward {args.feedforward} goes with --gains: a policy runs with the feedforward "
                          f"it was trained with (policy.json's env_options)")
     scenario = scenario_options(args)
-    overrides = {**scenario, **{name: value for name, value in (("preset", args.preset),
-                                                                ("disturbance", args.disturbance)) if value is not None}}
+    given = {"preset": args.preset, "disturbance": args.disturbance}
+    overrides = {**scenario, **{name: value for name, value in given.items() if value is not None}}
     scores = policy.compare(**overrides)
     changed = {k: v for k, v in scenario.items() if k != "trajectory"}
     print(f"policy {args.policy} on {policy.scenario(**overrides)}"

@@ -83,8 +83,9 @@ def test_a_payload_drawn_from_a_range_that_starts_at_0_kg_is_no_mass_at_0_kg(pre
     zero = gym.make("Puma560Track-v0", randomize={"payload": (0.0, 0.0)}, **options)
     info, trace = _run(zero, 5)
     assert info["payload"] == 0.0
-    assert zero.unwrapped.batch.models[0].nbody == gym.make("Puma560Track-v0", **options).unwrapped.batch.model.nbody + 1
-    np.testing.assert_allclose(trace, _run(gym.make("Puma560Track-v0", **options), 5)[1], rtol=1e-12, atol=1e-12)
+    nominal = gym.make("Puma560Track-v0", **options)
+    assert zero.unwrapped.batch.models[0].nbody == nominal.unwrapped.batch.model.nbody + 1
+    np.testing.assert_allclose(trace, _run(nominal, 5)[1], rtol=1e-12, atol=1e-12)
     drawn = gym.make("Puma560Track-v0", randomize={"payload": (0.0, 2.5)}, **options)
     masses = [_run(drawn, seed)[0]["payload"] for seed in range(4)]
     assert all(0.0 <= m <= 2.5 for m in masses) and len(set(masses)) == 4

@@ -374,3 +374,22 @@ def test_a_checkpoint_of_the_older_in_place_layout_is_refused(tmp_path):
     (tmp_path / "checkpoint" / "state.json").write_text("{}")
     with pytest.raises(ValueError, match="layout of an older version"):
         latest_checkpoint(tmp_path / "checkpoint")
+
+
+def test_a_study_of_some_presets_keeps_the_other_presets_sections_and_rows(tmp_path):
+    spec = importlib.util.spec_from_file_location("rl_study", Path(__file__).parents[1] / "benchmarks/rl_study.py")
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+    report = tmp_path / "REPORT.md"
+    report.write_text("# Title\n\nintro\n\n## paper preset\n\n* Commit: a\n\n| t |\n\n## hardware preset\n\n"
+                      "* Commit: b\n")
+    kept = study._kept_sections(report, ["hardware"])
+    assert list(kept) == ["paper"]
+    assert kept["paper"] == ["## paper preset", "", "* Commit: a", "", "| t |", ""]
+    assert study._kept_sections(report, ["paper", "hardware"]) == {}
+    table = tmp_path / "final.csv"
+    table.write_text("preset,run\npaper,td3 residual\nhardware,ppo residual\n")
+    assert study._kept_rows(table, ["hardware"]) == [["paper", "td3 residual"]]
+    assert study._budgets(["ppo=1000", "sac=50"]) == {**study.TIMESTEPS, "ppo": 1000, "sac": 50}
+    with pytest.raises(SystemExit, match="ALGO=STEPS"):
+        study._budgets(["ppo=many"])
