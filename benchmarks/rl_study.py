@@ -42,6 +42,7 @@ import csv
 import datetime
 import json
 import logging
+import shlex
 import shutil
 import subprocess
 import sys
@@ -307,7 +308,7 @@ def _target_lines(finals_of: dict[str, list[dict[str, float]]], baselines: dict[
 
 def _provenance(args: argparse.Namespace, preset: str, algos: list[str]) -> list[str]:
     budgets = ", ".join(f"{algo} {args.budget[algo]:,}" for algo in algos)
-    return [f"* Produced by: `python benchmarks/rl_study.py {' '.join(args.argv)}`",
+    return [f"* Produced by: `python benchmarks/rl_study.py {shlex.join(args.argv)}`",
             f"* Commit: {_commit()}; {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC; {args.jobs} runs at "
             "a time, one core each",
             f"* Scenario: butterfly+D (train and evaluate); env steps per run: {budgets} (a gains or voltage run: "
