@@ -84,5 +84,6 @@ nav:
       - Paper preset reproduction: results/REPORT.md
       - Hardware preset reproduction: results/hardware/REPORT.md
       - Learned controllers: results/rl/REPORT.md
+      - Training speed: results/rl/SPEED.md
       - The hardware preset, measured: hardware.md
       - Tuners, measured: tuners.md
