@@ -155,6 +155,7 @@ def test_every_page_loads_without_console_errors_or_missing_images(site, server,
 
 
 def test_the_site_search_finds_the_glossarys_itse_entry(server, browser):
+    from selenium.common.exceptions import StaleElementReferenceException
     from selenium.webdriver.common.by import By
     from selenium.webdriver.support import expected_conditions
     from selenium.webdriver.support.ui import WebDriverWait
@@ -170,6 +171,8 @@ def test_the_site_search_finds_the_glossarys_itse_entry(server, browser):
         return [h for h in hrefs if urllib.parse.urlsplit(h).path.endswith("/explanation/glossary/")
                 and urllib.parse.urlsplit(h).fragment == "itse"]
 
-    hits = WebDriverWait(browser, SEARCH_TIMEOUT).until(glossary_hits)
+    # The results list is rebuilt as the search index answers: a link read mid-rebuild is stale, so read again.
+    hits = WebDriverWait(browser, SEARCH_TIMEOUT, ignored_exceptions=(StaleElementReferenceException,)).until(
+        glossary_hits)
     assert hits[0].startswith(server)
     assert not [e["message"] for e in browser.get_log("browser") if e["level"] == "SEVERE"]
