@@ -27,6 +27,8 @@ from puma_env.cli import build_parser, main
 POLICY = Path(__file__).resolve().parents[1] / "docs" / "results" / "rl" / "policies" / "hardware-ppo-residual"
 """A committed policy directory of `train`: the bad policy directories are copies of it, each broken once."""
 HAS_SB3 = importlib.util.find_spec("stable_baselines3") is not None
+NO_RL_EXTRA = "training needs the 'rl' extra"
+"""Without SB3, `train` refuses any argument its parser lets through with this one line, before it reads them."""
 
 
 @dataclass(frozen=True)
@@ -548,8 +550,9 @@ def test_every_bad_argument_ends_in_one_message_naming_it(command, workdir, monk
     for case in cases:
         code, output = _run(case.argv, capsys)
         log.append(f"$ puma560 {' '.join(map(repr, case.argv))}\n[exit {code}]\n{output}")
+        named = case.names in output or (command == "train" and not HAS_SB3 and NO_RL_EXTRA in output)
         problem = ("traceback" if "Traceback" in output else f"exit {code}" if code not in (1, 2)
-                   else f"does not name {case.names!r}" if case.names not in output else None)
+                   else f"does not name {case.names!r}" if not named else None)
         if problem:
             failures.append(f"{problem}: puma560 {' '.join(case.argv)}\n    {output.strip()[-600:]}")
     record = workdir / f"outputs-{command}.txt"

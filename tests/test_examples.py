@@ -10,7 +10,10 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLES = sorted((ROOT / "examples").glob("*.py"))
-NEEDS = {"train_policy.py": ("stable_baselines3", "the rl extra (pip install torch==2.13.0 && pip install -e '.[rl]')")}
+NEEDS = {"train_policy.py": ("stable_baselines3", "the rl extra (pip install torch==2.13.0 && pip install -e '.[rl]')"),
+         "benchmark_nevergrad.py": ("nevergrad", "the peers extra (pip install -e '.[peers]')"),
+         "benchmark_optuna.py": ("optuna", "the peers extra (pip install -e '.[peers]')"),
+         "benchmark_pymoo.py": ("pymoo", "the bench extra (pip install -e '.[bench]')")}
 """Examples that need an optional extra: the module they import and the install that provides it."""
 SHOWS = {
     "score_gains.py": "circle               7.182",  # the untuned gains' circle ITSE of docs/results/REPORT.md
