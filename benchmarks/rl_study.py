@@ -261,14 +261,14 @@ def _robustness(groups: dict[str, list[Path]]) -> dict[str, dict[str, list[float
     The two baselines are action 0 of a policy over the plain base PID, with and without the feedforward, so
     that they run on the same episodes as the policies.
     """
-    plain = next(runs[0] for label, runs in groups.items() if _mode(label) == "residual")
-    reference = load_policy(plain)
+    policies = {label: [load_policy(r) for r in runs] for label, runs in groups.items()}
+    reference = next(loaded[0] for label, loaded in policies.items() if _mode(label) == "residual")
     table: dict[str, dict[str, list[float]]] = {}
     for name, overrides in SCENARIOS.items():
         row = {"tuned PID": [reference.base_score(**overrides)["itse"]],
                "tuned PID + feedforward": [reference.base_score(**overrides, feedforward=FEEDFORWARD)["itse"]]}
-        for label, runs in groups.items():
-            row[label] = [load_policy(r).score(**overrides)["itse"] for r in runs]
+        for label, loaded in policies.items():
+            row[label] = [policy.score(**overrides)["itse"] for policy in loaded]
         table[name] = row
         log.info("robustness: %s scored", name)
     return table
@@ -282,15 +282,21 @@ def _robustness_lines(table: dict[str, dict[str, list[float]]]) -> list[str]:
     return lines
 
 
+def _best_of_kinds(finals_of: dict[str, list[dict[str, float]]]) -> dict[str, str]:
+    """{residual kind: the label of its run with the lowest median final ITSE}, for the kinds that ran."""
+    best = {}
+    for kind in KINDS:
+        labels = [label for label in finals_of if _mode(label) == kind]
+        if labels:
+            best[kind] = min(labels, key=lambda label: np.median([f["itse"] for f in finals_of[label]]))
+    return best
+
+
 def _target_lines(finals_of: dict[str, list[dict[str, float]]], baselines: dict[str, float],
                   table: dict[str, dict[str, list[float]]]) -> list[str]:
     """The study's targets for the residual kinds (median over seeds), met or missed and by how much."""
     lines = []
-    for kind in KINDS:
-        labels = [label for label in finals_of if _mode(label) == kind]
-        if not labels:
-            continue
-        best = min(labels, key=lambda label: np.median([f["itse"] for f in finals_of[label]]))
+    for kind, best in _best_of_kinds(finals_of).items():
         itse = float(np.median([f["itse"] for f in finals_of[best]]))
         base = BASE_OF[kind]
         goal = (1.0 - TARGET_GAIN) * baselines[base]
@@ -371,11 +377,7 @@ def _section(args: argparse.Namespace, preset: str, where: dict[tuple, Path]) ->
         for label in groups:
             rows["robustness.csv"] += [[preset, label, name, i, itse, row["tuned PID"][0],
                                         row["tuned PID + feedforward"][0]] for i, itse in enumerate(row[label])]
-    for kind in KINDS:
-        labels = [label for label in groups if _mode(label) == kind]
-        if not labels:
-            continue
-        best = min(labels, key=lambda label: np.median([f["itse"] for f in finals_of[label]]))
+    for kind, best in _best_of_kinds(finals_of).items():
         best_run = min(groups[best], key=lambda r: _final(r)["itse"])
         target = out / "policies" / f"{preset}-{best.split()[0]}-{_slug(kind)}"
         target.mkdir(parents=True, exist_ok=True)
