@@ -127,7 +127,8 @@ def test_the_loop_refuses_bad_arrays_before_compiled_code(change, says):
     with Episode(preset="hardware", duration=0.02) as episode:
         servo, group, references = _loop_arguments(episode)
         arguments = {"model": servo.model, "data": group.data, "law": group.law, "states": group.state,
-                     "controls": group.controls, "start": 0, "stop": 2, "kept": None, "references": references}
+                     "controls": group.controls, "start": 0, "stop": 2, "kept": None, "references": references,
+                     "integrator": episode.options.integrator}
         native.servo_steps(**arguments)   # the unchanged arguments run
         with pytest.raises(ValueError, match=says):
             native.servo_steps(**change(arguments))

@@ -48,7 +48,7 @@ from numba import njit
 from puma_env.episodes.controllers import check_gains
 from puma_env.episodes.feedforward import MOTOR_INVERSION, has_coulomb, nominal_model, reference_acceleration
 from puma_env.episodes.hardware import ServoEpisode
-from puma_env.episodes.native import address, link_torques, step_arm
+from puma_env.episodes.native import Stepping, address, link_torques, step_arm
 from puma_env.episodes.servo import ServoLaw, amplify, measure_arm, read_array, written_array
 from puma_env.episodes.setup import CONTROL_SPEC, STATE_SPEC
 from puma_env.episodes.trajectories import JointReference
@@ -67,8 +67,8 @@ def stiffness_damping(gains: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _steps(model, data, nominal, nominal_data, position, rate, acceleration, torque, armature, damping, states,
            controls, kept, keep, first, last, qpos, qvel, q_ref, qd_ref, qdd_ref, joint_torque, disturbance_voltage,
            at_armature, warmstart, kp, kd, velocity, last_measurement, pending, current, effects, constants,
-           per_joint, inversion):
-    """Steps first..last-1 of every arm in `states` (k, nstate) under computed torque, advanced in place; with
+           per_joint, inversion, stepping):
+    """Samples first..last-1 of every arm in `states` (k, nstate) under computed torque, advanced in place; with
     `keep`, the state after each step into kept (k, last - first, nstate).
 
     position, rate, acceleration: the nominal `MjData`'s qpos, qvel, qacc; torque (6,): its link torques.
@@ -104,7 +104,7 @@ def _steps(model, data, nominal, nominal_data, position, rate, acceleration, tor
                     voltage += disturbance_voltage[step, j]
                 controls[i, j] = voltage
                 controls[i, joints + j] = joint_torque[step, j]
-            step_arm(model, data, states[i], warmstart, controls[i])
+            step_arm(model, data, states[i], warmstart, controls[i], stepping)
             if keep:
                 kept[i, step - first] = states[i]
 
@@ -178,4 +178,5 @@ class _Group:
                self.torque, e.nominal.dof_armature, e.nominal.dof_damping, self.state, self.controls, kept, keep,
                start, stop, e.qpos.start, e.qvel.start, *rows, e.options.disturbance_entry == "armature_voltage",
                np.zeros(e.model.nv), self.kp, self.kd, law.velocity, law.last_measurement, law.pending, self.current,
-               effects, constants, per_joint, e.inversion)
+               effects, constants, per_joint, e.inversion,
+               Stepping(e.model, self.data, e.options.timestep, e.options.integrator).compiled())

@@ -156,7 +156,7 @@ class ServoEpisode:
         g = check_gains(gains)
         if self.options.ms_bound is None:
             return np.zeros(len(g))
-        from puma_env.episodes.robustness import bound_violation, loop_plant  # scipy.signal: only with a bound
+        from puma_env.episodes.robustness import bound_violation, loop_plant  # scipy.linalg: only with a bound
 
         s, o = self.settings, self.options
         return bound_violation(g, o.ms_bound, s.timestep, s.delay, s.derivative_filter,
@@ -255,4 +255,4 @@ class _Group:
         e = self.episode
         servo_steps(e.model, self.data, self.law, self.state, self.controls, start, stop, out,
                     (e.q_ref, e.qd_ref, e.joint_torque, e.disturbance_voltage,
-                     e.options.disturbance_entry == "armature_voltage", e.feedforward))
+                     e.options.disturbance_entry == "armature_voltage", e.feedforward), e.options.integrator)

@@ -53,6 +53,7 @@ from puma_env.episodes.servo import ServoLaw, read_array, sample_law, written_ar
 from puma_env.episodes.setup import CONTROL_SPEC, STATE_SPEC, state_slices
 from puma_env.model import params
 from puma_env.model.mujoco_log import log_mujoco_warnings
+from puma_env.model.options import RUNGE_KUTTA
 
 TESTED_MUJOCO = ("4.0.1",)
 """The MuJoCo versions whose bindings' private `_address` this module was tested with (pyproject pins them)."""
@@ -91,6 +92,12 @@ def address(struct: mujoco.MjModel | mujoco.MjData) -> int:
     return struct._address
 
 
+_mj_forward = _function("mj_forward", _POINTER, _POINTER)
+_mj_check_pos = _function("mj_checkPos", _POINTER, _POINTER)
+_mj_check_vel = _function("mj_checkVel", _POINTER, _POINTER)
+_mj_check_acc = _function("mj_checkAcc", _POINTER, _POINTER)
+_mj_forward_skip = _function("mj_forwardSkip", _POINTER, _POINTER, ctypes.c_int, ctypes.c_int)
+_SKIP_POSITION = int(mujoco.mjtStage.mjSTAGE_POS)
 _mj_kinematics = _function("mj_kinematics", _POINTER, _POINTER)
 _mj_com_pos = _function("mj_comPos", _POINTER, _POINTER)
 _mj_com_vel = _function("mj_comVel", _POINTER, _POINTER)
@@ -98,15 +105,79 @@ _mj_rne = _function("mj_rne", _POINTER, _POINTER, ctypes.c_int, _POINTER)
 
 
 @njit(nogil=True)  # not cached: the ctypes functions are addresses of this process
-def step_arm(model, data, state, warmstart, controls):
-    """One physics step of the arm whose full physics state is `state` (nstate,), advanced in place, as
-    `mujoco.rollout` steps it: the state loaded into `data`, the solver's warm start zeroed (`warmstart`, nv
-    zeros), the controls (nu + nv) loaded, `mj_step` on the model at address `model`, the state saved."""
+def step_arm(model, data, state, warmstart, controls, stepping):
+    """One sampling period of the arm whose full physics state is `state` (nstate,), advanced in place: the
+    state loaded into `data`, the solver's warm start zeroed (`warmstart`, nv zeros), the controls (nu + nv)
+    loaded and held over the period, `stepping`'s steps on the model at address `model`, the state saved.
+
+    `stepping` is a `Stepping.compiled()` tuple (see `Stepping`): its number of steps per period, whether they
+    are MuJoCo's own `mj_step` (its integrator; with one step this is how `mujoco.rollout` steps an arm) or
+    the classic Runge-Kutta method on MuJoCo's forward dynamics (`rk4_step`), and the buffers that needs.
+    """
+    substeps, runge_kutta, delta, qpos, qvel, act, qacc, act_dot, start, slope = stepping
     _mj_set_state(model, data, state.ctypes.data, _FULLPHYSICS)
     _mj_set_state(model, data, warmstart.ctypes.data, _WARMSTART)
     _mj_set_state(model, data, controls.ctypes.data, _CONTROLS)
-    _mj_step(model, data)
-    _mj_get_state(model, data, state.ctypes.data, _FULLPHYSICS)
+    if not runge_kutta:
+        for _ in range(substeps):
+            _mj_step(model, data)
+        _mj_get_state(model, data, state.ctypes.data, _FULLPHYSICS)
+        return
+    for _ in range(substeps):
+        rk4_step(model, data, delta, qpos, qvel, act, qacc, act_dot, start, slope)
+        state[0] += delta
+    nq, nv = qpos.size, qvel.size
+    state[1: 1 + nq] = qpos
+    state[1 + nq: 1 + nq + nv] = qvel
+    state[1 + nq + nv: 1 + nq + nv + act.size] = act
+
+
+@njit(nogil=True)  # not cached, as above
+def rk4_step(model, data, delta, qpos, qvel, act, qacc, act_dot, start, slope):
+    """One classic Runge-Kutta step of `delta` s of the state y = (qpos, qvel, act) held in `data` (whose
+    arrays `qpos`, `qvel`, `act`, `qacc`, `act_dot` are views), the controls held: y' = (qvel, qacc, act_dot)
+    from MuJoCo's forward dynamics at each stage.
+
+    The first stage is a full `mj_forward`, between `mj_step`'s checks; the three others skip its position stage
+    (`mj_forwardSkip(mjSTAGE_POS)`): the inertia, the kinematics, gravity's direction and the constraints'
+    Jacobians stay those of the step's start, while the velocities, the motor currents and the
+    velocity-level constraints (Coulomb friction) are each stage's own. The step's positions move by
+    q̇·delta, 1 mrad in a 1 ms step at 1 rad/s, so what that freezes is of that order against what the
+    inertia changes over a whole path. `start` and `slope` are scratch buffers of y's size.
+    """
+    nq, nv, na = qpos.size, qvel.size, act.size
+    # mj_step's own checks: a position, velocity or acceleration beyond MuJoCo's limits resets the data, with
+    # a warning (`puma_env.model.mujoco_log`), and the metrics flag the run as diverged.
+    _mj_check_pos(model, data)
+    _mj_check_vel(model, data)
+    start[:nq] = qpos
+    start[nq: nq + nv] = qvel
+    start[nq + nv:] = act
+    _mj_forward(model, data)
+    _mj_check_acc(model, data)
+    for stage in range(4):
+        weight = 1.0 if stage in (0, 3) else 2.0
+        step = 0.5 * delta if stage < 2 else delta
+        for i in range(nq):
+            rate = qvel[i]
+            slope[i] = weight * rate if stage == 0 else slope[i] + weight * rate
+            qpos[i] = start[i] + step * rate
+        for i in range(nv):
+            rate = qacc[i]
+            slope[nq + i] = weight * rate if stage == 0 else slope[nq + i] + weight * rate
+            qvel[i] = start[nq + i] + step * rate
+        for i in range(na):
+            rate = act_dot[i]
+            slope[nq + nv + i] = weight * rate if stage == 0 else slope[nq + nv + i] + weight * rate
+            act[i] = start[nq + nv + i] + step * rate
+        if stage < 3:
+            _mj_forward_skip(model, data, _SKIP_POSITION, 0)
+    for i in range(nq):
+        qpos[i] = start[i] + delta / 6.0 * slope[i]
+    for i in range(nv):
+        qvel[i] = start[nq + i] + delta / 6.0 * slope[nq + i]
+    for i in range(na):
+        act[i] = start[nq + nv + i] + delta / 6.0 * slope[nq + nv + i]
 
 
 @njit(nogil=True)  # not cached, as above
@@ -123,8 +194,8 @@ def link_torques(model, data, torque):
 @njit(nogil=True)  # not cached, as above
 def _steps(models, data, states, controls, kept, keep, first, last, qpos, qvel, q_ref, qd_ref, joint_torque,
            disturbance_voltage, at_armature, warmstart, kp, ki, kd, integral, velocity, last_measurement, pending,
-           extra, effects, constants, per_joint):
-    """Steps first..last-1 of every arm in `states` (k, nstate), arm i on the model at address models[i],
+           extra, effects, constants, per_joint, stepping):
+    """Samples first..last-1 of every arm in `states` (k, nstate), arm i on the model at address models[i],
     advanced in place; with `keep`, the state after each step into kept (k, last - first, nstate). Each
     per-step input is (steps, 1, 6), one row for every arm, or (steps, k, 6), one per arm; `extra`, V, is
     added to the law's output (the feedforward, and a residual action)."""
@@ -140,15 +211,18 @@ def _steps(models, data, states, controls, kept, keep, first, last, qpos, qvel, 
                 if at_armature:
                     controls[i, j] += disturbance_voltage[step, r, j]
                 controls[i, joints + j] = joint_torque[step, r, j]
-            step_arm(models[i], data, states[i], warmstart, controls[i])
+            step_arm(models[i], data, states[i], warmstart, controls[i], stepping)
             if keep:
                 kept[i, step - first] = states[i]
 
 
 def servo_steps(model: mujoco.MjModel | Sequence[mujoco.MjModel], data: mujoco.MjData, law: ServoLaw,
                 states: np.ndarray, controls: np.ndarray, start: int, stop: int, kept: np.ndarray | None,
-                references: tuple) -> None:
-    """Advance the arms of `states` (k, nstate, C-contiguous) through steps start..stop-1 under `law`.
+                references: tuple, integrator: str) -> None:
+    """Advance the arms of `states` (k, nstate, C-contiguous) through samples start..stop-1 under `law`.
+
+    Each sampling period is stepped as `Stepping` says for `integrator` (`ModelOptions.integrator`, the
+    options the models were built with).
 
     `model` is the arms' model, or k models of `data`'s sizes (`MjModel.signature`), one per arm.
     `controls` (k, nu + nv) is the scratch buffer of one step's controls; `references` is (q_ref, qd_ref,
@@ -199,7 +273,51 @@ def servo_steps(model: mujoco.MjModel | Sequence[mujoco.MjModel], data: mujoco.M
     addresses = np.array([address(m) for m in models], dtype=np.uintp)
     _steps(addresses, address(data), states, controls, kept, keep, int(start), int(stop), qpos.start, qvel.start,
            *per_step, bool(at_armature), np.zeros(models[0].nv), kp, ki, kd, *law_state, extra, effects, constants,
-           per_joint)
+           per_joint, Stepping(models[0], data, law.settings.timestep, integrator).compiled())
+
+
+class Stepping:
+    """How the compiled loops step one sampling period of a model on one `MjData` (`step_arm`'s `stepping`).
+
+    The controls are held over the period (the controller's zero-order hold). The period is
+    `ModelOptions.substeps` steps of the model's timestep, each an `mj_step` with the model's own integrator,
+    or, with `ModelOptions.integrator` "RK4-forward", one classic Runge-Kutta step on MuJoCo's forward
+    dynamics (`rk4_step`; docs/explanation/model.md says why MuJoCo's own RK4 does not serve).
+    """
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, period: float, integrator: str):
+        self.substeps = substeps_per_sample(model, period)
+        self.runge_kutta = integrator == RUNGE_KUTTA
+        if self.runge_kutta:
+            nstate = mujoco.mj_stateSize(model, STATE_SPEC)
+            if model.nq != model.nv or nstate != 1 + model.nq + model.nv + model.na:
+                raise ValueError(f"{RUNGE_KUTTA} steps hinge and slide joints whose full physics state is time, "
+                                 f"qpos, qvel and act; got nq={model.nq}, nv={model.nv} and a state of {nstate}")
+            if np.any(model.actuator_actearly):
+                raise ValueError(f"{RUNGE_KUTTA} needs each stage's force from that stage's activation: "
+                                 f"actearly must be off")
+        size = model.nq + model.nv + model.na
+        self._start, self._slope = np.empty(size), np.empty(size)
+        self._arrays = (data.qpos, data.qvel, data.act, data.qacc, data.act_dot)
+        self.delta = float(model.opt.timestep)
+
+    def compiled(self) -> tuple:
+        """(substeps, Runge-Kutta or not, the model's timestep, the data's qpos, qvel, act, qacc, act_dot, two
+        scratch buffers): `step_arm`'s `stepping`."""
+        return (self.substeps, self.runge_kutta, self.delta, *self._arrays, self._start, self._slope)
+
+
+def substeps_per_sample(model: mujoco.MjModel, period: float) -> int:
+    """How many of the model's physics steps make one sampling period of `period` s (`ModelOptions.substeps`).
+
+    Raises:
+        ValueError: the period is not a whole number of the model's timesteps.
+    """
+    substeps = round(period / model.opt.timestep)
+    if substeps < 1 or abs(substeps * model.opt.timestep - period) > 1e-9 * period:
+        raise ValueError(f"the sampling period {period} s is not a whole number of the model's timestep "
+                         f"{model.opt.timestep} s")
+    return substeps
 
 
 def check_step_memory(model: mujoco.MjModel) -> None:

@@ -37,7 +37,7 @@ def load_model(
 
     Args:
         options: the model's options (`puma_env.model.options.ModelOptions`:
-            friction, coulomb, payload, timestep, inductance, mass_scale,
+            friction, coulomb, payload, timestep, substeps, integrator, actearly, inductance, mass_scale,
             friction_scale); default the asset file's.
         inputs: "voltage" (each motor's control is its armature voltage, V),
             "pid" (the paper's voltage PID on board; controls are per motor the
@@ -49,5 +49,9 @@ def load_model(
         payload_body: the payload's body even at 0 kg (`build_mjcf`).
         overrides: fields of `ModelOptions` replacing those of `options`.
     """
-    return mujoco.MjModel.from_xml_string(build_mjcf(options, inputs=inputs, controller=controller,
-                                                     payload_body=payload_body, **overrides))
+    o = ModelOptions() if options is None else options
+    model = mujoco.MjModel.from_xml_string(build_mjcf(o, inputs=inputs, controller=controller,
+                                                      payload_body=payload_body, **overrides))
+    # MJCF's dcmotor has no actearly attribute (the compiler sets it): the option is applied to the compiled model.
+    model.actuator_actearly[:] = overrides.get("actearly", o.actearly)
+    return model

@@ -4,8 +4,9 @@ Six voltage PIDs computed in Python each 1 ms, E = kp·e + ki·∫e + kd·ė, th
 raw voltage into the voltage-driven MJCF (whose motors `tests/test_motor.py`
 proves equal to the paper's eqs. (2)-(5)), the disturbance as applied joint
 torque, and the scores computed here from their definitions (eqs. 7, 9, 10)
-with the full forward kinematics. Nothing of the engine's fast path is used:
-no on-board controller, no rollout, no gain mapping, no chunking.
+with the full forward kinematics; the physics of each 1 ms sample stepped by
+`reference.plant_step`. Nothing of the engine's fast path is used: no compiled
+loop, no servo law, no chunking.
 """
 
 from __future__ import annotations
@@ -15,6 +16,8 @@ import numpy as np
 
 from puma_env import load_model
 from puma_env.model.kinematics import fkine
+from puma_env.model.options import ModelOptions
+from reference import plant_step
 
 
 def run(gains, reference, disturbance_torque, *, voltage_limit=None, integral_limit=None, initial_q=None,
@@ -46,7 +49,7 @@ def run(gains, reference, disturbance_torque, *, voltage_limit=None, integral_li
         data.ctrl[:] = voltage
         voltages[k] = voltage
         data.qfrc_applied[:] = disturbance_torque[k]
-        mujoco.mj_step(model, data)
+        plant_step.period(model, data, ModelOptions(**model_options))
         q[k] = data.qpos
     t = reference.t[1:]
     itse_per_joint = np.sum((reference.q[1:] - q) ** 2 * (t**2)[:, None], axis=0)

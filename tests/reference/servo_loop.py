@@ -16,6 +16,8 @@ import numpy as np
 
 from puma_env import load_model
 from puma_env.model.kinematics import fkine
+from puma_env.model.options import ModelOptions
+from reference import plant_step
 
 COUNTS_PER_DEGREE = (173.92, 239.59, 149.18, 211.21, 199.79, 106.51)
 WRIST = -0.180556
@@ -95,7 +97,7 @@ def run(gains, reference, disturbance_torque, *, delay=False, quantization=False
         data.ctrl[:] = applied
         voltages[k] = applied
         data.qfrc_applied[:] = {"joint": d, "motor_shaft": np.array(GEAR) * d}.get(entry, np.zeros(6))
-        mujoco.mj_step(model, data)
+        plant_step.period(model, data, ModelOptions(**model_options))
         if path >= 0:
             q[path] = data.qpos
     t = reference.t[1:]
