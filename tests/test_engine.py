@@ -12,8 +12,8 @@ import pytest
 from reference import paper_loop
 
 import puma_env
-from puma_env.episodes import engine
-from puma_env.episodes.engine import Episode, evaluate
+from puma_env.episodes import hardware
+from puma_env.episodes.engine import Episode, evaluate, trace
 from puma_env.episodes.gains import gain_bounds, untuned_gains
 from puma_env.episodes.pid import controller_settings, set_model_gains
 from puma_env.model.kinematics import fkine
@@ -67,7 +67,7 @@ def test_chunk_size_changes_only_the_summation_order(monkeypatch):
     gains = _random_gains(3, seed=8)
     episode = Episode(trajectory="circle", disturbance=True, duration=1.5)
     whole = episode.run(gains)
-    monkeypatch.setattr(engine, "CHUNK_STEPS", 137)
+    monkeypatch.setattr(hardware, "SCORE_CHUNK", 137)
     chunked = episode.run(gains)
     np.testing.assert_allclose(chunked.itse, whole.itse, rtol=1e-13)
     np.testing.assert_array_equal(chunked.max_joint_error, whole.max_joint_error)
@@ -142,8 +142,8 @@ def test_sixty_butterfly_episodes_with_disturbance_stay_below_300_mb():
     assert peak_mb < 300, f"peak RSS {peak_mb:.0f} MB"
 
 
-def test_engine_model_is_the_asset_with_pid_inputs():
-    """The engine simulates the same physics as the asset: only the actuators' inputs differ."""
+def test_engine_model_is_the_asset():
+    """The engine simulates the same physics as the asset."""
     asset = mujoco.MjModel.from_xml_path(str(puma_env.model.load.ASSET_PATH))
     pid = Episode(trajectory="circle", duration=0.01).base_model
     for field in ("body_mass", "body_inertia", "dof_armature", "dof_damping", "dof_frictionloss", "jnt_range",
@@ -234,7 +234,7 @@ def test_trace_is_the_plain_loops_trajectory():
     gains = _random_gains(1, seed=25)[0]
     q0 = np.array([0.1, 0.3, -0.2, 0.0, 0.4, 0.1])
     with Episode(trajectory="butterfly", disturbance=True, duration=0.8, initial_q=q0) as episode:
-        tr = engine.trace(episode, gains)
+        tr = trace(episode, gains)
         ref = paper_loop.run(gains, episode.reference, episode.disturbance_torque, initial_q=q0)
         itse = episode.run(gains).itse[0]
     n = len(ref["q"])

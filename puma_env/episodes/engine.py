@@ -1,42 +1,37 @@
-"""The episode engine: many tracking episodes at once, at the speed of MuJoCo's C loop.
+"""The episode engine: many tracking episodes at once, at the speed of compiled code.
 
 An episode is the paper's experiment: the arm starts at rest at `initial_q`
 (q = 0 by default), six voltage PIDs track the joint reference of a path at
 1 kHz, optionally under the disturbance torque, and the run is scored
 (`puma_env.episodes.metrics`).
 
-How it is fast. The PID runs inside the model as each `dcmotor`'s on-board
-controller, with the exact mapping of `puma_env.episodes.pid`, so the setpoints and
-the disturbance are an open-loop control sequence shared by every candidate.
-Candidates differ only in their compiled model's controller gains: one model
-per candidate, all run by `mujoco.rollout` on a thread pool, no Python per
-step. Episodes are run in chunks of `CHUNK_STEPS` steps and scored chunk by
-chunk, so memory holds at most n x CHUNK_STEPS states. The model disables the
-solver's warm start, so a step depends on the physical state alone and the
-chunked simulation equals an unchunked one bit for bit (the scores' sums
-regroup, at the 1e-15 level). Every rollout is computed by one thread, so
-results are bit-identical at any thread count.
+How it runs. Every controller is a sampled law computed outside the model, on
+both presets: the PID's voltages come from the state at each 1 ms sample and
+are held until the next (`puma_env.episodes.servo`, the paper's law when no
+servo effect is on), and the physics integrates the continuous motor and arm
+over the held period (`ModelOptions.integrator` and `substeps`). The law and
+the physics of a whole group of candidates are one compiled loop that
+releases the interpreter lock (`puma_env.episodes.hardware.ServoEpisode`,
+`puma_env.episodes.native`), the candidates split over `nthread` threads.
+Every operation is per arm, so results are bit-identical at any thread count.
 """
 
 from __future__ import annotations
 
-import copy
 import os
 from collections.abc import Callable
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from types import TracebackType
 from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
-from mujoco import rollout
 
 from puma_env.episodes.controllers import check_gains
 from puma_env.episodes.disturbance import Disturbance
-from puma_env.episodes.metrics import EpisodeResult, MetricsAccumulator
-from puma_env.episodes.pid import controller_settings, onboard_voltages, set_model_gains
-from puma_env.episodes.setup import CONTROL_SPEC, EpisodeOptions, EpisodeSetup, state_slices, uses_servo
+from puma_env.episodes.hardware import ServoEpisode
+from puma_env.episodes.metrics import EpisodeResult
+from puma_env.episodes.setup import EpisodeOptions, EpisodeSetup, state_slices
 from puma_env.episodes.trajectories import JointReference
 from puma_env.model.checks import check_count, shown
 from puma_env.model.kinematics import tool_position
@@ -44,12 +39,8 @@ from puma_env.model.motor import armature_currents, has_current_state
 
 if TYPE_CHECKING:
     from puma_env.distributed import Cluster
-    from puma_env.episodes.hardware import ServoEpisode
 
-CHUNK_STEPS = 1000
-"""Steps simulated per rollout call: bounds memory at n x 1000 states."""
-
-__all__ = ["CHUNK_STEPS", "CONTROL_SPEC", "Episode", "EpisodeOptions", "EpisodeTrace", "evaluate", "trace"]
+__all__ = ["Episode", "EpisodeOptions", "EpisodeTrace", "evaluate", "trace"]
 
 
 class Episode:
@@ -61,10 +52,9 @@ class Episode:
     The options are an `EpisodeOptions`, its fields as keywords, or both (the
     keywords replace the instance's fields; a `preset` among them is refused,
     since the instance's servo options are already its own preset's). The set-up (`EpisodeSetup`: the
-    joint reference, the control sequence, the base model) and a compiled
-    model per candidate are built once and reused, which is what a tuner
-    wants. The episode owns a thread and MuJoCo's rollout pools: `close()`
-    it, or use it as a context manager.
+    joint reference and the disturbance) and the runner (`ServoEpisode`, or computed torque's) are built
+    once and reused, which is what a tuner wants. The runner owns its threads: `close()` the episode, or
+    use it as a context manager.
     """
 
     def __init__(self, options: EpisodeOptions | None = None, /, **overrides: object):
@@ -75,24 +65,15 @@ class Episode:
             raise TypeError(f"options must be an EpisodeOptions (or give its fields as keywords), got {shown(options)}")
         else:
             self.options = replace(options, **overrides) if overrides else options
-        self.setup = EpisodeSetup(self.options, inputs="pid")
-        # Computed torque, and servo options the on-board PID cannot express, run the controller outside the model.
-        # Both runners compile their loops with numba: imported for such episodes only.
-        self.servo: ServoEpisode | None = None
+        self.setup = EpisodeSetup(self.options)
+        self.servo: ServoEpisode
         if self.options.controller == "computed_torque":
             from puma_env.episodes.computed_torque import ComputedTorqueEpisode
 
             self.servo = ComputedTorqueEpisode(self.options, self.setup.reference, self.setup.torques)
-        elif uses_servo(self.options):
-            from puma_env.episodes.hardware import ServoEpisode
-
+        else:
             self.servo = ServoEpisode(self.options, self.setup.reference, self.setup.torques, self.setup.feedforward)
-        # The open-loop controls (1, nsteps, 24) every candidate shares: setpoints, then torques (`CONTROL_SPEC`).
-        self.controls = np.concatenate([self.setup.setpoints, self.setup.torques], axis=1)[None]
-        self._models: list[mujoco.MjModel] = []
-        self._datas: list[mujoco.MjData] = []
-        self._pools: dict[int, rollout.Rollout] = {}
-        self._executor: ThreadPoolExecutor | None = ThreadPoolExecutor(max_workers=1)
+        self._closed = False
 
     @property
     def reference(self) -> JointReference:
@@ -105,38 +86,17 @@ class Episode:
 
     @property
     def base_model(self) -> mujoco.MjModel:
-        return self.setup.model
+        """The compiled voltage-input model the episodes step."""
+        return self.servo.model
 
     @property
     def initial_state(self) -> np.ndarray:
-        return self.setup.initial_state
+        """The full physics state every episode starts from (at rest at `initial_q`, or on the path)."""
+        return self.servo.initial_state
 
     @property
     def nsteps(self) -> int:
         return self.setup.nsteps
-
-    def candidate_models(self, gains: np.ndarray) -> list[mujoco.MjModel]:
-        """One compiled model per gain set, its PID set to those gains (reused between calls)."""
-        o = self.options
-        settings = controller_settings(gains, o.voltage_limit, o.integral_limit)
-        while len(self._models) < len(settings):
-            self._models.append(copy.copy(self.base_model))
-        for model, s in zip(self._models, settings, strict=False):
-            set_model_gains(model, s)
-        return self._models[: len(settings)]
-
-    def _pool(self, nthread: int) -> rollout.Rollout:
-        if nthread not in self._pools:
-            self._pools[nthread] = rollout.Rollout(nthread=nthread if nthread > 1 else 0)
-        while len(self._datas) < nthread:
-            self._datas.append(mujoco.MjData(self.base_model))
-        return self._pools[nthread]
-
-    def _score(self, metrics: MetricsAccumulator, start: int, stop: int, out: np.ndarray,
-               qpos: slice, qvel: slice) -> None:
-        ref = self.reference
-        metrics.add(out[..., 0], out[..., qpos], out[..., qvel], ref.t[start + 1 : stop + 1],
-                    ref.q[start + 1 : stop + 1], ref.position[start + 1 : stop + 1])
 
     def run(self, gains: np.ndarray, *, nthread: int | None = None, cluster: Cluster | None = None,
             residuals: bool = False) -> EpisodeResult:
@@ -147,55 +107,21 @@ class Episode:
         With `residuals`, the result also holds every sample's weighted errors
         t_k·e_j(k) (`EpisodeResult.residuals`, n x nsteps x 6 doubles).
         """
-        if self._executor is None:
+        if self._closed:
             raise RuntimeError("this Episode is closed; build a new one to run episodes")
         if cluster is not None:
             if residuals:
                 raise ValueError("residuals=True runs here, not on a cluster (its workers return scores only)")
             return cluster.run(self.options, gains)
-        o = self.options
-        n = len(check_gains(gains, o.controller))
+        n = len(check_gains(gains, self.options.controller))
         # More threads than episodes would idle: at most one per episode.
         nthread = min(os.cpu_count() or 1 if nthread is None else check_count("nthread", nthread), n)
-        if self.servo is not None:
-            return self.servo.run(gains, nthread, residuals)
-        models = self.candidate_models(gains)
-        pool = self._pool(nthread)
-        datas = self._datas[:nthread]
-        ref = self.reference
-        nstate = len(self.initial_state)
-        qpos, qvel = state_slices(self.base_model)
-        metrics = MetricsAccumulator(n, ref.timestep, o.settle_time, o.max_speed, ref.nsteps if residuals else 0)
-        state = np.tile(self.initial_state, (n, 1))
-        chunks = [(k, min(k + CHUNK_STEPS, ref.nsteps)) for k in range(0, ref.nsteps, CHUNK_STEPS)]
-        buffers = [np.empty((n, stop - start, nstate)) for start, stop in chunks[:2]]
-        scored: tuple[int, int, np.ndarray] | None = None
-        # While the rollout threads simulate chunk k (MuJoCo releases the GIL),
-        # this thread scores chunk k - 1: scoring costs no wall time of its own.
-        for i, (start, stop) in enumerate(chunks):
-            out = buffers[i % 2] if buffers[i % 2].shape[1] == stop - start else np.empty((n, stop - start, nstate))
-            running = self._executor.submit(pool.rollout, models, datas, state, self.controls[:, start:stop],
-                                            control_spec=CONTROL_SPEC, nstep=stop - start, state=out)
-            if scored is not None:
-                self._score(metrics, *scored, qpos, qvel)
-            running.result()
-            state = out[:, -1].copy()
-            scored = (start, stop, out)
-        self._score(metrics, *scored, qpos, qvel)
-        return metrics.result()
+        return self.servo.run(gains, nthread, residuals)
 
     def close(self) -> None:
-        """Stop the scoring thread and free the rollout pools and candidate models (idempotent)."""
-        if self._executor is not None:
-            self._executor.shutdown()
-            self._executor = None
-        if self.servo is not None:
-            self.servo.close()
-        for pool in self._pools.values():
-            pool.close()
-        self._pools.clear()
-        self._models.clear()
-        self._datas.clear()
+        """Stop the runner's threads (idempotent)."""
+        self._closed = True
+        self.servo.close()
 
     def __enter__(self) -> Episode:
         return self
@@ -244,20 +170,11 @@ def trace(episode: Episode, gains: np.ndarray) -> EpisodeTrace:
     the path that scores.
     """
     ref = episode.reference
-    if episode.servo is not None:
-        servo = episode.servo
-        states, voltage = servo.trace(servo.check(gains)[:1], voltages=episode.options.controller == "pid")
-        model = servo.model
-        path = slice(servo.approach_steps, None)
-        states, voltage = states[path], None if voltage is None else voltage[path]
-    else:
-        g = check_gains(gains)[:1]
-        model = episode.candidate_models(g)[0]
-        kept, _ = rollout.rollout(model, mujoco.MjData(model), episode.initial_state[None], episode.controls,
-                                  control_spec=CONTROL_SPEC)
-        states = np.vstack([episode.initial_state, kept[0]])
-        voltage = onboard_voltages(model, g[0], states[:-1], ref, episode.setup.feedforward,
-                                   episode.options.voltage_limit)
+    servo = episode.servo
+    states, voltage = servo.trace(servo.check(gains)[:1], voltages=episode.options.controller == "pid")
+    model = servo.model
+    path = slice(servo.approach_steps, None)
+    states, voltage = states[path], None if voltage is None else voltage[path]
     qpos, qvel = state_slices(model)
     q = states[:, qpos]
     current = armature_currents(model, states) if has_current_state(model) else None
@@ -280,7 +197,7 @@ def evaluate(
         trajectory: "circle", "butterfly", a callable of time or sampled poses
             (see `puma_env.episodes.trajectories.joint_reference`).
         disturbance: False, True (the paper's D(t)) or a callable of time.
-        nthread: rollout threads (default: all cores, at most one per episode).
+        nthread: stepping threads (default: all cores, at most one per episode).
         options: any field of `EpisodeOptions` (model, trajectory and
             controller options: `payload=2.5`, `friction=False`, ...).
 

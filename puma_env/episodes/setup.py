@@ -26,7 +26,7 @@ from puma_env.episodes.controllers import check_controller
 from puma_env.episodes.disturbance import DEFAULT_JOINTS, Disturbance, check_joints, joint_torques
 from puma_env.episodes.feedforward import check_feedforward, feedforward_voltage
 from puma_env.episodes.gains import untuned_gains
-from puma_env.episodes.pid import check_gains, controller_settings, setpoint_controls
+from puma_env.episodes.pid import check_gains
 from puma_env.episodes.presets import DISTURBANCE_ENTRIES, PRESET_OPTIONS, check_preset
 from puma_env.episodes.trajectories import (
     DEFAULT_CONFIG,
@@ -39,7 +39,6 @@ from puma_env.episodes.trajectories import (
 )
 from puma_env.model import params
 from puma_env.model.checks import check_flag, check_real, is_number, real_array, shown
-from puma_env.model.load import load_model
 from puma_env.model.mujoco_log import log_mujoco_warnings
 from puma_env.model.options import ModelOptions
 
@@ -52,7 +51,7 @@ DEFAULT_MAX_SPEED = 1000.0
 """A joint faster than this (rad/s, 160 rev/s) means the simulation has blown up."""
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
-"""The state the runners save and restore: time, qpos, qvel, act (motor currents, PID integrals)."""
+"""The state the runners save and restore: time, qpos, qvel, act (the motor currents)."""
 CONTROL_SPEC = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_APPLIED
 """What the runners' open-loop control rows hold per step: the motors' controls, then the applied joint torques."""
 
@@ -209,12 +208,9 @@ def _read_only(values: object) -> np.ndarray:
     return array
 
 
-def uses_servo(options: EpisodeOptions) -> bool:
-    """Whether the episode needs the controller outside the model (any servo option off the paper's).
-
-    Only such an episode imports the digital servo (`puma_env.episodes.hardware`, with numba and
-    scipy.signal): the paper's episodes never load them.
-    """
+def has_servo_effects(options: EpisodeOptions) -> bool:
+    """Whether the episode's servo law has an effect of the digital servo (any servo option off the paper's);
+    without one it is the paper's PID."""
     for name, paper in PRESET_OPTIONS["paper"].items():
         if name == "voltage_limit":
             continue
@@ -264,16 +260,12 @@ class EpisodeSetup:
         torques: disturbance torques per step, (nsteps, 6), N·m.
         feedforward: the feedforward voltages per step, (nsteps, 6), V, or None
             (`puma_env.episodes.feedforward`).
-        setpoints: the on-board PID's setpoints per step, (nsteps, 18)
-            (`puma_env.episodes.pid.setpoint_controls`), the feedforward included.
         untuned_gains: the untuned gains k0 (18,).
-        gains: the gains of the base model's PID (18,), k0 unless given.
-        model: the compiled base model with `inputs`, its PID (if any) at
-            `gains` and the options' voltage and integral limits.
-        initial_state: the full physics state at rest at `options.initial_q`.
+        gains: the PID gains of a runner that holds fixed ones (the step-wise batch's residual mode) (18,), k0
+            unless given.
     """
 
-    def __init__(self, options: EpisodeOptions, *, inputs: str = "pid", gains: np.ndarray | None = None):
+    def __init__(self, options: EpisodeOptions, *, gains: np.ndarray | None = None):
         log_mujoco_warnings()
         o = options
         self.options = o
@@ -286,26 +278,12 @@ class EpisodeSetup:
         self.torques = joint_torques(o.disturbance, ref.t[:-1], o.disturbance_joints)
         self.feedforward = (None if o.feedforward is None
                             else feedforward_voltage(o, ref.q, ref.qd, ref.timestep)[:-1])
-        self.setpoints = setpoint_controls(ref.q[:-1], ref.qd[:-1], self.feedforward)
         self.untuned_gains = untuned_gains()
         self.gains = self.untuned_gains if gains is None else check_gains(gains)[0]
-        controller = None
-        if inputs != "voltage":
-            controller = controller_settings(self.gains, o.voltage_limit, o.integral_limit)[0]
-        self.model = load_model(o, inputs=inputs, controller=controller)
-        self.initial_state = self.state_at(o.initial_q)
 
     @property
     def nsteps(self) -> int:
         return self.reference.nsteps
-
-    def state_at(self, q: np.ndarray) -> np.ndarray:
-        """The full physics state (`STATE_SPEC`) of the arm at rest at joint angles q, rad."""
-        data = mujoco.MjData(self.model)
-        data.qpos[:] = q
-        state = np.empty(mujoco.mj_stateSize(self.model, STATE_SPEC))
-        mujoco.mj_getState(self.model, data, state, STATE_SPEC)
-        return state
 
 
 def describe_scenario(options: dict) -> str:

@@ -2,10 +2,9 @@
 
 The engine (`puma_env.episodes.engine`) runs whole episodes; this runs the same
 episodes `control_dt` at a time so that an agent can act in between. N arms
-advance together through one `mujoco.rollout` call per control step (one
-model per arm, on a thread pool), with exactly the engine's physics,
-reference, disturbance and scoring, so a constant "gains" action scores the
-engine's ITSE.
+advance together, each on its own model, with exactly the engine's physics,
+servo law, reference, disturbance and scoring, so a constant "gains" action
+scores the engine's ITSE.
 
 Action modes (each action component in [-1, 1], clipped):
 
@@ -19,14 +18,13 @@ Action modes (each action component in [-1, 1], clipped):
 * "residual": six voltages a·`voltage_scale` added to the output of the PID
   at fixed `gains` (default k0).
 
-Under the hardware preset (or any servo option, `puma_env.episodes.hardware`)
-the PID is the digital servo of `puma_env.episodes.servo`, run between the
-1 ms physics steps: the law and the physics of a whole control step are one
-compiled call for all arms, each on its own model
+The PID is the servo law of `puma_env.episodes.servo` (the paper's, or the
+hardware preset's digital servo), sampled at 1 kHz: the law and the physics
+of a whole control step are one compiled call for all arms
 (`puma_env.episodes.native.servo_steps`, on the calling thread: splitting
-the arms over two threads measured slower on 2 cores); a voltage action
-then goes through the same one-sample delay and amplifier limits as the
-PID's output. With the episode
+the arms over two threads measured slower on 2 cores); a voltage action is
+the law's output with zero gains, so it goes through the same delay and
+amplifier limits as the PID's, where the preset has them. With the episode
 option `feedforward`, its voltages are added in every mode, to the PID's
 output or to the voltage action (`puma_env.episodes.feedforward`). The Ms bound is
 a property of a static gain set, for tuning: the step-wise batch does not
@@ -38,34 +36,25 @@ from __future__ import annotations
 import copy
 import os
 from collections.abc import Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import mujoco
 import numpy as np
-from mujoco import rollout
 
 from puma_env.episodes.disturbance import joint_torques
 from puma_env.episodes.gains import box_factors
+from puma_env.episodes.hardware import ServoEpisode
 from puma_env.episodes.metrics import MetricsAccumulator
-from puma_env.episodes.pid import SETPOINTS_PER_MOTOR, controller_settings, set_model_gains
+from puma_env.episodes.native import check_step_memory, servo_steps
 from puma_env.episodes.randomization import MODEL_PARAMETERS, Randomization
-from puma_env.episodes.setup import (
-    CONTROL_SPEC,
-    EpisodeOptions,
-    EpisodeSetup,
-    split_options,
-    state_slices,
-    uses_servo,
-)
+from puma_env.episodes.servo import ServoLaw
+from puma_env.episodes.setup import EpisodeOptions, EpisodeSetup, has_servo_effects, split_options, state_slices
 from puma_env.model import params
 from puma_env.model.checks import check_count, check_real, real_array
 from puma_env.model.kinematics import tool_position
 from puma_env.model.load import load_model
-
-if TYPE_CHECKING:
-    from puma_env.episodes.hardware import ServoEpisode
-    from puma_env.episodes.servo import ServoLaw
 
 ACTION_MODES = ("gains", "voltage", "residual")
 OBSERVATIONS = ("measured", "true")
@@ -83,8 +72,6 @@ DIVERGENCE_PENALTY = 1e4
 """Reward of the step in which an arm's state blows up (the episode then
 terminates); far below minus any ITSE of a stable episode in this benchmark."""
 OBS_SIZE = 6 * params.NJOINTS + 1
-
-_INPUTS = {"gains": "pid", "voltage": "voltage", "residual": "pid+voltage"}
 
 _PROGRESS = ("state", "step_index", "integral", "_last_action", "metrics", "servo_law", "variation")
 """What an episode in progress is, beyond what the constructor builds: kept by pickling and copying."""
@@ -132,10 +119,10 @@ class TrackingOptions:
 
 
 def measures_arm(options: EpisodeOptions) -> bool:
-    """Whether the episode's servo law holds what it measured: the servo runs (`uses_servo`) with the
-    derivative filter, whose state is the last decoded angle and the filtered velocity (as under the
+    """Whether the episode's servo law holds what it measured: the digital servo (`has_servo_effects`) with
+    the derivative filter, whose state is the last decoded angle and the filtered velocity (as under the
     hardware preset). Without the filter the law keeps no measurement to observe."""
-    return uses_servo(options) and options.derivative_filter is not None
+    return has_servo_effects(options) and options.derivative_filter is not None
 
 
 def default_observation(options: EpisodeOptions) -> str:
@@ -186,25 +173,17 @@ class TrackingBatch:
         if self.randomization is not None and self.randomization.changes_disturbance and o.disturbance in (None, False):
             raise ValueError("randomize: disturbance_scale and disturbance_phase need a disturbance (disturbance=True "
                              "or a callable)")
-        self.setup = EpisodeSetup(o, inputs=_INPUTS[t.action_mode], gains=t.gains)
+        self.setup = EpisodeSetup(o, gains=t.gains)
         self.k0 = self.setup.untuned_gains
         self.box_below, self.box_above = box_factors(o.preset)
-        self.setpoints = self.setup.setpoints.reshape(-1, params.NJOINTS, SETPOINTS_PER_MOTOR)
-        self.model = self.setup.model
-        self.servo: ServoEpisode | None = None
-        self.servo_law: ServoLaw | None = None
-        if uses_servo(o):
-            from puma_env.episodes.hardware import ServoEpisode  # numba and scipy.signal: servo episodes only
-            from puma_env.episodes.servo import ServoLaw
-
-            self.servo = ServoEpisode(o, self.setup.reference, self.setup.torques, self.setup.feedforward)
-            if self.servo.approach_steps:
-                raise ValueError(f"the step-wise batch has no approach segment: approach_time must be 0, "
-                                 f"got {o.approach_time!r}")
-            self.model = self.servo.model
-            fixed = np.zeros(3 * params.NJOINTS) if t.action_mode == "voltage" else self.setup.gains
-            law_gains = np.tile(fixed, (self.num, 1))
-            self.servo_law = ServoLaw(self.servo.settings, law_gains[:, :6], law_gains[:, 6:12], law_gains[:, 12:])
+        self.servo = ServoEpisode(o, self.setup.reference, self.setup.torques, self.setup.feedforward)
+        if self.servo.approach_steps:
+            raise ValueError(f"the step-wise batch has no approach segment: approach_time must be 0, "
+                             f"got {o.approach_time!r}")
+        self.model = self.servo.model
+        fixed = np.zeros(3 * params.NJOINTS) if t.action_mode == "voltage" else self.setup.gains
+        law_gains = np.tile(fixed, (self.num, 1))
+        self.servo_law = ServoLaw(self.servo.settings, law_gains[:, :6], law_gains[:, 6:12], law_gains[:, 12:])
         self._last_action = np.full((self.num, self.action_size), np.nan)
         # Until an arm's first reset draws its own, each randomized parameter sits at its range's low end.
         ranges = {} if self.randomization is None else self.randomization.ranges
@@ -214,8 +193,8 @@ class TrackingBatch:
             self._apply_variation(np.arange(self.num))
         # More threads than arms would idle: at most one per arm.
         self.nthread = min(os.cpu_count() or 1 if nthread is None else int(nthread), self.num)
-        self._pool = rollout.Rollout(nthread=self.nthread if self.nthread > 1 else 0)
         self._datas = [mujoco.MjData(self.models[0]) for _ in range(self.nthread)]
+        self._executor = ThreadPoolExecutor(self.nthread, "tracking") if self.nthread > 1 else None
         self.nstate = len(self._start_state())
         self.state = np.zeros((self.num, self.nstate))
         self.step_index = np.zeros(self.num, dtype=int)
@@ -245,7 +224,7 @@ class TrackingBatch:
         return self.setup.reference.nsteps
 
     def _start_state(self) -> np.ndarray:
-        return self.setup.initial_state if self.servo is None else self.servo.initial_state
+        return self.servo.initial_state
 
     def initial_state(self, rng: np.random.Generator | None) -> np.ndarray:
         """A full physics state at the episode's start (plus noise on q drawn from rng, if any).
@@ -255,8 +234,6 @@ class TrackingBatch:
         start = self._start_state()
         if self.initial_noise > 0 and rng is not None:
             q = start[self._qpos] + rng.uniform(-self.initial_noise, self.initial_noise, params.NJOINTS)
-            if self.servo is None:
-                return self.setup.state_at(np.clip(q, params.QMIN, params.QMAX))
             state = start.copy()
             state[self._qpos] = np.clip(q, params.QMIN, params.QMAX)
             return state
@@ -280,20 +257,10 @@ class TrackingBatch:
     def _apply_variation(self, rows: np.ndarray) -> None:
         """Rebuild the models of the arms `rows` with their drawn model parameters (`variation`)."""
         o = self.options
-        controller = None
-        if self.servo is None and self.action_mode != "voltage":
-            controller = controller_settings(self.setup.gains, o.voltage_limit, o.integral_limit)[0]
-        inputs = "voltage" if self.servo is not None else _INPUTS[self.action_mode]
         for i in rows:
             overrides = {name: self.variation[name][i] for name in MODEL_PARAMETERS if name in self.variation}
-            self.models[i] = load_model(o, inputs=inputs, controller=controller,
-                                        payload_body="payload" in self.variation, **overrides)
-            if self.servo is not None:
-                from puma_env.episodes.native import check_step_memory  # numba: servo episodes only
-
-                check_step_memory(self.models[i])
-        if self.action_mode == "gains":
-            self._apply_gains(rows[np.isfinite(self._last_action[rows]).all(axis=1)])
+            self.models[i] = load_model(o, inputs="voltage", payload_body="payload" in self.variation, **overrides)
+            check_step_memory(self.models[i])
 
     def _disturbance(self, idx: np.ndarray, steps: np.ndarray) -> np.ndarray:
         """Disturbance torques (*steps.shape, 6), N·m, of the arms idx at the samples steps (first axis: arms)."""
@@ -312,8 +279,7 @@ class TrackingBatch:
         self.step_index[which] = 0
         self.integral[which] = 0.0
         self.metrics.restart(which)
-        if self.servo_law is not None:
-            self.servo_law.start(states[:, self._qpos], states[:, self._qvel], rows=which)
+        self.servo_law.start(states[:, self._qpos], states[:, self._qvel], rows=which)
 
     def check_actions(self, actions: np.ndarray) -> np.ndarray:
         a = real_array("actions", actions)
@@ -331,14 +297,9 @@ class TrackingBatch:
 
     def _apply_gains(self, rows: np.ndarray) -> None:
         """Set the PIDs of the arms `rows` to the gains their last "gains" action stands for."""
-        if rows.size and self.servo_law is not None:
+        if rows.size:
             g = self.gains_of(self._last_action[rows])
             self.servo_law.kp[rows], self.servo_law.ki[rows], self.servo_law.kd[rows] = g[:, :6], g[:, 6:12], g[:, 12:]
-        elif rows.size:
-            o = self.options
-            settings = controller_settings(self.gains_of(self._last_action[rows]), o.voltage_limit, o.integral_limit)
-            for i, s in zip(rows, settings, strict=True):
-                set_model_gains(self.models[i], s)
 
     def step(self, actions: np.ndarray, active: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Advance the `active` episodes one control step.
@@ -358,14 +319,7 @@ class TrackingBatch:
             changed = idx[np.any(a[idx] != self._last_action[idx], axis=1)]
             self._last_action[changed] = a[changed]
             self._apply_gains(changed)
-        if self.servo is not None:
-            states = self._servo_steps(idx, a, start, n)
-        else:
-            controls = np.ascontiguousarray(self._controls(idx, a, start, n))
-            states = np.empty((idx.size, n, self.nstate))
-            # Shapes, types and layout are ours and fixed, so rollout's Python-side checks are skipped.
-            self._pool.rollout([self.models[i] for i in idx], self._datas, self.state[idx], controls,
-                               control_spec=CONTROL_SPEC, nstep=n, state=states, skip_checks=True)
+        states = self._servo_steps(idx, a, start, n)
         before = self.metrics.itse[idx].sum(axis=1)
         ref = self.setup.reference
         # Episodes that are at the same sample share the reference slice (and the chunk length).
@@ -391,16 +345,14 @@ class TrackingBatch:
         return reward, now_diverged, finished
 
     def _servo_steps(self, idx: np.ndarray, a: np.ndarray, start: np.ndarray, n: int) -> np.ndarray:
-        """States (k, n, nstate) of n physics steps of the digital servo; past an episode's end its last row repeats.
+        """States (k, n, nstate) of n samples of the servo law; past an episode's end its last row repeats.
 
-        One compiled call (`puma_env.episodes.native.servo_steps`) steps the arms, each on its own model, with
-        their per-step rows (n, k, 6): the reference, the disturbance, and the feedforward plus the residual
-        action, which holds over the control step.
+        One compiled call (`puma_env.episodes.native.servo_steps`) per group of arms (`nthread` groups, each on
+        its own thread and `MjData`) steps them, each on its own model, with their per-step rows (n, k, 6): the
+        reference, the disturbance, and the feedforward plus the residual action, which holds over the control
+        step. Every operation is per arm, so the groups do not change the result.
         """
-        from puma_env.episodes.native import servo_steps  # numba: servo episodes only
-
         servo = self.servo
-        law = self.servo_law.select(idx)
         steps = np.minimum(start[None] + np.arange(n)[:, None], self.nsteps - 1)
         residual = 0.0 if self.action_mode == "gains" else a[idx] * self.voltage_scale
         extra = servo.feedforward[steps] + residual
@@ -413,27 +365,25 @@ class TrackingBatch:
         else:
             voltage, torque = servo.disturbance_voltage[steps], servo.joint_torque[steps]
         states = np.empty((idx.size, n, self.nstate))
-        # The disturbance voltage is added to the law's output in every entry (zero where it enters elsewhere).
-        servo_steps([self.models[i] for i in idx], self._datas[0], law, self.state[idx],
-                    np.empty((idx.size, 2 * params.NJOINTS)), 0, n, states,
-                    (servo.q_ref[steps], servo.qd_ref[steps], torque, voltage, True, extra))
-        self.servo_law.store(idx, law)
-        return states
+        rows = (servo.q_ref[steps], servo.qd_ref[steps], torque, voltage, extra)
+        groups = np.array_split(np.arange(idx.size), min(self.nthread, idx.size))
 
-    def _controls(self, idx: np.ndarray, a: np.ndarray, start: np.ndarray, n: int) -> np.ndarray:
-        """Open-loop controls (k, n, ncontrol) of one control step; past an episode's end its last row repeats."""
-        steps = np.minimum(start[:, None] + np.arange(n)[None], self.nsteps - 1)
-        torques = self._disturbance(idx, steps)
-        if self.action_mode == "voltage":
-            volts = np.broadcast_to((a[idx] * self.voltage_scale)[:, None, :], (idx.size, n, params.NJOINTS))
-            if self.setup.feedforward is not None:
-                volts = volts + self.setup.feedforward[steps]
-            return np.concatenate([volts, torques], axis=2)
-        setpoints = self.setpoints[steps]
-        if self.action_mode == "residual":
-            volts = np.broadcast_to((a[idx] * self.voltage_scale)[:, None, :, None], (idx.size, n, params.NJOINTS, 1))
-            setpoints = np.concatenate([setpoints, volts], axis=3)
-        return np.concatenate([setpoints.reshape(idx.size, n, -1), torques], axis=2)
+        def step_group(g: int) -> None:
+            part, arms = groups[g], idx[groups[g]]
+            law = self.servo_law.select(arms)
+            state = self.state[arms]
+            # The disturbance voltage is added to the law's output in every entry (zero where it enters elsewhere).
+            servo_steps([self.models[i] for i in arms], self._datas[g], law, state,
+                        np.empty((part.size, 2 * params.NJOINTS)), 0, n, out := np.empty((part.size, n, self.nstate)),
+                        (*(r[:, part] for r in rows[:4]), True, rows[4][:, part]), self.options.integrator)
+            states[part] = out
+            self.servo_law.store(arms, law)
+
+        if len(groups) == 1:
+            step_group(0)
+        else:
+            list(self._executor.map(step_group, range(len(groups))))
+        return states
 
     def observations(self) -> np.ndarray:
         """(N, 37): q, q̇, q_ref, q̇_ref, e = q_ref - q, ∫e dt (rad, rad/s, rad·s), then t/duration.
@@ -470,4 +420,6 @@ class TrackingBatch:
         }
 
     def close(self) -> None:
-        self._pool.close()
+        self.servo.close()
+        if self._executor is not None:
+            self._executor.shutdown()

@@ -22,7 +22,7 @@ from puma_env.envs.video import render_episode
 from puma_env.episodes.engine import Episode, trace
 from puma_env.episodes.gains import TABLE1_GAINS, box_factors
 from puma_env.episodes.presets import GAIN_TYPES
-from puma_env.episodes.setup import DEFAULT_SETTLE_TIME, EpisodeOptions, describe_scenario, uses_servo
+from puma_env.episodes.setup import DEFAULT_SETTLE_TIME, EpisodeOptions, describe_scenario, has_servo_effects
 from puma_env.model import params
 from puma_env.reproduction import control_terms, paper, runtime_report
 from puma_env.reproduction.figures import cartesian_tracking, convergence_over_seeds, itse_bars, joint_tracking
@@ -410,7 +410,7 @@ def _preset_line(rep: Reproduction) -> str:
 def _choices(rep: Reproduction) -> str:
     """The header's paragraph on what the paper leaves open, with this preset's start and disturbance."""
     options = EpisodeOptions(preset=rep.preset)
-    servo = f" and the {rep.preset} preset's servo" if uses_servo(options) else ""
+    servo = f" and the {rep.preset} preset's servo" if has_servo_effects(options) else ""
     return ("What the paper leaves open and how this model chose (path height 0.15 m, tool 45° down, u = t, "
             f"one closed path each; {_disturbance(options)}; untuned gains k0 by pole placement, the same rule in "
             f"both presets; {_start(options)}) is in `docs/episodes.md`; the tuners' settings are in "
