@@ -17,10 +17,16 @@ class Loops:
 
     `sensitivity` maps points (n, d) in the box's units to Ms (n, b), inf where a loop is unstable; cheap
     (no evaluation). `bound` is the problem's bound on Ms (None: none is imposed, and MIGO uses its own).
+
+    Coupled loops, whose Ms each depend on every loop's coordinates, also give `around`: (a point (d,) in the
+    box's units, the design's bound) to the `Loops` in which loop j's Ms depends on loop j's own coordinates
+    alone, the others held at that point's (None: the loops are independent). Its Ms need only be exact up
+    to the bound given (above it, any value above the bound will do).
     """
 
     sensitivity: Callable[[np.ndarray], np.ndarray]
     bound: float | None = None
+    around: Callable[[np.ndarray, float], Loops] | None = None
 
     def __post_init__(self) -> None:
         check_number("bound", self.bound, minimum=1.0, optional=True)

@@ -69,6 +69,10 @@ class MIGO:
     bisections: int = 24
     """Halvings of the ki interval (the unit cube's [0, 1]) per (kp, kd) on the last grid; half as many on
     the coarser ones, which only rank their points."""
+    sweeps: int = 3
+    """Coupled loops: the most sweeps of designing each loop with the others held."""
+    tolerance: float = 1e-3
+    """Coupled loops: a sweep that moves no unit-cube coordinate by more than this ends the design."""
 
     name = "migo"
     deterministic = True
@@ -84,6 +88,8 @@ class MIGO:
         check_integer("refinements", self.refinements, minimum=0)
         check_integer("refine_grid", self.refine_grid, minimum=2)
         check_integer("bisections", self.bisections)
+        check_integer("sweeps", self.sweeps, minimum=1)
+        check_number("tolerance", self.tolerance, minimum=0.0)
 
     def run(self, problem: Problem, rng: np.random.Generator, x0: np.ndarray | None = None) -> None:
         del rng, x0  # the design depends on the loops' model only
@@ -101,9 +107,55 @@ class MIGO:
 
     def design(self, problem: Problem, bound: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """The design (d,) in unit-cube coordinates and its loops' Ms (b,), from the loops' model alone;
-        `bound`: another Ms bound than `bound_of(problem)` (a start inside the feasible set)."""
+        `bound`: another Ms bound than `bound_of(problem)` (a start inside the feasible set).
+
+        Coupled loops (`Loops.around`) are designed one at a time, the others held: each sweep designs every
+        loop with the others at the previous sweep's design (the first: at the box's centre), until a sweep
+        moves no coordinate by more than `tolerance` or after `sweeps` sweeps."""
         loops = _loops(problem)
         bound = self.bound_of(problem) if bound is None else bound
+        if loops.around is None:
+            return self._design_independent(problem, loops, bound)
+        u = np.full(problem.box.dim, 0.5)
+        for sweep in range(self.sweeps):
+            held = loops.around(problem.box.from_unit(u[None])[0], bound)
+            moved, _ = self._design_independent(problem, held, bound)
+            change = float(np.max(np.abs(moved - u)))
+            u = moved
+            problem.extra["migo_sweeps"] = sweep + 1
+            if change <= self.tolerance:
+                break
+        return self._settle(problem, loops, bound, u)
+
+    def _settle(self, problem: Problem, loops: Loops, bound: float, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The coupled design made to keep the bound on the full model: while some loop's Ms exceeds it, that
+        loop's ki (unit coordinate) is bisected down towards 0, the rest held, to the largest value that keeps
+        it; a smaller ki of one loop does not raise the others' Ms at the bound. Returns the design and its Ms."""
+        def ms_of(points: np.ndarray) -> np.ndarray:
+            return np.asarray(loops.sensitivity(problem.box.from_unit(points)), dtype=float)
+
+        ms = ms_of(u[None])[0]
+        b = len(ms)
+        for _ in range(b):
+            over = np.flatnonzero(ms > bound)
+            if not over.size:
+                break
+            for j in over:
+                column = self.integral * b + j
+                lower, upper = 0.0, u[column]
+                for _ in range(self.bisections):
+                    middle = 0.5 * (lower + upper)
+                    trial = u.copy()
+                    trial[column] = middle
+                    lower, upper = (middle, upper) if ms_of(trial[None])[0, j] <= bound else (lower, middle)
+                u = u.copy()
+                u[column] = lower
+            ms = ms_of(u[None])[0]
+        return u, ms
+
+    def _design_independent(self, problem: Problem, loops: Loops, bound: float) -> tuple[np.ndarray, np.ndarray]:
+        """The design of loops whose Ms each depend on their own coordinates alone: all of them in the same
+        batches of model calls."""
         d = problem.box.dim
         b = np.asarray(loops.sensitivity(problem.box.from_unit(np.full((1, d), 0.5)))).shape[-1]
         if d % b:

@@ -30,7 +30,7 @@ import numpy as np
 from puma_env.episodes.controllers import gain_bounds, gain_names, untuned_gains
 from puma_env.episodes.engine import Episode
 from puma_env.episodes.metrics import EpisodeResult
-from puma_env.episodes.robustness import bound_margins, loop_plant, max_sensitivity
+from puma_env.episodes.robustness import HeldLoops, bound_margins, loop_plant, max_sensitivity, sampled_plant
 from puma_env.episodes.setup import ROBUST, options_record
 from puma_env.reproduction.figures import convergence_plot
 from puma_env.reproduction.paper import GA_GENERATIONS, SCENARIOS
@@ -163,6 +163,14 @@ class ITSEObjective:
         return np.where(result.violated, infeasible, result.itse)
 
 
+def _loop_structure(episode: Episode) -> tuple:
+    """The loop model's structure of a PID episode: (timestep, delay, derivative filter, sampled plant of the
+    scenario's arm: its payload, masses and friction)."""
+    s, o = episode.servo.settings, episode.options
+    plant = sampled_plant(s.timestep, loop_plant(o.payload, o.mass_scale, o.friction_scale))
+    return s.timestep, s.delay, s.derivative_filter, plant
+
+
 def ms_constraint(episode: Episode | Sequence[Episode]) -> Callable[[np.ndarray], np.ndarray] | None:
     """The episode's Ms bound as a constraint on PID gain sets (n, 18) -> (n, 6), feasible where <= 0 (None
     without a bound): `robustness.bound_margins` with the servo's timestep, delay and derivative filter, on the
@@ -175,32 +183,41 @@ def ms_constraint(episode: Episode | Sequence[Episode]) -> Callable[[np.ndarray]
         constraints = [c for c in map(ms_constraint, episode) if c is not None]
         return None if not constraints else lambda gains: np.max([c(gains) for c in constraints], axis=0)
     bound = episode.options.ms_bound
-    if episode.servo is None or bound is None or episode.options.controller != "pid":
+    if bound is None or episode.options.controller != "pid":
         return None
-    s, o = episode.servo.settings, episode.options
-    plant = loop_plant(o.payload, o.mass_scale, o.friction_scale)
-    return lambda gains: bound_margins(gains, bound, s.timestep, s.delay, s.derivative_filter, plant)
+    structure = _loop_structure(episode)
+    return lambda gains: bound_margins(gains, bound, *structure)
 
 
 def loop_model(episode: Episode | Sequence[Episode]) -> Loops | None:
     """The PID's six joint loops as model-based methods (`tuners.migo`) see them: gain sets (n, 18) -> each joint
-    loop's Ms (n, 6) (`robustness.max_sensitivity`, with the servo's timestep, delay and derivative filter, or
-    the paper's PID without a servo, on the scenario's arm), and the episode's Ms bound (None on the paper
-    preset); None for computed torque, whose loops the model does not describe. For several episodes (a
-    scenario set), each loop's largest Ms over them."""
+    loop's Ms (n, 6), the others closed (`robustness.max_sensitivity`, with the servo's timestep, delay and
+    derivative filter, on the scenario's arm), the episode's Ms bound (None on the paper preset), and the
+    loops one at a time about a point (`robustness.HeldLoops`: the loops are coupled); None for computed
+    torque, whose loops the model does not describe. For several episodes (a scenario set), each loop's
+    largest Ms over them."""
     if not isinstance(episode, Episode):
         models = [loop_model(e) for e in episode]
         if any(m is None for m in models):
             return None
-        return Loops(lambda gains: np.max([m.sensitivity(gains) for m in models], axis=0), models[0].bound)
-    o = episode.options
-    if o.controller != "pid":
+        return Loops(lambda gains: np.max([m.sensitivity(gains) for m in models], axis=0), _tightest(models),
+                     lambda point, bound: Loops(lambda gains: np.max(
+                         [m.around(point, bound).sensitivity(gains) for m in models], axis=0)))
+    if episode.options.controller != "pid":
         return None
-    plant = loop_plant(o.payload, o.mass_scale, o.friction_scale)
-    if episode.servo is None:
-        return Loops(lambda gains: max_sensitivity(gains, o.timestep, plant=plant), o.ms_bound)
-    s = episode.servo.settings
-    return Loops(lambda gains: max_sensitivity(gains, s.timestep, s.delay, s.derivative_filter, plant), o.ms_bound)
+    structure = _loop_structure(episode)
+
+    def around(point: np.ndarray, bound: float) -> Loops:
+        held = HeldLoops(point, *structure)
+        return Loops(lambda gains: held.max_sensitivity(gains, bound))
+
+    return Loops(lambda gains: max_sensitivity(gains, *structure), episode.options.ms_bound, around)
+
+
+def _tightest(models: Sequence[Loops]) -> float | None:
+    """The tightest Ms bound of a scenario set's loop models (None where none has one)."""
+    bounds = [m.bound for m in models if m.bound is not None]
+    return min(bounds) if bounds else None
 
 
 @dataclass
