@@ -3,16 +3,19 @@
 Two views of one gain set, the figures by which Garpinger, Hägglund and
 Åström ("Criteria and trade-offs in PID design", IFAC PID 2012) judge a PID:
 
-* the joint loops, each decoupled and linear, exactly the model the Ms bound
-  is checked on (`puma_env.episodes.robustness`, with the preset's delay and
-  derivative filter, on the scenario's arm): the maximum sensitivity Ms and
-  complementary sensitivity Mt, the gain and phase margins and their
-  crossover frequencies (python-control's `stability_margins`), the closed
+* the joint loops, linear, each with the other five closed, exactly the model
+  the Ms bound is checked on (`puma_env.episodes.robustness`: the coupled arm
+  at qn, with the preset's delay and derivative filter, on the scenario's
+  arm): the maximum sensitivity Ms and complementary sensitivity Mt, the
+  gain margin (from the arm's poles: the factor on the loop's gains at which
+  it goes unstable) and the phase margin with their frequencies, the closed
   loop's bandwidth (where |T| falls below 1/√2) and its slowest pole's
-  damping, the step response of T = L/(1 + L) (rise 10-90%, overshoot, 2%
-  settling time, python-control's `step_info`), and the noise gain
-  max_ω |C·S| from the measured angle to the voltage (V/rad, and V per
-  encoder count where the encoders are quantized);
+  damping, the step response of T = 1 - S (rise 10-90%, overshoot, 2%
+  settling time, python-control's `step_info`), the noise gain max_ω |C·S|
+  from the measured angle to the voltage (V/rad, and V per encoder count
+  where the encoders are quantized), and how far the model's loop is from
+  the simulated arm's own (its stepping linearized at qn,
+  `puma_env.episodes.linearization`) up to the crossover, in gain and phase;
 * the tracking episode itself, coupled and nonlinear (`engine.trace`): each
   joint's peak and RMS armature voltage, peak current, the fraction of steps
   in voltage or current saturation, and the electrical energy ∫E·I dt.
@@ -47,15 +50,24 @@ class JointAnalysis:
     mt: float | None
     """Maximum complementary sensitivity, max_ω |T|, T = L/(1 + L)."""
     gain_margin: float | None
-    """The factor by which the loop gain may rise before the loop goes unstable (inf: without end)."""
+    """The factor by which the loop gain (its kp, ki, kd together) may rise before the arm goes unstable (inf:
+    a thousandfold and more); None for an arm that is unstable."""
     gain_reduction_margin: float | None
     """The factor below 1 by which the loop gain may fall before it goes unstable, for a conditionally stable
-    loop (the PID's integral on the motor's integrator makes most of them so); None where it may fall to 0."""
+    loop (the PID's integral on the motor's integrator makes most of them so); None where it may fall a
+    thousandfold, or the arm is unstable."""
     phase_margin_deg: float | None
+    """180° plus L's phase where |L| = 1 (the crossing nearest -180°); None for an unstable arm."""
     gain_crossover_rad_s: float | None
     """Where |L| = 1."""
     phase_crossover_rad_s: float | None
-    """Where the phase of L is -180° (NaN where it never is)."""
+    """The frequency at which the arm goes unstable when the loop gain rises by the gain margin (NaN where it
+    never does)."""
+    model_mismatch_gain: float | None
+    """The largest relative gap in |L| between the simulated arm's own loop (its stepping linearized,
+    `puma_env.episodes.linearization`) and the loop model's, up to the gain crossover."""
+    model_mismatch_phase_deg: float | None
+    """The same in L's phase, degrees."""
     bandwidth_rad_s: float | None
     """The lowest frequency where |T| < 1/√2."""
     slowest_pole_damping: float | None
@@ -80,13 +92,15 @@ class JointAnalysis:
 
 @dataclass(frozen=True)
 class LoopCurves:
-    """A joint loop's responses, for plots: on the sweep ω (rad/s) L, S and T = 1 - S, and T's step response."""
+    """A joint loop's responses, for plots: on the sweep ω (rad/s) L, S and T = 1 - S, T's step response, and the
+    simulated arm's own L (`puma_env.episodes.linearization`)."""
 
     omega: np.ndarray
     loop: np.ndarray
     sensitivity: np.ndarray
     step_t: np.ndarray
     step_y: np.ndarray
+    simulated_loop: np.ndarray
 
 
 @dataclass(frozen=True)
@@ -103,20 +117,25 @@ class Analysis:
     """Per joint, the loop's responses (empty for computed torque)."""
 
     def to_json(self) -> dict:
-        """The JSON document of `puma560 analyze --json` (NaN and inf written as strings)."""
+        """The JSON document of `puma560 analyze --json` (NaN and inf written as strings): the figures per joint,
+        and `model_mismatch`, the worst joint's gap between the simulated arm's loop and the model's (None for
+        computed torque)."""
         def value(x: object) -> object:
             return x if not isinstance(x, float) or math.isfinite(x) else str(x)
 
+        gain, phase = self.worst("model_mismatch_gain"), self.worst("model_mismatch_phase_deg")
+        mismatch = None if gain is None else {"gain": gain, "phase_deg": phase}
         return {"preset": self.preset, "controller": self.controller, "scenario": self.scenario,
-                "gains": list(self.gains), "itse": value(self.itse),
+                "gains": list(self.gains), "itse": value(self.itse), "model_mismatch": mismatch,
                 "joints": [{k: value(v) for k, v in asdict(j).items()} for j in self.joints]}
 
     def table(self) -> str:
-        """The figures as a text table, a row per figure and a column per joint."""
+        """The figures as a text table, a row per figure and a column per joint ("unstable" for the margins of
+        an unstable arm, "-" where a figure does not apply)."""
         rows = [f"{'figure':24s}" + "".join(f"{'joint ' + str(j.joint):>12s}" for j in self.joints)]
         for name in FIGURES:
-            cells = [getattr(j, name) for j in self.joints]
-            rows.append(f"{name:24s}" + "".join(f"{'-' if c is None else format(c, '.4g'):>12s}" for c in cells))
+            cells = [_cell(j, name) for j in self.joints]
+            rows.append(f"{name:24s}" + "".join(f"{c:>12s}" for c in cells))
         return "\n".join(rows)
 
     def worst(self, name: str) -> float | None:
@@ -132,6 +151,14 @@ class Analysis:
 
 FIGURES = tuple(f.name for f in fields(JointAnalysis) if f.name != "joint")
 """The figures of a joint, in the order of the printed table."""
+_MARGINS = ("gain_margin", "gain_reduction_margin", "phase_margin_deg")
+
+
+def _cell(joint: JointAnalysis, name: str) -> str:
+    value = getattr(joint, name)
+    if value is None:
+        return "unstable" if name in _MARGINS and joint.ms == math.inf else "-"
+    return format(value, ".4g")
 
 
 def analyze(gains: np.ndarray, trajectory: object = "circle", disturbance: object = False,
@@ -167,53 +194,46 @@ _LOOP_FIGURES = FIGURES[: FIGURES.index("peak_voltage")]
 """The figures of the linear loop (the rest are the episode's)."""
 
 
-def _loop_figures(gains: np.ndarray, options: EpisodeOptions) -> tuple[list[dict], tuple[LoopCurves, ...]]:
-    """Per joint, the linear loop's figures (see the module docstring) and its curves."""
-    import control
-    from numpy.polynomial import polynomial as P
+STEP_HORIZON = (1.0, 5.0)
+"""The step response's horizon, s: ten time constants of the slowest pole, within these bounds."""
 
+
+def _loop_figures(gains: np.ndarray, options: EpisodeOptions) -> tuple[list[dict], tuple[LoopCurves, ...]]:
+    """Per joint, the linear loop's figures (see the module docstring) and its curves, the simulator's loop
+    beside the model's."""
     from puma_env.episodes import robustness
+    from puma_env.episodes.linearization import simulated_plant
     from puma_env.episodes.servo import COUNTS_PER_RADIAN
 
     h = options.timestep
     delay, derivative_filter = bool(options.control_delay), options.derivative_filter
-    plant = robustness.loop_plant(options.payload, options.mass_scale, options.friction_scale)
-    structure = {"timestep": h, "delay": delay, "derivative_filter": derivative_filter, "plant": plant}
-    ms = robustness.max_sensitivity(gains, **structure)[0]
-    s = robustness.sensitivity(gains, **structure)[0]
+    plant = robustness.sampled_plant(h, robustness.loop_plant(options.payload, options.mass_scale,
+                                                               options.friction_scale))
+    structure = (h, delay, derivative_filter)
     omega = robustness.sweep_frequencies(h)
-    poles = robustness.closed_loop_poles(gains, **structure)[0]
-    polys = robustness.loop_polynomials(h, delay, derivative_filter, plant)
-    z = np.exp(1j * omega * h)
+    found = robustness.modes(gains, *structure, plant)
+    stable = bool(found.radius[0] < 1.0)
+    sensitivity = found.sensitivity(omega, h)[0]
+    loop = 1.0 / sensitivity - 1.0
+    simulated = 1.0 / robustness.modes(gains, *structure, simulated_plant(options)).sensitivity(omega, h)[0] - 1.0
+    peak = found.peak(h)[0]
+    angle_part = robustness.controller_responses(gains, omega, *structure)[0][0].T     # (6, F)
     out, curves = [], []
-    for j, (num_q, den_q, _, _) in enumerate(robustness.plant_polynomials(h, plant)):
-        kp, ki, kd = gains[j], gains[6 + j], gains[12 + j]
-        a0, a1, a2, a3 = polys[j]
-        feedback = kp * a1 + ki * a2 + kd * a3
-        loop = control.tf(np.trim_zeros(feedback[::-1], "f"), np.trim_zeros(a0[::-1], "f"), h)
-        margins = _margins(loop, h)
-        t = 1.0 - s[j]
+    for j in range(params.NJOINTS):
+        t = 1.0 - sensitivity[j]
+        margins = _margins(gains, j, omega, loop[j], structure, plant) if stable else _UNSTABLE_MARGINS
+        step_t, step_y = _step_response(found, j, h) if stable else (np.empty(0), np.empty(0))
+        step = control_step_info(step_y, step_t) if stable else {}
         below = np.flatnonzero(np.abs(t) < 1 / math.sqrt(2))
-        dominant = poles[j][np.argmax(np.abs(poles[j]))]
-        pole_s = np.log(complex(dominant)) / h
-        closed = control.feedback(loop, 1)
-        stable = ms[j] < np.inf
-        response = control.step_response(closed) if stable else None
-        step = control.step_info(response.outputs, response.time, SettlingTimeThreshold=0.02) if stable else {}
-        curves.append(LoopCurves(omega, P.polyval(z, feedback) / P.polyval(z, a0), s[j],
-                                 response.time if stable else np.empty(0), response.outputs if stable else np.empty(0)))
-        # The controller's part on the measured angle (the derivative too, where it differentiates the angle):
-        # C·S = (that part of L's numerator) / (the characteristic polynomial · G).
-        measured = feedback if derivative_filter is not None else kp * a1 + ki * a2
-        char = a0 + feedback
-        cs = P.polyval(z, measured) * P.polyval(z, den_q) / (P.polyval(z, char) * P.polyval(z, num_q))
-        noise = float(np.max(np.abs(cs)))
+        curves.append(LoopCurves(omega, loop[j], sensitivity[j], step_t, step_y, simulated[j]))
+        noise = float(np.max(np.abs(angle_part[j] * sensitivity[j])))
         out.append({
-            "ms": float(ms[j]),
-            "mt": float(np.max(np.abs(t))) if ms[j] < np.inf else math.inf,
+            "ms": float(peak[j]) if stable else math.inf,
+            "mt": float(np.max(np.abs(t))) if stable else math.inf,
             **margins,
+            **_mismatch(omega, loop[j], simulated[j], margins["gain_crossover_rad_s"]),
             "bandwidth_rad_s": float(omega[below[0]]) if below.size else math.nan,
-            "slowest_pole_damping": float(-pole_s.real / abs(pole_s)) if abs(pole_s) > 0 else 1.0,
+            "slowest_pole_damping": _slowest_damping(found, j, h),
             "rise_time_s": float(step.get("RiseTime", math.nan)),
             "overshoot": float(step.get("Overshoot", math.nan)) / 100.0,
             "settling_time_s": float(step.get("SettlingTime", math.nan)),
@@ -223,29 +243,82 @@ def _loop_figures(gains: np.ndarray, options: EpisodeOptions) -> tuple[list[dict
     return out, tuple(curves)
 
 
-def _margins(loop: object, timestep: float) -> dict:
-    """The gain margin (the factor by which the gain may rise; inf if it may rise without end), the gain
-    reduction margin of a conditionally stable loop (the factor by which it may fall; None if it may fall to
-    zero), and the phase margin, with their crossovers, rad/s.
+_UNSTABLE_MARGINS = {"gain_margin": None, "phase_crossover_rad_s": math.nan, "gain_reduction_margin": None,
+                     "phase_margin_deg": None, "gain_crossover_rad_s": math.nan}
+"""An unstable arm's loops have no margins: the table says so ("unstable")."""
 
-    python-control finds every crossing of |L| = 1 and of the negative real axis on the frequency response
-    (its polynomial method is ill-conditioned here, with the integrators' poles at z = 1); crossings it
-    reports that the response does not confirm (at ω = 0) are dropped.
+
+def _margins(gains: np.ndarray, joint: int, omega: np.ndarray, loop: np.ndarray, structure: tuple,
+             plant: object) -> dict:
+    """A stable loop's gain margin (the factor on its kp, ki, kd together, the other joints held, at which the
+    coupled arm goes unstable; inf if it stays stable to a thousandfold), its gain reduction margin (the factor
+    below 1 at which it does, for a conditionally stable loop; None if it may fall a thousandfold), the
+    frequency at which the arm goes unstable at the gain margin, and the phase margin at the crossover of
+    |L| = 1 nearest to -180°, with that crossover, rad/s.
+
+    The margins come from the arm's poles (`robustness.stability_factor`), not from crossings of the sweep,
+    so a loop whose phase creeps along -180° at low frequency (the paper's type-2 loops) reports no
+    spurious margin there.
     """
+    from puma_env.episodes import robustness
+
+    h = structure[0]
+    rise = robustness.stability_factor(gains, joint, True, *structure, plant)
+    fall = robustness.stability_factor(gains, joint, False, *structure, plant)
+    crossing = math.nan
+    if rise is not None:
+        poles = robustness.closed_loop_poles(robustness.scaled_loop(gains, joint, rise * (1 + 1e-5)), *structure,
+                                             plant)[0]
+        crossing = float(abs(np.angle(poles[np.argmax(np.abs(poles))])) / h)
+    magnitude = np.log(np.abs(loop))
+    crossings = np.flatnonzero(np.sign(magnitude[:-1]) != np.sign(magnitude[1:]))
+    pm, w_gc = math.inf, math.nan
+    for k in crossings:
+        share = magnitude[k] / (magnitude[k] - magnitude[k + 1])
+        w = float(np.exp(np.log(omega[k]) + share * np.log(omega[k + 1] / omega[k])))
+        value = loop[k] + share * (loop[k + 1] - loop[k])
+        margin = float(np.degrees(np.angle(-value)))
+        if abs(margin) < abs(pm):
+            pm, w_gc = margin, w
+    return {"gain_margin": math.inf if rise is None else rise, "phase_crossover_rad_s": crossing,
+            "gain_reduction_margin": fall, "phase_margin_deg": pm, "gain_crossover_rad_s": w_gc}
+
+
+def _mismatch(omega: np.ndarray, model: np.ndarray, simulated: np.ndarray, crossover: float) -> dict:
+    """The largest relative gap in |L| and in L's phase (deg) between the simulator's loop and the model's, up
+    to the model's gain crossover (the whole sweep where there is none)."""
+    upto = omega <= crossover if np.isfinite(crossover) else np.ones(len(omega), bool)
+    ratio = simulated[upto] / model[upto]
+    return {"model_mismatch_gain": float(np.max(np.abs(np.abs(ratio) - 1.0))),
+            "model_mismatch_phase_deg": float(np.max(np.abs(np.degrees(np.angle(ratio)))))}
+
+
+def _slowest_damping(found: object, joint: int, timestep: float) -> float:
+    """Damping ratio of the closed-loop pole nearest the unit circle among those the joint's loop shows (a
+    residue of its sensitivity above 1e-6 of its largest), mapped to s = ln(z)/h."""
+    residues = np.abs(found.residues[0, joint])
+    shown = residues > 1e-6 * residues.max()
+    poles = found.poles[0][shown]
+    pole_s = np.log(complex(poles[np.argmax(np.abs(poles))])) / timestep
+    return float(-pole_s.real / abs(pole_s)) if abs(pole_s) > 0 else 1.0
+
+
+def _step_response(found: object, joint: int, timestep: float) -> tuple[np.ndarray, np.ndarray]:
+    """T = 1 - S_jj's response to a unit step of the reference, from its modes: T(z) = -Σ_i r_i/(z - λ_i), so
+    its impulse response is -Σ_i r_i·λ_i^(k-1) for k >= 1; over ten time constants of the slowest pole."""
+    poles, residues = found.poles[0], found.residues[0, joint]
+    slowest = np.min(np.abs(np.log(poles[np.abs(residues) > 1e-6 * np.abs(residues).max()]))) / timestep
+    horizon = float(np.clip(10.0 / slowest, *STEP_HORIZON)) if slowest > 0 else STEP_HORIZON[1]
+    k = np.arange(1, round(horizon / timestep) + 1)
+    impulse = -(poles[None, :] ** (k[:, None] - 1) @ residues).real
+    return np.concatenate([[0.0], k * timestep]), np.concatenate([[0.0], np.cumsum(impulse)])
+
+
+def control_step_info(response: np.ndarray, times: np.ndarray) -> dict:
+    """python-control's `step_info` of a step response (rise 10-90%, overshoot, 2% settling)."""
     import control
 
-    gms, pms, _, w_pcs, w_gcs, _ = control.stability_margins(loop, returnall=True, method="frd")
-    response = lambda w: complex(loop(np.exp(1j * w * timestep)))  # noqa: E731
-    phase = [(g, w) for g, w in zip(gms, w_pcs, strict=True) if w > 0 and g > 0 and response(w).real < 0
-             and abs(response(w).imag) <= 1e-4 * abs(response(w))]
-    gain = [(p, w) for p, w in zip(pms, w_gcs, strict=True) if w > 0 and abs(abs(response(w)) - 1) <= 1e-4]
-    rising = [(g, w) for g, w in phase if g > 1]
-    falling = [(g, w) for g, w in phase if g < 1]
-    gm, w_pc = min(rising) if rising else (math.inf, math.nan)
-    pm, w_gc = min(gain) if gain else (math.inf, math.nan)
-    return {"gain_margin": float(gm), "phase_crossover_rad_s": float(w_pc),
-            "gain_reduction_margin": float(max(falling)[0]) if falling else None,
-            "phase_margin_deg": float(pm), "gain_crossover_rad_s": float(w_gc)}
+    return control.step_info(response, timepts=times, SettlingTimeThreshold=0.02)
 
 
 def _effort_figures(traced: EpisodeTrace, options: EpisodeOptions,

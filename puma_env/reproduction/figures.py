@@ -191,6 +191,10 @@ def itse_bars(ours: dict[str, list[float]], paper: dict[str, tuple[float, ...]],
     _save(fig, path)
 
 
+def _shown(value: float | None) -> str:
+    return "unstable" if value is None else f"{value:.3g}"
+
+
 def loop_plots(analysis: Analysis, out_dir: str | Path) -> list[Path]:
     """Per joint, `joint<j>.png` in out_dir: the Bode plot of L, |S| and |T| with the Ms and Mt marks, and the
     step response of T (`puma_env.episodes.analysis`); the paths written."""
@@ -201,14 +205,18 @@ def loop_plots(analysis: Analysis, out_dir: str | Path) -> list[Path]:
         fig = Figure(figsize=(11, 7.5), dpi=110)
         (gain, phase), (sens, step) = fig.subplots(2, 2).reshape(2, 2)
         w = curves.omega
-        gain.semilogx(w, 20 * np.log10(np.abs(curves.loop)), color="C0")
+        for values, style, label in ((curves.loop, {"color": "C0"}, "loop model"),
+                                     (curves.simulated_loop, {"color": "C3", "ls": "--"}, "simulated arm")):
+            gain.semilogx(w, 20 * np.log10(np.abs(values)), label=label, **style)
+            degrees = np.degrees(np.unwrap(np.angle(values)))
+            phase.semilogx(w, degrees - 360.0 * np.ceil(degrees[0] / 360.0), label=label, **style)  # from (-360, 0]
         gain.axhline(0.0, color="0.6", lw=0.8)
-        gain.set(ylabel="|L| (dB)", title=f"joint {figures.joint}: loop L = C·G")
-        degrees = np.degrees(np.unwrap(np.angle(curves.loop)))
-        phase.semilogx(w, degrees - 360.0 * np.ceil(degrees[0] / 360.0), color="C0")  # starts in (-360, 0]
+        gain.set(ylabel="|L| (dB)", title=f"joint {figures.joint}: loop L, the other joints closed")
+        gain.legend(fontsize=8)
         phase.axhline(-180.0, color="0.6", lw=0.8)
         phase.set(ylabel="phase of L (deg)", xlabel="ω (rad/s)",
-                  title=f"GM {figures.gain_margin:.3g}, PM {figures.phase_margin_deg:.3g}°")
+                  title=f"GM {_shown(figures.gain_margin)}, PM {_shown(figures.phase_margin_deg)}°; model vs "
+                        f"simulated: {100 * figures.model_mismatch_gain:.2g}%, {figures.model_mismatch_phase_deg:.2g}°")
         sens.semilogx(w, 20 * np.log10(np.abs(curves.sensitivity)), color="C1", label="|S|")
         sens.semilogx(w, 20 * np.log10(np.abs(1 - curves.sensitivity)), color="C2", label="|T|")
         sens.axhline(20 * np.log10(figures.ms), color="C1", ls="--", lw=0.8, label=f"Ms = {figures.ms:.3g}")
