@@ -13,7 +13,8 @@ prints:
   arm): 1 means the two agree;
 * the shipped gains' ITSE on the paper's four scenarios (the Ms bound off, so
   that every episode runs), relative to the most accurate setting's;
-* the cost per arm and sample: 60 butterfly+D episodes on one thread, µs.
+* the cost per arm and sample: 8 butterfly+D episodes on one thread, µs (the per-arm cost does not depend
+  on the batch; `benchmarks/bench_episode.py --against` times the default against another checkout).
 
 Then it names the cheapest setting within 2% of the converged boundary on
 every joint of both presets. Writes the table as Markdown with --markdown FILE.
@@ -44,7 +45,7 @@ QUICK_SETTINGS = [(1, "Euler", True), (1, "Euler", False), (16, "Euler", False),
 SCENARIOS = (("circle", False), ("circle", True), ("butterfly", False), ("butterfly", True))
 TOLERANCE = 0.02
 """The boundary's allowed distance from the converged one."""
-POPULATION = 60
+POPULATION = 8
 
 
 def _structure(preset: str) -> tuple:
@@ -72,7 +73,7 @@ def itse(preset: str, stepping: dict) -> np.ndarray:
 
 
 def cost(preset: str, stepping: dict) -> float:
-    """µs per arm and sample of 60 butterfly+D episodes on one thread (best of two, after a warm-up)."""
+    """µs per arm and sample of `POPULATION` butterfly+D episodes on one thread (best of two, after a warm-up)."""
     gains = np.tile(tuned_gains(preset), (POPULATION, 1)) * np.linspace(0.9, 1.1, POPULATION)[:, None]
     with Episode(trajectory="butterfly", disturbance=True, preset=preset, ms_bound=None, **stepping) as episode:
         episode.run(gains[:2], nthread=1)

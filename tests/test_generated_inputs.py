@@ -38,6 +38,7 @@ from puma_env.episodes.controllers import gain_bounds, load_gains, untuned_gains
 from puma_env.episodes.presets import PRESETS
 from puma_env.episodes.trajectories import MAX_STEPS, tool_rotation
 from puma_env.model import params
+from puma_env.model.options import INTEGRATORS, MAX_SUBSTEPS
 
 pytestmark = pytest.mark.filterwarnings("ignore:overflow encountered:RuntimeWarning")  # gains up to 1e300
 
@@ -341,7 +342,25 @@ def _option_values(name: str) -> st.SearchStrategy[tuple[object, bool | None]]:
         return st.one_of(st.sampled_from(allowed), JUNK).map(
             lambda v: (v, (v is None or isinstance(v, str)) and v in allowed))
     return {"initial_q": _initial_q, "rotation": _rotation, "config": _config, "disturbance_joints": _joints,
-            "disturbance": _disturbance, "timestep": _timestep}[name]()
+            "disturbance": _disturbance, "timestep": _timestep, "substeps": _substeps, "integrator": _integrator,
+            "actearly": _actearly}[name]()
+
+
+def _substeps() -> st.SearchStrategy[tuple[object, bool]]:
+    values = st.one_of(st.integers(-2, MAX_SUBSTEPS + 2), st.sampled_from([2.0, True, np.int64(3)]), SPECIAL, JUNK)
+    return values.map(lambda v: (v, isinstance(v, int | np.integer) and not isinstance(v, bool)
+                                 and 1 <= v <= MAX_SUBSTEPS))
+
+
+def _integrator() -> st.SearchStrategy[tuple[object, bool]]:
+    """Every integrator goes with the default actearly (off); "RK4-forward" needs it off."""
+    values = st.one_of(st.sampled_from([*INTEGRATORS, "euler", "RK45"]), JUNK)
+    return values.map(lambda v: (v, isinstance(v, str) and v in INTEGRATORS))
+
+
+def _actearly() -> st.SearchStrategy[tuple[object, bool]]:
+    """With the default integrator, RK4-forward, actearly must be off: True is refused, naming it."""
+    return st.one_of(st.booleans(), JUNK).map(lambda v: (v, v is False))
 
 
 def _good_current_limit(value: object) -> bool:
