@@ -12,7 +12,7 @@ from puma_env.episodes.gains import gain_bounds, untuned_gains
 from puma_env.episodes.hardware import ServoEpisode
 from puma_env.episodes.presets import AMPLIFIER_CURRENT_LIMIT, PRESET_OPTIONS
 from puma_env.episodes.robustness import closed_loop_poles, max_sensitivity
-from puma_env.episodes.servo import decoded_angles, encoder_counts
+from puma_env.episodes.servo import ServoSettings, decoded_angles, encoder_counts
 from puma_env.model import params
 
 HARDWARE = PRESET_OPTIONS["hardware"]
@@ -65,14 +65,15 @@ def test_each_effect_changes_the_episode():
         assert abs(itse - paper) > 1e-6 * paper, effect
 
 
-def test_servo_runner_with_every_effect_off_is_the_paper_engine():
+def test_the_paper_preset_runs_the_servo_law_with_every_effect_off():
+    """One servo code path: the paper preset's episode is the servo runner with no servo effect on, and scores
+    what the paper's loop stepped in plain Python scores."""
     gains = _gains_near_k0(3, seed=4, spread=3.0)
     episode = Episode(trajectory="butterfly", disturbance=True, duration=1.0)
-    assert episode.servo is None
-    servo = ServoEpisode(episode.options, episode.reference, episode.disturbance_torque)
-    np.testing.assert_allclose(servo.run(gains, 2).itse, episode.run(gains).itse, rtol=1e-9)
+    assert isinstance(episode.servo, ServoEpisode)
+    assert episode.servo.settings == ServoSettings()
     ref = paper_loop.run(gains[0], episode.reference, episode.disturbance_torque)
-    assert servo.run(gains[:1], 1).itse[0] == pytest.approx(ref["itse"], rel=1e-9)
+    assert episode.run(gains[:1]).itse[0] == pytest.approx(ref["itse"], rel=1e-9)
 
 
 def test_hardware_episodes_are_bit_identical_at_any_thread_count():
@@ -84,32 +85,39 @@ def test_hardware_episodes_are_bit_identical_at_any_thread_count():
             np.testing.assert_array_equal(getattr(runs[0], name), getattr(other, name))
 
 
-def test_compiled_stepping_is_rollouts_one_step_at_a_time():
-    """The compiled loop (servo law, then mj_step through MuJoCo's C API) against the law stepped by
-    mujoco.rollout one step per call: the same joint trajectories, bit for bit."""
+@pytest.mark.parametrize("stepping", [{"integrator": "Euler", "actearly": True},
+                                      {"integrator": "Euler", "substeps": 3}, {"integrator": "implicitfast"}])
+def test_compiled_stepping_with_mujocos_integrators_is_rollouts(stepping):
+    """With MuJoCo's own integrators, the compiled loop (servo law, then `substeps` mj_step through MuJoCo's C
+    API, the voltages held) against the law stepped by mujoco.rollout, `substeps` steps per call: the same
+    joint trajectories, bit for bit."""
     import mujoco
     from mujoco import rollout
 
     from puma_env.episodes.servo import ServoLaw
 
     gains = _gains_near_k0(3, seed=11)
-    episode = Episode(trajectory="circle", disturbance=True, duration=0.3, preset="hardware", ms_bound=None)
+    episode = Episode(trajectory="circle", disturbance=True, duration=0.3, preset="hardware", ms_bound=None,
+                      **stepping)
+    substeps = episode.options.substeps
     servo = episode.servo
     kept = servo.simulate(gains, nthread=2, keep=True)[1]
     law = ServoLaw(servo.settings, gains[:, :6], gains[:, 6:12], gains[:, 12:])
     state = np.tile(servo.initial_state, (len(gains), 1))
     qpos, qvel = servo.qpos, servo.qvel
     law.start(state[:, qpos], state[:, qvel])
-    controls = np.empty((len(gains), 1, 12))
-    after = np.empty((len(gains), 1, state.shape[1]))
+    controls = np.empty((len(gains), substeps, 12))
+    after = np.empty((len(gains), substeps, state.shape[1]))
     data = [mujoco.MjData(servo.model)]
     spec = mujoco.mjtState.mjSTATE_CTRL | mujoco.mjtState.mjSTATE_QFRC_APPLIED
     with rollout.Rollout(nthread=0) as pool:
         for step in range(servo.nsteps):
-            controls[:, 0, :6] = law.command(state[:, qpos], state[:, qvel], servo.q_ref[step], servo.qd_ref[step])
-            controls[:, 0, 6:] = servo.joint_torque[step]
-            pool.rollout([servo.model] * len(gains), data, state, controls, control_spec=spec, nstep=1, state=after)
-            state = after[:, 0].copy()
+            controls[:, :, :6] = law.command(state[:, qpos], state[:, qvel], servo.q_ref[step],
+                                             servo.qd_ref[step])[:, None]
+            controls[:, :, 6:] = servo.joint_torque[step]
+            pool.rollout([servo.model] * len(gains), data, state, controls, control_spec=spec, nstep=substeps,
+                         state=after)
+            state = after[:, -1].copy()
             np.testing.assert_array_equal(kept[:, step + 1], state[:, qpos])
 
 
@@ -117,7 +125,6 @@ def test_paper_preset_is_the_default_and_unchanged():
     gains = _gains_near_k0(2, seed=1)
     default = Episode(trajectory="circle", duration=0.5)
     explicit = Episode(trajectory="circle", duration=0.5, preset="paper")
-    assert default.servo is None and explicit.servo is None
     np.testing.assert_array_equal(default.run(gains).itse, explicit.run(gains).itse)
     assert default.options.voltage_limit is None and not default.options.start_on_path
     np.testing.assert_array_equal(gain_bounds()[1], gain_bounds("paper")[1])
@@ -204,27 +211,45 @@ def test_hardware_box_contains_every_joint_loop_that_keeps_the_ms_bound():
 
 
 def test_max_sensitivity_against_python_control():
-    """Ms and poles from an independent construction: python-control's c2d, series and feedback."""
+    """Ms and the closed loop's poles from an independent construction: the arm linearized at qn from the DH
+    equations of motion (tests/reference/dh_dynamics.py: M and gravity's stiffness), the paper's motors, as a
+    python-control state space sampled by its zero-order hold, each joint's servo law as a transfer function,
+    the six loops closed together by python-control; each joint's Ms the peak of the diagonal of the input
+    sensitivity (I + C·P)⁻¹ on a dense sweep."""
     import control
+    from reference import dh_dynamics
+
     gains = _gains_near_k0(1, seed=2, spread=2.0)[0]
-    h, tf = 1e-3, 2.5e-3
-    J = puma_env.episodes.gains.nominal_inertia()
-    ms = max_sensitivity(gains, delay=True, derivative_filter=tf)[0]
-    poles = closed_loop_poles(gains, delay=True, derivative_filter=tf)[0]
+    h, tf, n = 1e-3, 2.5e-3, params.NJOINTS
+    qn = np.array(params.NAMED_POSES["qn"])
+    inertia = dh_dynamics.inertia_matrix(qn)
+    step = 1e-6
+    stiffness = np.array([(dh_dynamics.bias(qn + step * e, np.zeros(n)) - dh_dynamics.bias(qn - step * e, np.zeros(n)))
+                          / (2 * step) for e in np.eye(n)]).T
+    inv = np.linalg.inv(inertia)
+    torque = np.array([m.N * m.Km for m in params.MOTORS])
+    a = np.block([
+        [np.zeros((n, n)), np.eye(n), np.zeros((n, n))],
+        [-inv @ stiffness, -inv @ np.diag(params.VISCOUS), inv @ np.diag(torque)],
+        [np.zeros((n, n)), -np.diag([m.Ke * m.N / m.L for m in params.MOTORS]),
+         -np.diag([m.R / m.L for m in params.MOTORS])]])
+    b = np.vstack([np.zeros((2 * n, n)), np.diag([1 / m.L for m in params.MOTORS])])
+    plant = control.sample_system(control.ss(a, b, np.hstack([np.eye(n), np.zeros((n, 2 * n))]), 0), h, "zoh")
     z = control.TransferFunction.z
-    for j, m in enumerate(params.MOTORS):
-        s = control.TransferFunction.s
-        plant = m.N * m.Km / (s * ((m.L * s + m.R) * (J[j] * s + m.B * m.N**2) + m.N**2 * m.Km * m.Ke))
-        plant_d = control.sample_system(plant, h, method="zoh")
-        kp, ki, kd = gains[j], gains[6 + j], gains[12 + j]
-        controller = kp + ki * h / (z - 1) + kd * (z - 1) / ((tf + h) * z - tf)
-        loop = control.minreal(controller * plant_d / z, verbose=False)
-        omega = np.geomspace(1e-2, math.pi / h, 20000)
-        response = loop(np.exp(1j * omega * h))
-        assert ms[j] == pytest.approx(np.max(1 / np.abs(1 + response)), rel=1e-3)
-        closed = control.feedback(loop, 1)
-        expected = np.sort(np.abs(control.poles(closed)))[-1]
-        assert np.abs(poles[j]).max() == pytest.approx(expected, rel=1e-6)
+    laws = [(gains[j] + gains[6 + j] * h / (z - 1) + gains[12 + j] * (z - 1) / ((tf + h) * z - tf)) / z
+            for j in range(n)]
+    controller = control.append(*[control.ss(law) for law in laws])
+    closed = control.feedback(plant, controller)
+    expected_radius = np.abs(control.poles(closed)).max()
+    omega = np.geomspace(1e-2, math.pi / h, 20000)
+    p_response = plant(np.exp(1j * omega * h))                      # (6, 6, F)
+    c_response = np.array([law(np.exp(1j * omega * h)) for law in laws])  # (6, F)
+    ratio = np.moveaxis(c_response[:, None, :] * p_response, -1, 0)
+    expected = np.abs(np.diagonal(np.linalg.inv(np.eye(n) + ratio), axis1=1, axis2=2)).max(axis=0)
+    ms = max_sensitivity(gains, delay=True, derivative_filter=tf)[0]
+    np.testing.assert_allclose(ms, expected, rtol=1e-3)
+    assert np.abs(closed_loop_poles(gains, delay=True, derivative_filter=tf)[0]).max() == pytest.approx(
+        expected_radius, rel=1e-6)
 
 
 def test_gains_that_break_the_bound_are_flagged_not_simulated():
@@ -303,8 +328,10 @@ def test_encoder_resolution_agrees_with_corkes_gear_ratios():
     np.testing.assert_allclose(counts_per_rev, [1000, 800, 1000, 1000, 1000, 500], rtol=2e-4)
 
 
-def test_bound_violation_is_zero_inside_and_grows_continuously_through_the_stability_limit():
-    from puma_env.episodes.robustness import bound_violation
+def test_bound_violation_is_zero_inside_and_grows_through_the_stability_limit():
+    """Along joint 1's kp: the violation is zero inside the bound and never falls moving out; joint 1's own
+    margin rises continuously through the stability limit (its loop is the one that goes unstable)."""
+    from puma_env.episodes.robustness import bound_margins, bound_violation
 
     hardware = {"delay": True, "derivative_filter": HARDWARE["derivative_filter"]}
     k0 = untuned_gains()
@@ -314,9 +341,11 @@ def test_bound_violation_is_zero_inside_and_grows_continuously_through_the_stabi
     gains = np.tile(k0, (len(scales), 1))
     gains[:, 0] *= scales
     v = bound_violation(gains, 2.0, **hardware)
-    radius = np.abs(closed_loop_poles(gains, **hardware)[:, 0]).max(axis=1)
+    radius = np.abs(closed_loop_poles(gains, **hardware)).max(axis=1)
     assert np.all(np.diff(v) >= -1e-9), "moving further out never looks nearer to feasible"
-    assert np.all(v[radius >= 1.0] > 0) and np.all(np.abs(np.diff(v)) < 0.05), "no jump at the stability limit"
+    assert np.any(radius >= 1.0) and np.all(v[radius >= 1.0] > 0)
+    own = bound_margins(gains, 2.0, **hardware)[:, 0]
+    assert np.all(np.diff(own) >= -1e-9) and np.all(np.abs(np.diff(own)) < 0.05), "no jump at the stability limit"
     ms = max_sensitivity(gains, **hardware)[:, 0]
     np.testing.assert_array_equal(v > 0, ms > 2.0)
 

@@ -320,8 +320,11 @@ def bound_margins(gains: np.ndarray, bound: float, timestep: float = params.TIME
 
     For a stable arm 1/bound - 1/|S_jj|max (negative inside the bound: how much
     farther than 1/bound the Nyquist curve passes by -1), for an unstable one
-    1/bound + (ρ - 1) > 0 on every joint; a constraint function for methods that keep every
-    point they evaluate feasible (`tuners.least_squares`).
+    1/bound + (ρ - 1) > 0 on every joint (the arm's loops are unstable together);
+    continuous at the stability limit on the joint whose loop goes unstable (its
+    |S| peak grows without end as ρ reaches 1) and growing past it; a constraint
+    function for methods that keep every point they evaluate feasible
+    (`tuners.least_squares`).
     """
     peak, radius = _margins(gains, timestep, delay, derivative_filter, plant)
     return np.where(radius[:, None] < 1.0, 1.0 / bound - 1.0 / peak, 1.0 / bound + radius[:, None] - 1.0)
@@ -334,11 +337,11 @@ def bound_violation(gains: np.ndarray, bound: float, timestep: float = params.TI
 
     Per joint, for a stable arm max(0, 1/bound - 1/|S_jj|max) (how much closer
     than 1/bound the Nyquist curve passes by -1), and for an unstable one
-    1/bound + (ρ - 1), with ρ the closed loop's spectral radius; summed over
-    joints. It is continuous in the gains (at the stability limit a Nyquist curve
-    passes through -1 as ρ reaches 1) and grows the further a loop is from
-    the bound, also past its stability limit (where |S|max falls again), which
-    lets a tuner move an infeasible point towards the feasible set
+    1/bound + (ρ - 1), with ρ the closed loop's spectral radius (`bound_margins`);
+    summed over joints. It grows the further a loop is from the bound, also past the
+    stability limit (where |S|max falls again), so an unstable gain set always
+    looks further from feasible than a stable one, which lets a tuner move an
+    infeasible point towards the feasible set
     (`puma_env.reproduction.tuning.ITSEObjective`).
     """
     return np.maximum(0.0, bound_margins(gains, bound, timestep, delay, derivative_filter, plant)).sum(axis=-1)
