@@ -1,10 +1,10 @@
 """Episode engine speed and memory, measured side by side in one run.
 
-Prints per simulated step the cost of (a) the engine (`Episode.run`: on-board
-PID, chunked rollouts, scoring), (b) bare `mujoco.rollout` of the same
-compiled models with the same open-loop controls, whole episodes, no scoring
-(the floor), (c) the plain-Python paper loop of tests/reference (PID in
-numpy, one `mj_step` per call); the engine's 1 -> 2 thread speed-up;
+Prints per 1 ms sample the cost of (a) the engine (`Episode.run`: the servo
+law and one RK4-forward step per sample in the compiled loop, scoring), (b)
+the same episodes with the legacy stepping (one MuJoCo Euler step per sample,
+`LEGACY_STEPPING`), (c) the plain-Python paper loop of tests/reference (PID in
+numpy, the Runge-Kutta step written out); the engine's 1 -> 2 thread speed-up;
 episodes per second; the projected wall time of the paper's GA protocol
 (60 x 500 episodes); and the hardware preset's cost against the paper
 preset's for the same 60 gain sets (its servo stepped outside the model), with
@@ -15,10 +15,10 @@ cost against the PID's on both presets (`bench_computed_torque`).
 
 Then the footprint, each figure in a fresh interpreter: the time `import puma_env` takes and whether it
 loaded numba or scipy.signal; the peak RSS of a 60-episode butterfly batch with disturbance on the paper
-and on the hardware preset; and the compiled loops of the digital servo's PID and of computed torque, per
-arm and step (60 butterfly+D hardware episodes, Ms bound off, one thread). With `--against DIR` (another
-checkout of the project, e.g. an older commit) the loops of DIR are timed beside this one's, alternately,
-and their ratios printed.
+and on the hardware preset; and the episodes' cost per arm and sample of the PID on both presets and of
+computed torque (60 butterfly+D episodes, Ms bound off, one thread). With `--against DIR` (another checkout
+of the project, e.g. an older commit) those of DIR are timed beside this one's, alternately, and their
+ratios printed.
 
 Run: python benchmarks/bench_episode.py [--footprint-only] [--against DIR]
 """
@@ -34,10 +34,10 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
-from mujoco import rollout
 
-from puma_env.episodes.engine import CONTROL_SPEC, Episode
+from puma_env.episodes.engine import Episode
 from puma_env.episodes.gains import gain_bounds
+from puma_env.model.options import LEGACY_STEPPING
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
 from reference import paper_loop
@@ -98,7 +98,8 @@ from puma_env.episodes.engine import Episode
 controller = {controller!r}
 lo, hi = gain_bounds(controller)
 gains = np.exp(np.random.default_rng(0).uniform(np.log(lo), np.log(hi), size=({population}, len(lo))))
-episode = Episode(trajectory="butterfly", disturbance=True, preset="hardware", ms_bound=None, controller=controller)
+options = {{"ms_bound": None}} if {preset!r} == "hardware" else {{}}
+episode = Episode(trajectory="butterfly", disturbance=True, preset={preset!r}, controller=controller, **options)
 episode.run(gains[:2], nthread=1)  # compiles the loop
 best = float("inf")
 for _ in range({repeats}):
@@ -107,9 +108,9 @@ for _ in range({repeats}):
     best = min(best, time.perf_counter() - start)
 print(best / ({population} * episode.nsteps) * 1e6)
 """
-"""A compiled loop's cost per arm and step, us, for `controller` (the PID's servo or computed torque), with only
-the API every version of it has."""
-LOOPS = ("pid", "computed_torque")
+"""An episode's cost per arm and sample, us, for `controller` (the PID's servo or computed torque) on `preset`,
+with only the API every version of it has (before the converged plant, the paper preset's PID ran on board)."""
+LOOPS = (("pid", "hardware"), ("computed_torque", "hardware"), ("pid", "paper"))
 
 
 def _footprint(against: Path | None) -> None:
@@ -121,47 +122,44 @@ def _footprint(against: Path | None) -> None:
         for preset in ("paper", "hardware"):
             print(f"  {where.name}: peak RSS, {POPULATION} butterfly+D episodes, {preset} preset: "
                   f"{_peak_rss_mb(preset, where):.0f} MB")
-    for controller in LOOPS:
-        code = SERVO_LOOP.format(controller=controller, population=POPULATION, repeats=REPEATS)
+    for controller, preset in LOOPS:
+        code = SERVO_LOOP.format(controller=controller, preset=preset, population=POPULATION, repeats=REPEATS)
         here, there = [], []
         for _ in range(REPEATS):  # alternately, so that both see the same load on a shared machine
             here.append(float(_fresh(code)))
             if against is not None:
                 there.append(float(_fresh(code, against)))
-        print(f"  {ROOT.name}: {controller} loop, {POPULATION} butterfly+D hardware episodes (Ms bound off), "
-              f"1 thread: {min(here):.3f} us per arm and step (best of {REPEATS} runs of {REPEATS})")
+        print(f"  {ROOT.name}: {controller}, {POPULATION} butterfly+D {preset} episodes (Ms bound off), "
+              f"1 thread: {min(here):.3f} us per arm and sample (best of {REPEATS} runs of {REPEATS})")
         if against is not None:
-            print(f"  {against.name}: the same, {min(there):.3f} us per arm and step; "
+            print(f"  {against.name}: the same, {min(there):.3f} us per arm and sample; "
                   f"{ROOT.name} / {against.name}: {min(here) / min(there):.3f}")
 
 
 def _bench(trajectory: str, gains: np.ndarray) -> None:
     episode = Episode(trajectory=trajectory, disturbance=True)
+    legacy = Episode(trajectory=trajectory, disturbance=True, **LEGACY_STEPPING)
     steps = POPULATION * episode.nsteps
-    episode.run(gains)  # builds the per-candidate models once, as a tuner would
+    for e in (episode, legacy):
+        e.run(gains[:2])  # compiles the loop
     engine = {n: _timed(lambda n=n: episode.run(gains, nthread=n)) for n in (1, 2)}
-    models = episode.candidate_models(gains)
-    datas = [mujoco.MjData(episode.base_model) for _ in range(2)]
-    state0 = np.tile(episode.initial_state, (POPULATION, 1))
-    floor = {}
-    for n in (1, 2):
-        with rollout.Rollout(nthread=n if n > 1 else 0) as pool:
-            floor[n] = _timed(lambda pool=pool, n=n: pool.rollout(
-                models, datas[:n], state0, episode.controls, control_spec=CONTROL_SPEC))
+    floor = {n: _timed(lambda n=n: legacy.run(gains, nthread=n)) for n in (1, 2)}
     python_loop = _timed(lambda: paper_loop.run(gains[0], episode.reference, episode.disturbance_torque))
     us = {k: v / steps * 1e6 for k, v in engine.items()}
     floor_us = {k: v / steps * 1e6 for k, v in floor.items()}
     loop_us = python_loop / episode.nsteps * 1e6
-    print(f"\n{trajectory} with disturbance: {episode.nsteps} steps per episode (wall time per step)")
-    print(f"  (a) engine          1 thread {us[1]:6.2f} us   2 threads {us[2]:6.2f} us")
-    print(f"  (b) bare rollout    1 thread {floor_us[1]:6.2f} us   2 threads {floor_us[2]:6.2f} us")
-    print(f"  (c) Python loop     1 thread {loop_us:6.2f} us")
-    print(f"  engine / floor: {us[1] / floor_us[1]:.3f} (1 thread), {us[2] / floor_us[2]:.3f} (2 threads)")
+    print(f"\n{trajectory} with disturbance: {episode.nsteps} samples per episode (wall time per sample)")
+    print(f"  (a) engine (RK4-forward)      1 thread {us[1]:6.2f} us   2 threads {us[2]:6.2f} us")
+    print(f"  (b) one Euler step (legacy)   1 thread {floor_us[1]:6.2f} us   2 threads {floor_us[2]:6.2f} us")
+    print(f"  (c) Python loop               1 thread {loop_us:6.2f} us")
+    print(f"  engine / legacy stepping: {us[1] / floor_us[1]:.3f} (1 thread), {us[2] / floor_us[2]:.3f} (2 threads)")
     print(f"  engine speed-up 1 -> 2 threads: {engine[1] / engine[2]:.2f}x")
     print(f"  engine vs Python loop per core: {loop_us / us[1]:.1f}x faster")
     print(f"  episodes per second: {POPULATION / engine[2]:.1f} (2 threads)")
     protocol = engine[2] * GENERATIONS
     print(f"  GA protocol {POPULATION} x {GENERATIONS} episodes: {protocol / 60:.1f} min projected (2 threads)")
+    for e in (episode, legacy):
+        e.close()
 
 
 def _bench_hardware(trajectory: str, gains: np.ndarray) -> None:
@@ -209,15 +207,9 @@ def bench_feedforward(trajectory: str = "butterfly") -> None:
               f"with feedforward; per episode {plain:.2f} ms -> {with_ff:.2f} ms (ratio {with_ff / plain:.3f})")
         for episode in episodes.values():
             episode.close()
-    # The paper's law stepped outside the model: without a disturbance, its entry only selects the servo runner.
-    stepped = Episode(trajectory=trajectory, disturbance=False, disturbance_entry="motor_shaft")
-    on_board = Episode(trajectory=trajectory, disturbance=False)
-    for episode in (on_board, stepped):
-        episode.run(gains)
-    base, servo = (_timed(lambda e=e: e.run(gains, nthread=2)) for e in (on_board, stepped))
-    print(f"  paper preset, a controller outside the model: servo runner {servo / POPULATION * 1e3:.2f} ms "
-          f"against the on-board PID's {base / POPULATION * 1e3:.2f} ms per episode (ratio {servo / base:.2f})")
-    model = stepped.servo.model
+    # M(q) and the bias forces against one physics step, from Python.
+    with Episode(trajectory=trajectory, duration=0.01) as stepped:
+        model = stepped.base_model
     data = mujoco.MjData(model)
     calls = 20000
     step = _timed(lambda: [mujoco.mj_step(model, data) for _ in range(calls)]) / calls
@@ -225,8 +217,6 @@ def bench_feedforward(trajectory: str = "butterfly") -> None:
                                for _ in range(calls)]) / calls
     print(f"  M(q) and bias per sample {dynamics * 1e6:.2f} us against one mj_step {step * 1e6:.2f} us "
           f"(ratio {dynamics / step:.2f}, Python call overhead included in both)")
-    for episode in (on_board, stepped):
-        episode.close()
 
 
 def bench_computed_torque(trajectory: str = "butterfly") -> None:

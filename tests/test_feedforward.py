@@ -65,14 +65,10 @@ def test_feedforward_is_the_nominal_models_whatever_the_plant():
                                       nominal)
 
 
-def test_off_by_default_and_the_setpoints_unchanged():
+def test_off_by_default():
     assert EpisodeOptions().feedforward is None
-    plain = EpisodeSetup(EpisodeOptions(duration=0.2))
-    assert plain.feedforward is None
-    with_ff = EpisodeSetup(EpisodeOptions(duration=0.2, feedforward=FF))
-    setpoints, plain_setpoints = with_ff.setpoints.reshape(-1, 6, 3), plain.setpoints.reshape(-1, 6, 3)
-    np.testing.assert_array_equal(setpoints[..., :2], plain_setpoints[..., :2])
-    assert not np.array_equal(with_ff.setpoints, plain.setpoints)
+    assert EpisodeSetup(EpisodeOptions(duration=0.2)).feedforward is None
+    assert EpisodeSetup(EpisodeOptions(duration=0.2, feedforward=FF)).feedforward.shape == (200, 6)
 
 
 def test_unknown_feedforward_names_the_allowed_ones():
@@ -83,10 +79,8 @@ def test_unknown_feedforward_names_the_allowed_ones():
 @pytest.mark.parametrize("disturbance, limits", [(False, {}), (True, {}),
                                                  (True, {"voltage_limit": 12.0, "integral_limit": 0.05})])
 def test_paper_engine_adds_the_feedforward_to_the_pid_voltage(disturbance, limits):
-    """On board (the PID's ff setpoint, before the Vmax clamp): the plain-Python paper loop with the voltage
-    added, to round-off."""
+    """Before the voltage clamp: the plain-Python paper loop with the voltage added, to round-off."""
     episode = Episode(trajectory="circle", disturbance=disturbance, duration=0.8, feedforward=FF, **limits)
-    assert episode.servo is None
     gains = untuned_gains() * np.linspace(0.5, 2.0, 18)
     result = episode.run(gains)
     ref = paper_loop.run(gains, episode.reference, episode.disturbance_torque, feedforward=episode.setup.feedforward,
@@ -103,7 +97,6 @@ def test_paper_engine_adds_the_feedforward_to_the_pid_voltage(disturbance, limit
 ])
 def test_servo_adds_the_feedforward_before_its_delay_and_limits(options, reference_options):
     episode = Episode(trajectory="butterfly", disturbance=True, duration=0.6, feedforward=FF, **options)
-    assert episode.servo is not None
     gains = untuned_gains() * np.linspace(0.5, 2.0, 18)
     result = episode.run(gains)
     ref = servo_loop.run(gains, episode.reference, episode.disturbance_torque,

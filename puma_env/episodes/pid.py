@@ -117,25 +117,3 @@ def set_model_gains(model: mujoco.MjModel, settings: np.ndarray) -> None:
     model.actuator_gainprm[: params.NJOINTS, 7] = settings[:, 5]
     model.actuator_dynprm[: params.NJOINTS, 7] = settings[:, 3]
     model.actuator_dynprm[: params.NJOINTS, 8] = settings[:, 4]
-
-
-def onboard_voltages(model: mujoco.MjModel, gains: np.ndarray, states: np.ndarray, reference: object,
-                     feedforward: np.ndarray | None, voltage_limit: float | None) -> np.ndarray:
-    """The voltages (steps, 6), V, that the on-board PID of `model` applied over each step, from the full
-    physics states (steps, nstate) at the steps' starts.
-
-    The law of the module docstring, E_k = kp·e_k + ki·S_k + kd·(q̇_ref,k - q̇_k) (+ the feedforward, then
-    the Vmax clamp), with S_k read from the controller's own integrator state x_I = N·S (so the integral
-    limit, where there is one, is MuJoCo's). `reference` is the episode's `JointReference`.
-    """
-    g = check_gains(gains)[0]
-    steps = len(states)
-    qpos = slice(1, 1 + model.nq)
-    qvel = slice(qpos.stop, qpos.stop + model.nv)
-    ids = [model.actuator(f"motor{j + 1}").id for j in range(params.NJOINTS)]
-    integral = states[:, qvel.stop + model.actuator_actadr[ids]] / _N
-    voltage = (g[:6] * (reference.q[:steps] - states[:, qpos]) + g[6:12] * integral
-               + g[12:] * (reference.qd[:steps] - states[:, qvel]))
-    if feedforward is not None:
-        voltage += feedforward[:steps]
-    return voltage if voltage_limit is None else np.clip(voltage, -voltage_limit, voltage_limit)
