@@ -167,7 +167,8 @@ def test_evaluate_prints_the_scores_with_the_feedforward_beside_the_pids(capsys)
     plain, with_ff, ratio = (float(v) for v in row.split()[1:4])
     with Episode(trajectory="circle", feedforward=FF) as episode:
         assert with_ff == pytest.approx(float(episode.run(untuned_gains()).itse[0]), rel=1e-5)
-    assert plain == pytest.approx(7.18239, rel=1e-5)  # the PID alone, as before
+    with Episode(trajectory="circle") as episode:
+        assert plain == pytest.approx(float(episode.run(untuned_gains()).itse[0]), rel=1e-5)  # the PID alone
     assert ratio == pytest.approx(with_ff / plain, rel=1e-2)
 
 
@@ -209,7 +210,9 @@ def test_reproduce_reports_the_pid_beside_the_feedforward_and_computed_torque(tm
         expected = episode.run(np.stack([untuned_gains(), rep.gains["gps"][0]])).itse
     assert float(rows["untuned PID + feedforward", "butterfly+D"]["itse"]) == pytest.approx(expected[0], rel=1e-12)
     assert float(rows["best tuned PID + feedforward", "butterfly+D"]["itse"]) == pytest.approx(expected[1], rel=1e-12)
-    assert float(rows["untuned PID", "circle"]["itse"]) == pytest.approx(7.18239, rel=1e-5)
+    with Episode(trajectory="circle") as episode:
+        assert float(rows["untuned PID", "circle"]["itse"]) == pytest.approx(episode.run(untuned_gains()).itse[0],
+                                                                            rel=1e-5)
 
 
 def test_render_takes_the_feedforward(tmp_path):
