@@ -471,7 +471,7 @@ def _evaluate_policy(args: argparse.Namespace) -> None:
 
 def _analyze(args: argparse.Namespace) -> None:
     from puma_env.episodes.analysis import analyze
-    from puma_env.reproduction.figures import loop_plots
+    from puma_env.reproduction.figures import effort_plot, loop_plots
     from puma_env.rundir import write_text
 
     _check_controller(args)
@@ -486,7 +486,9 @@ def _analyze(args: argparse.Namespace) -> None:
         write_text(args.json, json.dumps(result.to_json(), indent=2) + "\n")
         print(f"wrote {args.json}")
     if args.plots:
-        for path in loop_plots(result, args.plots):
+        if not result.curves:
+            print(f"no loop plots: the {args.controller} controller's loops are not the PID's linear loops")
+        for path in [*loop_plots(result, args.plots), effort_plot(result, args.plots)]:
             print(f"wrote {path}")
 
 
@@ -624,7 +626,7 @@ def build_parser() -> argparse.ArgumentParser:
     an.add_argument("--gains", default="tuned", help="'untuned', 'tuned' (default), 'table1' or a gains.json")
     an.add_argument("--json", metavar="FILE", help="write the figures as JSON")
     an.add_argument("--plots", metavar="DIR", help="write per joint Bode plots of L, |S| and |T| and the step "
-                    "response as PNG")
+                    "response as PNG (for the PID), and the episode's voltage, current and saturation (effort.png)")
 
     rp = command("reproduce", _reproduce,
                  f"the paper's tables and figures in this model, beside the paper's (--out default: "

@@ -125,3 +125,55 @@ def test_computed_torque_has_the_episodes_figures_only():
                      **SHORT)
     assert all(j.ms is None and j.gain_margin is None for j in result.joints)
     assert all(j.peak_current > 0 for j in result.joints)
+
+
+def test_saturation_counts_the_amplifier_at_its_limit_when_the_disturbance_enters_as_an_armature_voltage():
+    """With D added to the armature voltage after the amplifier, the traced voltage is the amplifier's plus D:
+    the amplifier is at its ±5 V limit where |traced - D| reaches 5 V, counted here from the trace itself."""
+    from puma_env.episodes.engine import Episode, trace
+
+    gains = 4 * untuned_gains("hardware")
+    options = {"preset": "hardware", "ms_bound": None, "voltage_limit": 5.0, "current_limit": None,
+               "disturbance_entry": "armature_voltage", "duration": 0.4}
+    result = analyze(gains, "butterfly", True, **options)
+    with Episode(trajectory="butterfly", disturbance=True, **options) as episode:
+        traced = trace(episode, gains)
+        amplifier = traced.voltage - episode.disturbance_torque
+    assert np.abs(amplifier).max() == pytest.approx(5.0, rel=1e-9), "the amplifier's own limit holds"
+    at_limit = (np.abs(amplifier) >= 5.0 * (1 - 1e-6)).mean(axis=0)
+    assert max(at_limit) > 0.5, "a case where the amplifier sits at its limit much of the time"
+    np.testing.assert_allclose([j.saturation_fraction for j in result.joints], at_limit, atol=1e-3)
+
+
+def _stable_for_every_factor(loop, factors):
+    """Whether the closed loop of k·L is stable for each factor k (its poles inside the unit circle)."""
+    num, den = (np.ravel(c) for c in control.tfdata(loop)[:2])
+    size = max(len(num), len(den))
+    num, den = np.pad(num, (size - len(num), 0)), np.pad(den, (size - len(den), 0))
+    return all(np.max(np.abs(np.roots(den + k * num))) < 1.0 for k in factors)
+
+
+def test_the_paper_presets_loops_have_no_gain_reduction_margin_as_they_are_stable_for_any_smaller_gain():
+    """The paper preset's tuned loops have two integrators: their phase nears -180° from above far below the
+    sweep. A crossing python-control reports there is no margin: the closed loop of k·L stays stable for every k
+    in [1e-6, 1] (checked on the poles of a loop built here)."""
+    gains = load_gains("tuned", "paper")
+    result = analyze(gains, **SHORT)
+    for j, figures in enumerate(result.joints):
+        loop, _ = _independent_loop(j, gains, False, None)
+        assert _stable_for_every_factor(loop, np.geomspace(1e-6, 1.0, 200)), f"joint {j + 1}"
+        assert figures.gain_reduction_margin is None, f"joint {j + 1}: {figures.gain_reduction_margin}"
+
+
+def test_an_unstable_loop_has_no_margins_and_the_table_says_unstable():
+    gains = untuned_gains("hardware").copy()
+    gains[0] *= 30.0  # joint 1's kp, far past what the delayed loop takes
+    loop, _ = _independent_loop(0, gains, True, DERIVATIVE_FILTER_TIME)
+    assert np.max(np.abs(control.feedback(loop, 1).poles())) > 1.0, "the case: an unstable closed loop"
+    result = analyze(gains, preset="hardware", ms_bound=None, duration=0.05)
+    joint = result.joints[0]
+    assert joint.gain_margin is None and joint.phase_margin_deg is None and joint.gain_reduction_margin is None
+    assert joint.stable is False and joint.ms == math.inf
+    assert all(j.stable for j in result.joints[1:])
+    row = next(line for line in result.table().splitlines() if line.startswith("stable"))
+    assert row.split()[1:] == ["unstable", "yes", "yes", "yes", "yes", "yes"]

@@ -173,3 +173,15 @@ def test_each_command_keeps_its_own_seed_default():
     assert parser.parse_args(["tune", "--method", "ga"]).seed == 0
     assert parser.parse_args(["train"]).seed is None
     assert parser.parse_args(["tune", "--method", "ga"]).seed == 0
+
+
+def test_analyze_plots_of_computed_torque_skip_the_loops_with_a_note_and_plot_the_episode(tmp_path, capsys):
+    from puma_env.cli import main
+
+    out = tmp_path / "plots"
+    assert main(["analyze", "--controller", "computed_torque", "--gains", "untuned", "--preset", "hardware",
+                 "--duration", "0.05", "--plots", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "no loop plots: the computed_torque controller's loops are not the PID's" in printed
+    assert sorted(p.name for p in out.iterdir()) == ["effort.png"]
+    assert (out / "effort.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

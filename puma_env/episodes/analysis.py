@@ -27,6 +27,7 @@ import math
 from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
+from numpy.polynomial import polynomial as P
 
 from puma_env.episodes.controllers import check_gains
 from puma_env.episodes.engine import Episode, EpisodeTrace, trace
@@ -42,12 +43,16 @@ class JointAnalysis:
     """One joint's figures (the JSON keys of `puma560 analyze --json`); None where a figure does not apply."""
 
     joint: int
+    stable: bool | None
+    """Whether the linear closed loop is stable (every pole inside the unit circle); the margins and the step
+    response are of a stable loop, None for an unstable one."""
     ms: float | None
     """Maximum sensitivity, max_ω |S|, S = 1/(1 + L)."""
     mt: float | None
     """Maximum complementary sensitivity, max_ω |T|, T = L/(1 + L)."""
     gain_margin: float | None
-    """The factor by which the loop gain may rise before the loop goes unstable (inf: without end)."""
+    """The factor by which the loop gain may rise before the loop goes unstable (inf: without end; None: the
+    loop is unstable already)."""
     gain_reduction_margin: float | None
     """The factor below 1 by which the loop gain may fall before it goes unstable, for a conditionally stable
     loop (the PID's integral on the motor's integrator makes most of them so); None where it may fall to 0."""
@@ -112,15 +117,23 @@ class Analysis:
                 "joints": [{k: value(v) for k, v in asdict(j).items()} for j in self.joints]}
 
     def table(self) -> str:
-        """The figures as a text table, a row per figure and a column per joint."""
+        """The figures as a text table, a row per figure and a column per joint ("-": does not apply; a loop
+        that is not stable says "unstable" in its row `stable`)."""
+        def cell(value: object) -> str:
+            if value is None:
+                return "-"
+            if isinstance(value, bool):
+                return "yes" if value else "unstable"
+            return format(value, ".4g")
+
         rows = [f"{'figure':24s}" + "".join(f"{'joint ' + str(j.joint):>12s}" for j in self.joints)]
         for name in FIGURES:
-            cells = [getattr(j, name) for j in self.joints]
-            rows.append(f"{name:24s}" + "".join(f"{'-' if c is None else format(c, '.4g'):>12s}" for c in cells))
+            rows.append(f"{name:24s}" + "".join(f"{cell(getattr(j, name)):>12s}" for j in self.joints))
         return "\n".join(rows)
 
     def worst(self, name: str) -> float | None:
-        """The worst joint's value of a figure: the largest, but the smallest of a margin or a bandwidth."""
+        """The worst joint's value of a figure: the largest, but the smallest of a margin or a bandwidth (joints
+        whose figure is None left out: an unstable loop shows in its Ms, inf)."""
         values = [getattr(j, name) for j in self.joints if getattr(j, name) is not None]
         if not values:
             return None
@@ -167,78 +180,135 @@ _LOOP_FIGURES = FIGURES[: FIGURES.index("peak_voltage")]
 """The figures of the linear loop (the rest are the episode's)."""
 
 
-def _loop_figures(gains: np.ndarray, options: EpisodeOptions) -> tuple[list[dict], tuple[LoopCurves, ...]]:
-    """Per joint, the linear loop's figures (see the module docstring) and its curves."""
-    import control
-    from numpy.polynomial import polynomial as P
+@dataclass(frozen=True)
+class _JointLoop:
+    """One joint's linear loop as polynomials in z (ascending powers, `numpy.polynomial` order), on the model
+    the Ms bound is checked on (`robustness.loop_polynomials`): L = feedback/a0, T = feedback/(a0 + feedback),
+    and C·S = measured·den_q/((a0 + feedback)·num_q), with `measured` the controller's part on the measured
+    angle (the derivative too, where it differentiates the angle) and num_q/den_q the plant from voltage to
+    angle."""
 
+    feedback: np.ndarray
+    a0: np.ndarray
+    measured: np.ndarray
+    num_q: np.ndarray
+    den_q: np.ndarray
+    timestep: float
+
+    def transfer_function(self) -> object:
+        """L as a python-control discrete transfer function (descending powers, leading zeros trimmed)."""
+        import control
+
+        return control.tf(np.trim_zeros(self.feedback[::-1], "f"), np.trim_zeros(self.a0[::-1], "f"), self.timestep)
+
+    def loop(self, z: np.ndarray) -> np.ndarray:
+        """L(z)."""
+        return P.polyval(z, self.feedback) / P.polyval(z, self.a0)
+
+    def control_sensitivity(self, z: np.ndarray) -> np.ndarray:
+        """C·S(z), V/rad: from the measured angle to the voltage."""
+        char = self.a0 + self.feedback
+        return P.polyval(z, self.measured) * P.polyval(z, self.den_q) / (P.polyval(z, char) * P.polyval(z, self.num_q))
+
+
+def _joint_loops(gains: np.ndarray, options: EpisodeOptions) -> list[_JointLoop]:
+    """The six joint loops of a PID gain set (18,) under the episode's servo (delay, derivative filter) and arm."""
     from puma_env.episodes import robustness
-    from puma_env.episodes.servo import COUNTS_PER_RADIAN
 
     h = options.timestep
-    delay, derivative_filter = bool(options.control_delay), options.derivative_filter
     plant = robustness.loop_plant(options.payload, options.mass_scale, options.friction_scale)
-    structure = {"timestep": h, "delay": delay, "derivative_filter": derivative_filter, "plant": plant}
-    ms = robustness.max_sensitivity(gains, **structure)[0]
-    s = robustness.sensitivity(gains, **structure)[0]
-    omega = robustness.sweep_frequencies(h)
-    poles = robustness.closed_loop_poles(gains, **structure)[0]
-    polys = robustness.loop_polynomials(h, delay, derivative_filter, plant)
-    z = np.exp(1j * omega * h)
-    out, curves = [], []
+    polys = robustness.loop_polynomials(h, bool(options.control_delay), options.derivative_filter, plant)
+    loops = []
     for j, (num_q, den_q, _, _) in enumerate(robustness.plant_polynomials(h, plant)):
         kp, ki, kd = gains[j], gains[6 + j], gains[12 + j]
         a0, a1, a2, a3 = polys[j]
         feedback = kp * a1 + ki * a2 + kd * a3
-        loop = control.tf(np.trim_zeros(feedback[::-1], "f"), np.trim_zeros(a0[::-1], "f"), h)
-        margins = _margins(loop, h)
+        measured = feedback if options.derivative_filter is not None else kp * a1 + ki * a2
+        loops.append(_JointLoop(feedback, a0, measured, num_q, den_q, h))
+    return loops
+
+
+def _step_figures(loop: object) -> tuple[dict, np.ndarray, np.ndarray]:
+    """T's step response of a stable loop L: its rise time (10-90%), overshoot (a fraction) and 2% settling
+    time, and the response (t, s; y)."""
+    import control
+
+    response = control.step_response(control.feedback(loop, 1))
+    step = control.step_info(response.outputs, response.time, SettlingTimeThreshold=0.02)
+    return ({"rise_time_s": float(step["RiseTime"]), "overshoot": float(step["Overshoot"]) / 100.0,
+             "settling_time_s": float(step["SettlingTime"])}, response.time, response.outputs)
+
+
+def _loop_figures(gains: np.ndarray, options: EpisodeOptions) -> tuple[list[dict], tuple[LoopCurves, ...]]:
+    """Per joint, the linear loop's figures (see the module docstring) and its curves. The margins and the step
+    response apply to a stable closed loop only: an unstable one has them None (and Mt inf)."""
+    from puma_env.episodes import robustness
+    from puma_env.episodes.servo import COUNTS_PER_RADIAN
+
+    h = options.timestep
+    plant = robustness.loop_plant(options.payload, options.mass_scale, options.friction_scale)
+    structure = {"timestep": h, "delay": bool(options.control_delay),
+                 "derivative_filter": options.derivative_filter, "plant": plant}
+    ms = robustness.max_sensitivity(gains, **structure)[0]
+    s = robustness.sensitivity(gains, **structure)[0]
+    poles = robustness.closed_loop_poles(gains, **structure)[0]
+    omega = robustness.sweep_frequencies(h)
+    z = np.exp(1j * omega * h)
+    out, curves = [], []
+    for j, joint in enumerate(_joint_loops(gains, options)):
+        stable = bool(ms[j] < np.inf)
+        loop = joint.transfer_function()
+        margins = _margins(loop, h, (float(omega[0]), float(omega[-1])))
         t = 1.0 - s[j]
         below = np.flatnonzero(np.abs(t) < 1 / math.sqrt(2))
         dominant = poles[j][np.argmax(np.abs(poles[j]))]
         pole_s = np.log(complex(dominant)) / h
-        closed = control.feedback(loop, 1)
-        stable = ms[j] < np.inf
-        response = control.step_response(closed) if stable else None
-        step = control.step_info(response.outputs, response.time, SettlingTimeThreshold=0.02) if stable else {}
-        curves.append(LoopCurves(omega, P.polyval(z, feedback) / P.polyval(z, a0), s[j],
-                                 response.time if stable else np.empty(0), response.outputs if stable else np.empty(0)))
-        # The controller's part on the measured angle (the derivative too, where it differentiates the angle):
-        # C·S = (that part of L's numerator) / (the characteristic polynomial · G).
-        measured = feedback if derivative_filter is not None else kp * a1 + ki * a2
-        char = a0 + feedback
-        cs = P.polyval(z, measured) * P.polyval(z, den_q) / (P.polyval(z, char) * P.polyval(z, num_q))
-        noise = float(np.max(np.abs(cs)))
+        if stable:
+            step, step_t, step_y = _step_figures(loop)
+        else:
+            margins |= dict.fromkeys(_MARGINS)
+            step, step_t, step_y = dict.fromkeys(("rise_time_s", "overshoot", "settling_time_s")), np.empty(0), \
+                np.empty(0)
+        curves.append(LoopCurves(omega, joint.loop(z), s[j], step_t, step_y))
+        noise = float(np.max(np.abs(joint.control_sensitivity(z))))
         out.append({
+            "stable": stable,
             "ms": float(ms[j]),
-            "mt": float(np.max(np.abs(t))) if ms[j] < np.inf else math.inf,
+            "mt": float(np.max(np.abs(t))) if stable else math.inf,
             **margins,
             "bandwidth_rad_s": float(omega[below[0]]) if below.size else math.nan,
             "slowest_pole_damping": float(-pole_s.real / abs(pole_s)) if abs(pole_s) > 0 else 1.0,
-            "rise_time_s": float(step.get("RiseTime", math.nan)),
-            "overshoot": float(step.get("Overshoot", math.nan)) / 100.0,
-            "settling_time_s": float(step.get("SettlingTime", math.nan)),
+            **step,
             "noise_gain": noise,
             "noise_gain_per_count": noise / COUNTS_PER_RADIAN[j] if options.encoder_quantization else None,
         })
     return out, tuple(curves)
 
 
-def _margins(loop: object, timestep: float) -> dict:
+_MARGINS = ("gain_margin", "gain_reduction_margin", "phase_margin_deg")
+"""The margins: the distances of a stable loop from instability (None for an unstable one)."""
+
+
+def _margins(loop: object, timestep: float, band: tuple[float, float]) -> dict:
     """The gain margin (the factor by which the gain may rise; inf if it may rise without end), the gain
     reduction margin of a conditionally stable loop (the factor by which it may fall; None if it may fall to
-    zero), and the phase margin, with their crossovers, rad/s.
+    zero), and the phase margin, with their crossovers, rad/s, all within the sweep's `band` (rad/s).
 
     python-control finds every crossing of |L| = 1 and of the negative real axis on the frequency response
     (its polynomial method is ill-conditioned here, with the integrators' poles at z = 1); crossings it
-    reports that the response does not confirm (at ω = 0) are dropped.
+    reports that the response does not confirm (at ω = 0), and those outside the band, are dropped: far below
+    the sweep's lowest frequency the phase of a loop with two integrators lies within a hair of -180°, and a
+    crossing found there is the solver's, not the loop's (its closed loop stays stable for every smaller gain).
     """
     import control
 
     gms, pms, _, w_pcs, w_gcs, _ = control.stability_margins(loop, returnall=True, method="frd")
     response = lambda w: complex(loop(np.exp(1j * w * timestep)))  # noqa: E731
-    phase = [(g, w) for g, w in zip(gms, w_pcs, strict=True) if w > 0 and g > 0 and response(w).real < 0
-             and abs(response(w).imag) <= 1e-4 * abs(response(w))]
-    gain = [(p, w) for p, w in zip(pms, w_gcs, strict=True) if w > 0 and abs(abs(response(w)) - 1) <= 1e-4]
+    low, high = band
+    phase = [(g, w) for g, w in zip(gms, w_pcs, strict=True) if low <= w <= high and g > 0
+             and response(w).real < 0 and abs(response(w).imag) <= 1e-4 * abs(response(w))]
+    gain = [(p, w) for p, w in zip(pms, w_gcs, strict=True) if low <= w <= high
+            and abs(abs(response(w)) - 1) <= 1e-4]
     rising = [(g, w) for g, w in phase if g > 1]
     falling = [(g, w) for g, w in phase if g < 1]
     gm, w_pc = min(rising) if rising else (math.inf, math.nan)
@@ -251,7 +321,8 @@ def _margins(loop: object, timestep: float) -> dict:
 def _effort_figures(traced: EpisodeTrace, options: EpisodeOptions,
                     armature_disturbance: np.ndarray | float) -> list[dict]:
     """Per joint, the episode's voltage, current, saturation and energy (see the module docstring);
-    `armature_disturbance` (steps, 6), V, is the part of the voltage that enters after the amplifier."""
+    `armature_disturbance` (steps, 6), V, is the part of the traced voltage that enters after the amplifier
+    (D as an armature voltage): the amplifier's limits hold the rest, so saturation is judged on the rest."""
     h = options.timestep
     current = traced.current
     voltage = traced.voltage
@@ -260,14 +331,14 @@ def _effort_figures(traced: EpisodeTrace, options: EpisodeOptions,
         peak = [nan] * params.NJOINTS if current is None else np.abs(current).max(axis=0)
         return [{"peak_voltage": nan, "rms_voltage": nan, "peak_current": float(peak[j]),
                  "saturation_fraction": nan, "energy_j": nan} for j in range(params.NJOINTS)]
+    amplifier = voltage - armature_disturbance  # what the amplifier puts out, the part its limits hold
     saturated = np.zeros(voltage.shape, dtype=bool)
     if options.voltage_limit is not None:
-        saturated |= np.abs(voltage) >= options.voltage_limit * (1 - SATURATION_TOLERANCE)
+        saturated |= np.abs(amplifier) >= options.voltage_limit * (1 - SATURATION_TOLERANCE)
     if options.current_limit is not None:
         emf = np.array([m.Ke * m.N for m in params.MOTORS]) * traced.qd[:-1]
         band = np.array([m.R for m in params.MOTORS]) * np.broadcast_to(options.current_limit, (params.NJOINTS,))
-        held = voltage - armature_disturbance
-        saturated |= np.abs(held - emf) >= band * (1 - SATURATION_TOLERANCE)
+        saturated |= np.abs(amplifier - emf) >= band * (1 - SATURATION_TOLERANCE)
     power = voltage * (current[1:] + current[:-1]) / 2
     return [{"peak_voltage": float(np.abs(voltage[:, j]).max()),
              "rms_voltage": float(np.sqrt(np.mean(voltage[:, j] ** 2))),

@@ -193,7 +193,10 @@ def itse_bars(ours: dict[str, list[float]], paper: dict[str, tuple[float, ...]],
 
 def loop_plots(analysis: Analysis, out_dir: str | Path) -> list[Path]:
     """Per joint, `joint<j>.png` in out_dir: the Bode plot of L, |S| and |T| with the Ms and Mt marks, and the
-    step response of T (`puma_env.episodes.analysis`); the paths written."""
+    step response of T (`puma_env.episodes.analysis`; none for an unstable loop, whose margins are None too);
+    the paths written. An analysis without loop curves (computed torque) has none to plot: nothing is written."""
+    if not analysis.curves:
+        return []
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
@@ -207,20 +210,26 @@ def loop_plots(analysis: Analysis, out_dir: str | Path) -> list[Path]:
         degrees = np.degrees(np.unwrap(np.angle(curves.loop)))
         phase.semilogx(w, degrees - 360.0 * np.ceil(degrees[0] / 360.0), color="C0")  # starts in (-360, 0]
         phase.axhline(-180.0, color="0.6", lw=0.8)
-        phase.set(ylabel="phase of L (deg)", xlabel="ω (rad/s)",
-                  title=f"GM {figures.gain_margin:.3g}, PM {figures.phase_margin_deg:.3g}°")
+        margins = (f"GM {figures.gain_margin:.3g}, PM {figures.phase_margin_deg:.3g}°" if figures.stable
+                   else "the closed loop is unstable: no margins")
+        phase.set(ylabel="phase of L (deg)", xlabel="ω (rad/s)", title=margins)
         sens.semilogx(w, 20 * np.log10(np.abs(curves.sensitivity)), color="C1", label="|S|")
         sens.semilogx(w, 20 * np.log10(np.abs(1 - curves.sensitivity)), color="C2", label="|T|")
-        sens.axhline(20 * np.log10(figures.ms), color="C1", ls="--", lw=0.8, label=f"Ms = {figures.ms:.3g}")
-        sens.axhline(20 * np.log10(figures.mt), color="C2", ls="--", lw=0.8, label=f"Mt = {figures.mt:.3g}")
+        if figures.stable:
+            sens.axhline(20 * np.log10(figures.ms), color="C1", ls="--", lw=0.8, label=f"Ms = {figures.ms:.3g}")
+            sens.axhline(20 * np.log10(figures.mt), color="C2", ls="--", lw=0.8, label=f"Mt = {figures.mt:.3g}")
         sens.set(ylabel="dB", xlabel="ω (rad/s)", title="sensitivity S = 1/(1 + L), T = 1 - S")
         sens.legend(fontsize=8)
-        step.plot(curves.step_t, np.ravel(curves.step_y), color="C3")
+        if figures.stable:
+            step.plot(curves.step_t, np.ravel(curves.step_y), color="C3")
+            if np.isfinite(figures.settling_time_s):
+                step.set_xlim(0.0, 3.0 * figures.settling_time_s)
+            title = (f"step response of T: overshoot {figures.overshoot:.0%}, 2% settling "
+                     f"{figures.settling_time_s:.3g} s")
+        else:
+            title = "no step response: the closed loop is unstable"
         step.axhline(1.0, color="0.6", lw=0.8)
-        if np.isfinite(figures.settling_time_s):
-            step.set_xlim(0.0, 3.0 * figures.settling_time_s)
-        step.set(xlabel="t (s)", ylabel="q / q_ref", title=f"step response of T: overshoot {figures.overshoot:.0%}, "
-                 f"2% settling {figures.settling_time_s:.3g} s")
+        step.set(xlabel="t (s)", ylabel="q / q_ref", title=title)
         for ax in (gain, phase, sens, step):
             ax.grid(True, which="both", alpha=0.3)
         fig.tight_layout()
@@ -228,3 +237,31 @@ def loop_plots(analysis: Analysis, out_dir: str | Path) -> list[Path]:
         _save(fig, path)
         paths.append(path)
     return paths
+
+
+def effort_plot(analysis: Analysis, out_dir: str | Path) -> Path:
+    """`effort.png` in out_dir: per joint the episode's peak and RMS armature voltage (V), peak current (A) and
+    the fraction of steps in saturation, the figures every controller's episode gives; the path written."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    joints = [j.joint for j in analysis.joints]
+    fig = Figure(figsize=(11, 3.8), dpi=110)
+    voltage, current, saturation = fig.subplots(1, 3)
+    width = 0.4
+    x = np.arange(len(joints))
+    voltage.bar(x - width / 2, [j.peak_voltage for j in analysis.joints], width, label="peak", color="C0")
+    voltage.bar(x + width / 2, [j.rms_voltage for j in analysis.joints], width, label="RMS", color="C9")
+    voltage.set(ylabel="armature voltage (V)", title="voltage")
+    voltage.legend(fontsize=8)
+    current.bar(x, [j.peak_current for j in analysis.joints], color="C1")
+    current.set(ylabel="peak current (A)", title="current")
+    saturation.bar(x, [j.saturation_fraction for j in analysis.joints], color="C3")
+    saturation.set(ylabel="fraction of steps", title="in voltage or current saturation", ylim=(0.0, 1.0))
+    for ax in (voltage, current, saturation):
+        ax.set_xticks(x, [f"joint {j}" for j in joints], fontsize=8)
+        ax.grid(True, axis="y", alpha=0.3)
+    fig.suptitle(f"{analysis.controller} on {analysis.scenario['trajectory']}, {analysis.preset} preset: "
+                 f"ITSE {analysis.itse:.4g}")
+    path = out / "effort.png"
+    _save(fig, path)
+    return path
