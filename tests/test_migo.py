@@ -84,6 +84,47 @@ def test_migo_on_the_hardware_joint_loops_puts_each_at_the_ms_bound_by_python_co
         assert ms <= MS_BOUND * (1 + 1e-3), f"joint {j + 1}"
 
 
+def test_migo_refuses_a_bound_no_gains_in_the_box_keep_naming_each_loop_and_its_lowest_ms():
+    """The bowl's Ms is 1 + ki·(1 + (kp - 3)² + (kd - 5)²)/4 >= 1 + 0.5/4 = 1.125 in the box (ki >= 0.5):
+    under a bound 1.1 no point keeps it, and the lowest Ms the search finds is that minimum."""
+    with pytest.raises(ValueError, match=r"migo: no gains in the box keep Ms <= 1.1 on loop 1 \(lowest Ms found "
+                                         r"1.125\), loop 2 \(lowest Ms found 1.125\)"):
+        minimize("migo", lambda X: X.sum(axis=1), BOWL_BOX, loops=_bowl_loops(1.1))
+    named = Loops(_bowl_loops(None).sensitivity, 1.1, ("joint 1", "joint 2"))
+    with pytest.raises(ValueError, match=r"on joint 1 \(lowest Ms found 1.125\), joint 2"):
+        minimize("migo", lambda X: X.sum(axis=1), BOWL_BOX, loops=named)
+
+
+def test_migo_on_the_puma_refuses_a_bound_below_what_the_box_reaches_in_one_line(capsys):
+    from puma_env.cli import main
+
+    with pytest.raises(SystemExit) as stop:
+        main(["tune", "--method", "migo", "--preset", "hardware", "--duration", "0.3", "--option", "ms_bound=1.01",
+              "--quiet"])
+    printed = capsys.readouterr()
+    assert stop.value.code == 1 and "on every loop" not in printed.out
+    lines = printed.err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("puma560: error: migo: no gains in the box keep Ms <= 1.01 on "
+                                                   "joint 1 (lowest Ms found ")
+    found = [float(x) for x in lines[0].split("lowest Ms found ")[1:] for x in [x.split(")")[0]]]
+    assert len(found) == 6 and all(1.01 < ms < 2.0 for ms in found)
+
+
+def test_migo_over_a_scenario_set_keeps_the_tightest_bound_of_its_scenarios():
+    """Two scenarios, bounds 2 and 1.6: the design keeps 1.6 on every joint of both, by each scenario's own loops."""
+    from puma_env.episodes.engine import Episode
+    from puma_env.reproduction.tuning import loop_model, tune
+
+    scenarios = [{"ms_bound": 2.0}, {"ms_bound": 1.6, "payload": 2.5}]
+    run = tune("migo", "circle", quiet=True, preset="hardware", duration=0.05, scenarios=scenarios)
+    assert run.result.extra["ms_bound"] == 1.6
+    for scenario in scenarios:
+        with Episode(trajectory="circle", preset="hardware", duration=0.05, **scenario) as episode:
+            ms = loop_model(episode).sensitivity(run.result.x[None])[0]
+        assert max(ms) <= 1.6 * (1 + 1e-6), (scenario, ms)
+    assert max(ms) == pytest.approx(1.6, rel=1e-2), "the bound, not the box, holds the design"
+
+
 class OldStyle:
     """A method written before `residuals` and `ends_itself`: name, deterministic, block_scores and run only."""
 

@@ -17,10 +17,19 @@ class Loops:
 
     `sensitivity` maps points (n, d) in the box's units to Ms (n, b), inf where a loop is unstable; cheap
     (no evaluation). `bound` is the problem's bound on Ms (None: none is imposed, and MIGO uses its own).
+    `names` name the b loops in messages (default "loop 1", "loop 2", ...).
     """
 
     sensitivity: Callable[[np.ndarray], np.ndarray]
     bound: float | None = None
+    names: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         check_number("bound", self.bound, minimum=1.0, optional=True)
+        if self.names is not None and not (isinstance(self.names, tuple)
+                                           and all(isinstance(n, str) for n in self.names)):
+            raise ValueError(f"names must be a tuple of strings or None, got {self.names!r}")
+
+    def name(self, loop: int) -> str:
+        """How messages name loop `loop` (0-based)."""
+        return self.names[loop] if self.names is not None and loop < len(self.names) else f"loop {loop + 1}"

@@ -26,7 +26,11 @@ The search, in unit-cube coordinates (log-gains for a log box), per loop:
 
 The bisection keeps its feasible end, so every loop of the design keeps the
 bound; where ki is not stopped by the box's face, Ms is at the bound to the
-bisection's resolution (2^-`bisections` of the unit cube in ki). The design
+bisection's resolution (2^-`bisections` of the unit cube in ki). A loop on
+which no candidate keeps the bound is searched for its most robust point
+instead (the lowest Ms at the box's smallest ki), and the design is refused
+with a ValueError naming each such loop and the lowest Ms found for it: a
+design that breaks its bound is never returned as one that keeps it. The design
 costs about 4,500 model calls of a point (all loops in each), a few
 seconds for the PUMA's six joint loops (`benchmarks/bench_tuners.py --migo`).
 """
@@ -113,31 +117,39 @@ class MIGO:
             raise ValueError(f"integral must be a coordinate of a loop's {per_loop}, got {self.integral}")
         free = [c for c in range(per_loop) if c != self.integral]
 
-        def feasible(points: np.ndarray) -> np.ndarray:
-            """(n, b) points -> loop j keeps the bound; points (n, b, per_loop) in unit coordinates."""
+        def sensitivity(points: np.ndarray) -> np.ndarray:
+            """(n, b) each loop's Ms at points (n, b, per_loop) in unit coordinates (loop j's gains in row j)."""
             U = points.transpose(0, 2, 1).reshape(len(points), d)
-            ms = np.vstack([loops.sensitivity(problem.box.from_unit(U[i:i + CHUNK]))
-                            for i in range(0, len(U), CHUNK)])
-            return ms <= bound
+            return np.vstack([loops.sensitivity(problem.box.from_unit(U[i:i + CHUNK]))
+                              for i in range(0, len(U), CHUNK)])
 
         centre = np.full((b, len(free)), 0.5)
         span = 1.0
-        best_free, best_ki = centre, np.zeros(b)
+        best_free, best_ki = centre, np.full(b, -1.0)
+        lowest = np.full(b, np.inf)  # per loop, the lowest Ms found at u_ki = 0 while no candidate kept the bound
         for level in range(self.refinements + 1):
             n = self.grid if level == 0 else self.refine_grid
             axes = np.linspace(-0.5, 0.5, n) * span
             offsets = np.stack(np.meshgrid(*[axes] * len(free), indexing="ij"), axis=-1).reshape(-1, len(free))
             candidates = np.clip(centre[None] + offsets[:, None], 0.0, 1.0)  # (k, b, free)
             halvings = self.bisections if level == self.refinements else max(1, self.bisections // 2)
-            ki = self._largest_feasible(candidates, free, feasible, halvings)
+            ki, floor = self._largest_feasible(candidates, free, sensitivity, bound, halvings)
             order = [candidates[..., c] for c in reversed(range(len(free)))] + [np.round(ki, 9)]
-            pick = np.array([np.lexsort([o[:, j] for o in order])[-1] for j in range(b)])
+            pick = np.array([np.lexsort([o[:, j] for o in order])[-1] if np.any(ki[:, j] >= 0)
+                             else np.argmin(floor[:, j]) for j in range(b)])  # none keeps it: the most robust
             chosen_ki = ki[pick, np.arange(b)]
-            better = chosen_ki >= best_ki
+            chosen_floor = floor[pick, np.arange(b)]
+            better = (chosen_ki >= np.maximum(best_ki, 0.0)) | ((best_ki < 0) & (chosen_floor < lowest))
             best_free = np.where(better[:, None], candidates[pick, np.arange(b)], best_free)
             best_ki = np.where(better, chosen_ki, best_ki)
+            lowest = np.where(better & (chosen_ki < 0), chosen_floor, lowest)
             centre = best_free
             span = 2.0 * span / (n - 1)
+        unmet = np.flatnonzero(best_ki < 0)
+        if unmet.size:
+            raise ValueError(f"migo: no gains in the box keep Ms <= {bound:g} on "
+                             + ", ".join(f"{loops.name(j)} (lowest Ms found {lowest[j]:.4g})" for j in unmet)
+                             + ": raise the bound to at least those, or widen the box")
         point = np.empty((b, per_loop))
         point[:, free] = best_free
         point[:, self.integral] = best_ki
@@ -146,18 +158,21 @@ class MIGO:
         return u, ms
 
     def _largest_feasible(self, candidates: np.ndarray, free: list[int],
-                          feasible: Callable[[np.ndarray], np.ndarray], halvings: int) -> np.ndarray:
-        """(k, b) the largest feasible u_ki of each candidate's free coordinates; -1 where none is."""
+                          sensitivity: Callable[[np.ndarray], np.ndarray], bound: float,
+                          halvings: int) -> tuple[np.ndarray, np.ndarray]:
+        """(k, b) the largest feasible u_ki of each candidate's free coordinates (-1 where none is), and (k, b)
+        the Ms at u_ki = 0, the candidate's most robust point."""
         k, b, _ = candidates.shape
         per_loop = len(free) + 1
 
-        def at(ki: np.ndarray) -> np.ndarray:
+        def ms_at(ki: np.ndarray) -> np.ndarray:
             points = np.empty((k, b, per_loop))
             points[..., free] = candidates
             points[..., self.integral] = ki
-            return feasible(points)
+            return sensitivity(points)
 
-        top, bottom = at(np.ones((k, b))), at(np.zeros((k, b)))
+        floor = ms_at(np.zeros((k, b)))
+        top, bottom = ms_at(np.ones((k, b))) <= bound, floor <= bound
         low = np.zeros((k, b))
         rows = np.flatnonzero((bottom & ~top).any(axis=1))  # candidates with a loop whose ki the bound stops
         if rows.size:
@@ -166,10 +181,10 @@ class MIGO:
             lower, upper = np.zeros((k, b)), np.ones((k, b))
             for _ in range(halvings):
                 middle = 0.5 * (lower + upper)
-                ok = at(middle)
+                ok = ms_at(middle) <= bound
                 lower, upper = np.where(ok, middle, lower), np.where(ok, upper, middle)
             low[rows] = lower
-        return np.where(top, 1.0, np.where(bottom, low, -1.0))
+        return np.where(top, 1.0, np.where(bottom, low, -1.0)), floor
 
 
 def _loops(problem: Problem) -> Loops:

@@ -32,6 +32,7 @@ from puma_env.episodes.engine import Episode
 from puma_env.episodes.metrics import EpisodeResult
 from puma_env.episodes.robustness import bound_margins, loop_plant, max_sensitivity
 from puma_env.episodes.setup import ROBUST, options_record
+from puma_env.model import params
 from puma_env.reproduction.figures import convergence_plot
 from puma_env.reproduction.paper import GA_GENERATIONS, SCENARIOS
 from puma_env.rundir import run_directory, write_csv, write_text
@@ -187,20 +188,28 @@ def loop_model(episode: Episode | Sequence[Episode]) -> Loops | None:
     loop's Ms (n, 6) (`robustness.max_sensitivity`, with the servo's timestep, delay and derivative filter, or
     the paper's PID without a servo, on the scenario's arm), and the episode's Ms bound (None on the paper
     preset); None for computed torque, whose loops the model does not describe. For several episodes (a
-    scenario set), each loop's largest Ms over them."""
+    scenario set), each loop's largest Ms over them under the tightest of their bounds, the one `ms_constraint`
+    enforces."""
     if not isinstance(episode, Episode):
         models = [loop_model(e) for e in episode]
         if any(m is None for m in models):
             return None
-        return Loops(lambda gains: np.max([m.sensitivity(gains) for m in models], axis=0), models[0].bound)
+        bounds = [m.bound for m in models if m.bound is not None]
+        return Loops(lambda gains: np.max([m.sensitivity(gains) for m in models], axis=0),
+                     min(bounds) if bounds else None, JOINT_LOOPS)
     o = episode.options
     if o.controller != "pid":
         return None
     plant = loop_plant(o.payload, o.mass_scale, o.friction_scale)
     if episode.servo is None:
-        return Loops(lambda gains: max_sensitivity(gains, o.timestep, plant=plant), o.ms_bound)
+        return Loops(lambda gains: max_sensitivity(gains, o.timestep, plant=plant), o.ms_bound, JOINT_LOOPS)
     s = episode.servo.settings
-    return Loops(lambda gains: max_sensitivity(gains, s.timestep, s.delay, s.derivative_filter, plant), o.ms_bound)
+    return Loops(lambda gains: max_sensitivity(gains, s.timestep, s.delay, s.derivative_filter, plant), o.ms_bound,
+                 JOINT_LOOPS)
+
+
+JOINT_LOOPS = tuple(f"joint {j + 1}" for j in range(params.NJOINTS))
+"""How the tuners' messages name the PID's six loops."""
 
 
 @dataclass
