@@ -94,7 +94,8 @@ def add_scenario_arguments(group: ArgumentGroup, *, trajectory_default: str | No
                        help="the named paths' plane above the floor, m (default 0.15)")
     group.add_argument("--option", action="append", default=[], metavar="KEY=VALUE", type=parse_option,
                        help=f"any other episode option: {', '.join(OPTION_KEYS)} (booleans true/false, "
-                            "'none' where allowed, arrays as comma-separated numbers)")
+                            "'none' where allowed, arrays as comma-separated numbers, rotation as its 9 numbers "
+                            "row by row)")
 
 
 def parse_option(text: str) -> tuple[str, object]:
@@ -113,12 +114,37 @@ def parse_option(text: str) -> tuple[str, object]:
     raw = raw.strip()
     if type(None) in choices and raw.lower() == "none":
         return key, None
+    if key in MATRICES:
+        return key, _matrix(key, raw)
     for choice in choices:
         value = _read(raw, choice)
         if value is not None:
             return key, value
     allowed = " or ".join(_describe(c) for c in choices)
     raise argparse.ArgumentTypeError(f"{key}={raw}: expected {allowed}")
+
+
+MATRICES = {"rotation": (3, 3)}
+"""The array options that are matrices: `--option KEY=...` takes their numbers row by row."""
+
+
+def _matrix(key: str, raw: str) -> np.ndarray:
+    """A matrix option from its numbers row by row, checked as the episode checks it."""
+    rows, columns = MATRICES[key]
+    example = ",".join("1" if i % (columns + 1) == 0 else "0" for i in range(rows * columns))
+    try:
+        numbers = [float(x) for x in raw.split(",")]
+    except ValueError:
+        numbers = []
+    if len(numbers) != rows * columns:
+        raise argparse.ArgumentTypeError(f"{key}={raw}: expected the {rows}x{columns} matrix's {rows * columns} "
+                                         f"numbers row by row, comma-separated (e.g. {example})")
+    matrix = np.array(numbers).reshape(rows, columns)
+    try:
+        EpisodeOptions(**{key: matrix})
+    except (TypeError, ValueError) as err:
+        raise argparse.ArgumentTypeError(f"{key}={raw}: {' '.join(str(err).split())}") from None
+    return matrix
 
 
 def _read(raw: str, kind: object) -> object:
@@ -174,26 +200,41 @@ def parse_scenario(text: str) -> dict:
     return scenario
 
 
-def scenario_set(args: argparse.Namespace) -> list[dict]:
-    """The `--scenario` sets of `tune`, with CSV paths read (each error naming its file)."""
+def read_trajectory(trajectory: str, options: dict) -> object:
+    """A `--trajectory` or `--scenario trajectory=` value as an episode's trajectory: a named path as it is, a
+    CSV file read and resampled (`path_files.read_path_file`) with the timestep, tool orientation and arm
+    configuration of the scenario's episode options `options` (the episode's defaults where they are absent),
+    every error naming the file. The one reader of path files for every command's flags."""
+    if not trajectory.lower().endswith(".csv"):
+        return trajectory
     from puma_env.episodes.path_files import read_path_file
 
-    return [{k: read_path_file(v) if k == "trajectory" and v.lower().endswith(".csv") else v
-             for k, v in scenario.items()} for scenario in getattr(args, "scenario", [])]
+    probe = EpisodeOptions(**{k: v for k, v in options.items() if k in ("rotation", "config", "timestep")})
+    return read_path_file(trajectory, probe.timestep, probe.rotation, probe.config)
 
 
-def scenario_options(args: argparse.Namespace) -> dict:
-    """The episode options of the scenario flags given (a CSV path read here, once, with every error naming
-    the file); flags not given are left out."""
+def scenario_set(args: argparse.Namespace) -> list[dict]:
+    """The `--scenario` sets of `tune`, each with its CSV path read under its own episode options laid over the
+    run's flags (`read_trajectory`)."""
+    run = {k: v for k, v in _given(args).items() if k != "trajectory"}
+    return [{k: read_trajectory(v, run | scenario) if k == "trajectory" else v for k, v in scenario.items()}
+            for scenario in getattr(args, "scenario", [])]
+
+
+def _given(args: argparse.Namespace) -> dict:
+    """The episode options of the scenario flags given, the trajectory as given (a name or a file's path)."""
     given = {name: getattr(args, PLANE_HEIGHT_DEST if name == "height" else name, None) for name in FLAGS}
     options = {name: value for name, value in given.items() if value is not None}
     options |= dict(getattr(args, "option", []))
     trajectory = getattr(args, "trajectory", None)
-    if trajectory is not None and trajectory.lower().endswith(".csv"):
-        from puma_env.episodes.path_files import read_path_file
+    return options | ({} if trajectory is None else {"trajectory": trajectory})
 
-        probe = EpisodeOptions(**{k: v for k, v in options.items() if k in ("rotation", "config", "timestep")})
-        options["trajectory"] = read_path_file(trajectory, probe.timestep, probe.rotation, probe.config)
-    elif trajectory is not None:
-        options["trajectory"] = trajectory
+
+def scenario_options(args: argparse.Namespace, defaults: dict | None = None) -> dict:
+    """The episode options of the scenario flags given (a CSV path read here, once, with every error naming
+    the file: `read_trajectory`, under these options laid over `defaults`, the options of the episode they
+    change); flags not given are left out."""
+    options = _given(args)
+    if "trajectory" in options:
+        options["trajectory"] = read_trajectory(options["trajectory"], (defaults or {}) | options)
     return options

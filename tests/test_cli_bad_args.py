@@ -579,3 +579,17 @@ def test_as_a_process_a_bad_argument_is_one_line_and_no_traceback(argv, names, w
     assert names in done.stderr
     if done.returncode == 1:
         assert done.stderr.startswith("puma560: error: ") and done.stderr.count("\n") == 1, done.stderr
+
+
+@pytest.mark.parametrize("scenario", ["circle", [1, 2], 3])
+def test_evaluate_refuses_a_gains_file_whose_scenario_is_not_an_object_in_one_line(scenario, tmp_path, capsys):
+    from puma_env.episodes.gains import untuned_gains
+
+    path = tmp_path / "gains.json"
+    path.write_text(json.dumps({"gains": untuned_gains().tolist(), "preset": "paper", "scenario": scenario}))
+    with pytest.raises(SystemExit) as stop:
+        main(["evaluate", "--gains", str(path), "--trajectory", "circle", "--duration", "0.05"])
+    err = capsys.readouterr().err
+    assert stop.value.code == 1 and "Traceback" not in err
+    assert err.count("\n") == 1 and err.startswith("puma560: error: the gains file's \"scenario\" must be an object")
+    assert err.rstrip().endswith(f"({path})")

@@ -156,7 +156,8 @@ def test_analyze_prints_and_writes_every_figure(capsys, tmp_path):
                 "saturation_fraction", "energy_j", "noise_gain"):
         assert key in printed
         assert all(isinstance(j[key], float) and math.isfinite(j[key]) for j in document["joints"]), key
-    assert sorted(p.name for p in (tmp_path / "plots").iterdir()) == [f"joint{j}.png" for j in range(1, 7)]
+    assert sorted(p.name for p in (tmp_path / "plots").iterdir()) == ["effort.png",
+                                                                       *(f"joint{j}.png" for j in range(1, 7))]
 
 
 @pytest.fixture(scope="module")
@@ -253,3 +254,51 @@ def test_a_path_faster_than_a_motor_can_turn_is_refused_where_the_voltage_is_lim
     message = capsys.readouterr().err
     assert "joint 1 moves at 4 rad/s" in message and "no-load speed 3.366 rad/s" in message, message
     assert math.isfinite(puma_env.evaluate(puma_env.untuned_gains(), read_path_file(path)).itse[0])
+
+
+def test_option_rotation_takes_the_matrix_row_by_row_and_reaches_the_episode(capsys):
+    from puma_env.episodes.trajectories import tool_rotation
+
+    rotation = tool_rotation(0.2, -0.7)
+    expected = puma_env.evaluate(puma_env.untuned_gains(), "circle", duration=0.05, rotation=rotation).itse[0]
+    assert cli.main(["evaluate", "--gains", "untuned", "--trajectory", "circle", "--no-disturbance", "--duration",
+                     "0.05", "--option", "rotation=" + ",".join(repr(float(x)) for x in rotation.ravel())]) == 0
+    row = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("circle"))
+    assert float(row.split()[1]) == pytest.approx(expected, rel=1e-5)
+    code, _, err = _run(capsys, "evaluate", "--gains", "untuned", "--option", "rotation=1,0,0")
+    assert code == 2 and "rotation=1,0,0: expected the 3x3 matrix's 9 numbers row by row" in err
+    code, _, err = _run(capsys, "evaluate", "--gains", "untuned", "--option", "rotation=1,0,0,0,1,0,0,0,2")
+    assert code == 2 and "rotation must be a rotation matrix (orthonormal, determinant +1)" in err.splitlines()[-1]
+
+
+def test_a_scenario_sets_path_file_is_read_with_the_scenarios_timestep_laid_over_the_runs(paths):
+    """`--scenario trajectory=FILE.csv` reads the file as `--trajectory` does: under the scenario's options laid
+    over the run's, here the run's 2 ms timestep, and a scenario's own 1 ms."""
+    from puma_env.scenario_args import scenario_set
+
+    args = cli.build_parser().parse_args(["tune", "--method", "ga", "--option", "timestep=0.002", "--scenario",
+                                          f"trajectory={paths['coarse']}", "--scenario",
+                                          f"trajectory={paths['coarse']} timestep=0.001"])
+    runs, own = (s["trajectory"] for s in scenario_set(args))
+    assert runs.timestep == 0.002 and len(runs.samples) == round(SECONDS / 0.002) + 1
+    assert own.timestep == 0.001 and len(own.samples) == round(SECONDS / 0.001) + 1
+    t = np.arange(len(runs.samples)) * 0.002
+    np.testing.assert_allclose(runs.samples, _tool_path(t), atol=2e-6)
+
+
+def test_a_joint_path_whose_spline_leaves_the_limits_between_rows_is_refused_naming_time_joint_and_rows(tmp_path):
+    from scipy.interpolate import CubicSpline
+
+    t = np.array([0.0, 0.1, 0.2, 0.3, 0.4, 0.5])
+    q3 = np.array([0.0, 0.5, 0.78, 0.78, 0.3, 0.2])  # every row inside joint 3's upper limit 0.7854 rad
+    assert np.all(q3 < params.QMAX[2])
+    q = np.tile(params.NAMED_POSES["qn"], (len(t), 1))
+    q[:, 2] = q3
+    path = _write(tmp_path / "overshoot.csv", ("t", *(f"q{j}" for j in range(1, 7))), np.column_stack([t, q]))
+    grid = np.arange(501) * params.TIMESTEP
+    first = grid[np.argmax(CubicSpline(t, q3)(grid) > params.QMAX[2])]
+    with pytest.raises(ValueError) as err:
+        read_path_file(path)
+    message = str(err.value)
+    assert f"leaves joint 3's limits [{params.QMIN[2]:.4f}, {params.QMAX[2]:.4f}] rad at t = {first:.3f} s" in message
+    assert "between rows 3 and 4" in message and message.endswith(f"({path})")

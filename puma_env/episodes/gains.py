@@ -180,9 +180,16 @@ RECORDED_TUNING = ("preset", "controller", "feedforward", "scenario")
 
 def recorded_tuning(spec: str) -> dict | None:
     """What a gains.json of `tune` says its gains were tuned under (the keys of `RECORDED_TUNING` it has), or
-    None for a named gain set ('untuned', 'tuned', 'table1') or a file that records none of them."""
+    None for a named gain set ('untuned', 'tuned', 'table1') or a file that records none of them.
+
+    Raises:
+        ValueError: the file's "scenario" is not an object (naming the file and the key).
+    """
     if spec in ("untuned", "tuned", "table1"):
         return None
     data = json.loads(Path(spec).read_text())
     recorded = {key: data[key] for key in RECORDED_TUNING if isinstance(data, dict) and key in data}
+    if not isinstance(recorded.get("scenario", {}), dict):
+        raise ValueError(f"the gains file's \"scenario\" must be an object of episode options (as `tune` writes "
+                         f"it), got {shown(recorded['scenario'])} ({spec})")
     return recorded or None

@@ -13,7 +13,10 @@ Everything a file can get wrong is refused with the row and column named:
 a missing or unknown column, a non-numeric or non-finite cell, times that do
 not start at 0 or do not increase, a tool row the arm cannot reach (with the
 IK's reason), a joint row outside the joint limits, and a path faster than a
-joint can follow (`trajectories.MAX_JOINT_STEP` per sample).
+joint can follow (`trajectories.MAX_JOINT_STEP` per sample). The resampled
+path is checked too, as the episode will solve it: a spline that leaves a
+joint's limits between rows that keep them is refused with the time, the joint
+and the rows, and any other fault of the whole path with its time.
 """
 
 from __future__ import annotations
@@ -24,7 +27,13 @@ from pathlib import Path
 
 import numpy as np
 
-from puma_env.episodes.trajectories import DEFAULT_CONFIG, DEFAULT_ROTATION, MAX_JOINT_STEP, PathFile
+from puma_env.episodes.trajectories import (
+    DEFAULT_CONFIG,
+    DEFAULT_ROTATION,
+    MAX_JOINT_STEP,
+    PathFile,
+    joint_reference,
+)
 from puma_env.model import params
 from puma_env.model.kinematics import IKError, ikine
 
@@ -108,7 +117,26 @@ def read_path_file(path: str | Path, timestep: float = params.TIMESTEP,
             raise ValueError(f"the path is too fast at t = {(k + 1) * timestep:.3f} s: joint {j + 1} moves "
                              f"{jumps[k, j]:.3f} rad in one {timestep:g} s sample, more than {MAX_JOINT_STEP} rad "
                              f"({path})")
-    return PathFile(path.name, hashlib.sha256(raw).hexdigest(), kind, samples, float(timestep))
+        _check_resampled_limits(samples, t, timestep, path)
+    path_file = PathFile(path.name, hashlib.sha256(raw).hexdigest(), kind, samples, float(timestep))
+    try:  # the whole resampled path as the episode will solve it, so that no fault waits for the episode
+        joint_reference(path_file, rotation=DEFAULT_ROTATION if rotation is None else rotation,
+                        config=DEFAULT_CONFIG if config is None else config, timestep=timestep)
+    except ValueError as err:
+        raise ValueError(f"the path resampled to {timestep:g} s: {err} ({path})") from None
+    return path_file
+
+
+def _check_resampled_limits(samples: np.ndarray, t: np.ndarray, timestep: float, path: Path) -> None:
+    """Refuse a joint path whose spline leaves a joint's limits between rows that keep them."""
+    outside = (samples < params.QMIN) | (samples > params.QMAX)
+    if np.any(outside):
+        k, j = (int(i) for i in np.argwhere(outside)[0])
+        row = int(np.searchsorted(t, k * timestep))  # the sample lies between rows `row` and `row + 1`
+        raise ValueError(f"the path leaves joint {j + 1}'s limits [{params.QMIN[j]:.4f}, {params.QMAX[j]:.4f}] rad "
+                         f"at t = {k * timestep:.3f} s, between rows {row} and {row + 1}: the cubic spline through "
+                         f"the rows reaches q{j + 1} = {float(samples[k, j]):.4f} rad there; add rows or move them "
+                         f"away from the limit ({path})")
 
 
 def _check_reach(points: np.ndarray, rotation: np.ndarray, config: tuple[int, int, int], path: Path) -> None:
