@@ -91,7 +91,8 @@ def _venv(kind: str, n: int, preset: str):
 def _training_steps_per_second(algo: str, kind: str, n: int, preset: str, sb3_defaults: bool = False) -> float:
     """End-to-end env steps per second of `algo` on n envs of `kind`; `sb3_defaults`: PPO with SB3's own
     settings (64x64 networks) instead of hyperparams.json's 256x256, so that env stepping weighs more."""
-    from puma_env.envs.train import build_model, hyperparameters
+    from puma_env.envs.policies import build_model
+    from puma_env.envs.train import hyperparameters
 
     hp = hyperparameters(algo)
     if algo == "ppo":

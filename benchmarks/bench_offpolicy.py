@@ -30,7 +30,8 @@ from typing import Any
 
 import numpy as np
 
-from puma_env.envs.train import _scaled_reward, build_model, control_steps, hyperparameters, rollout
+from puma_env.envs.policies import build_model, rollout, scaled_reward
+from puma_env.envs.train import control_steps, hyperparameters
 from puma_env.episodes.engine import Episode
 from puma_env.episodes.gains import load_gains
 from puma_env.rundir import write_csv
@@ -56,7 +57,7 @@ def _environments(seed: int) -> tuple[Any, Any]:
     raw = Puma560SB3VecEnv(hp["env"]["num_envs"], nthread=1, **options)
     raw.seed(seed)
     scale = control_steps(options) / base_itse
-    normalized = VecNormalize(_scaled_reward(VecMonitor(raw), scale), norm_obs=True, norm_reward=False,
+    normalized = VecNormalize(scaled_reward(VecMonitor(raw), scale), norm_obs=True, norm_reward=False,
                               clip_obs=hp["env"]["clip_observations"])
     return normalized, Puma560SB3VecEnv(1, nthread=1, **options)
 

@@ -21,8 +21,8 @@ from collections.abc import Callable, Iterator
 import mujoco
 import numpy as np
 
+from puma_env.envs.policies import ALGOS
 from puma_env.envs.render import MAX_HEIGHT, MAX_WIDTH
-from puma_env.envs.train import ALGOS
 from puma_env.episodes.controllers import CONTROLLERS, load_gains
 from puma_env.episodes.feedforward import FEEDFORWARDS
 from puma_env.episodes.presets import PRESETS
@@ -453,13 +453,13 @@ def _evaluate_policy(args: argparse.Namespace) -> None:
     from puma_env.envs.saved_policy import load_policy
 
     policy = load_policy(args.policy)
-    if args.trajectory is not None and args.trajectory not in TRAJECTORIES:
-        raise ValueError(f"--trajectory with --policy must be one of {', '.join(TRAJECTORIES)} (a policy is "
-                         f"scored on a named path), got {args.trajectory!r}")
+    if args.trajectory == "all":
+        raise ValueError(f"--trajectory with --policy must be one of {', '.join(TRAJECTORIES)} or the path file the "
+                         f"policy was trained on (a policy is scored on one path), got {args.trajectory!r}")
     if args.feedforward is not None:
         raise ValueError(f"--feedforward {args.feedforward} goes with --gains: a policy runs with the feedforward "
                          f"it was trained with (policy.json's env_options)")
-    scenario = scenario_options(args)
+    scenario = scenario_options(args, defaults=policy.env_options)
     given = {"preset": args.preset, "disturbance": args.disturbance}
     overrides = {**scenario, **{name: value for name, value in given.items() if value is not None}}
     scores = policy.compare(**overrides)

@@ -393,3 +393,62 @@ def test_a_study_of_some_presets_keeps_the_other_presets_sections_and_rows(tmp_p
     assert study._budgets(["ppo=1000", "sac=50"]) == {**study.TIMESTEPS, "ppo": 1000, "sac": 50}
     with pytest.raises(SystemExit, match="ALGO=STEPS"):
         study._budgets(["ppo=many"])
+
+
+def _tool_csv(path, seconds=0.3):
+    """A tool path of its own (an ellipse in a tilted plane), sampled every 10 ms: a CSV of `t,x,y,z`."""
+    t = np.linspace(0.0, seconds, round(seconds / 0.01) + 1)
+    xyz = np.column_stack([0.38 + 0.05 * np.cos(3 * t), 0.17 + 0.04 * np.sin(3 * t), 0.13 + 0.02 * np.sin(t)])
+    path.write_text("t,x,y,z\n" + "\n".join(",".join(repr(float(v)) for v in (ti, *row)) for ti, row in zip(t, xyz,
+                                                                                                         strict=True)))
+    return path
+
+
+@needs_sb3
+def test_a_policy_trained_on_a_csv_path_records_its_hash_loads_and_is_scored_only_on_that_file(tmp_path, capsys):
+    import hashlib
+
+    from puma_env.cli import main
+    from puma_env.episodes.engine import Episode
+    from puma_env.episodes.gains import load_gains
+    from puma_env.episodes.path_files import read_path_file
+
+    path = _tool_csv(tmp_path / "ellipse.csv")
+    out = tmp_path / "run"
+    train = ["train", "--trajectory", str(path), "--eval-freq", "256", "--quiet", "--out", str(out)]
+    assert main([*train, "--timesteps", "256"]) == 0
+    recorded = json.loads((out / "policy.json").read_text())["env_options"]["trajectory"]
+    assert recorded == {"file": "ellipse.csv", "kind": "tool", "sha256": hashlib.sha256(path.read_bytes()).hexdigest()}
+    assert main([*train, "--timesteps", "512", "--resume"]) == 0, "resumes"
+    capsys.readouterr()
+
+    assert main(["evaluate", "--policy", str(out), "--trajectory", str(path)]) == 0
+    printed = capsys.readouterr().out
+    assert "ellipse.csv (paper preset)" in printed
+    with Episode(trajectory=read_path_file(path)) as episode:
+        engine = float(episode.run(load_gains("tuned")).itse[0])
+    base = next(line for line in printed.splitlines() if line.startswith("base PID (tuned)"))
+    assert float(base.split()[3]) == pytest.approx(engine, rel=1e-5)
+
+    def refused(*argv):
+        with pytest.raises(SystemExit) as stop:
+            main(["evaluate", "--policy", str(out), *argv])
+        err = capsys.readouterr().err
+        assert stop.value.code == 1 and err.count("\n") == 1, err
+        return err
+
+    assert "trained on the path file ellipse.csv" in refused() and "--trajectory ellipse.csv" in refused()
+    path.write_text(path.read_text().replace("0.13,", "0.131,", 1))
+    assert "ellipse.csv is not the path file the policy was trained on" in refused("--trajectory", str(path))
+
+
+@needs_sb3
+def test_a_train_refused_before_training_leaves_no_run_directory(tmp_path, capsys):
+    from puma_env.cli import main
+
+    out = tmp_path / "never"
+    with pytest.raises(SystemExit) as stop:
+        main(["train", "--trajectory", str(_tool_csv(tmp_path / "p.csv")), "--base-gains", str(tmp_path / "no.json"),
+              "--timesteps", "256", "--quiet", "--out", str(out)])
+    assert stop.value.code == 1 and "gains must be" in capsys.readouterr().err
+    assert not out.exists()

@@ -21,7 +21,6 @@ exactly its base PID.
 from __future__ import annotations
 
 import contextlib
-import json
 import zipfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -30,18 +29,24 @@ from typing import Any
 import numpy as np
 
 from puma_env.envs import policy_files
-from puma_env.episodes.gains import read_gains_file
+from puma_env.envs.policies import ALGOS, READABLE_FORMATS, ZeroAction, baseline_label, build_model, rollout
+from puma_env.episodes.gains import read_gains_file, read_json_file
 from puma_env.episodes.pid import GAIN_NAMES, check_gains
 from puma_env.episodes.tracking import ACTION_MODES
+from puma_env.episodes.trajectories import NAMED, PathFile
 
 POLICY_FILES = ("policy.json", "policy.npz", "obs_rms.npz", "base_gains.json")
 SETTINGS_TYPES = {"format": int, "algo": str, "seed": int, "env_options": dict, "hyperparams": dict}
 """The keys of policy.json read here, with their types."""
-ENV_OPTION_TYPES = {"action_mode": str, "trajectory": str, "disturbance": bool, "preset": str}
-"""The keys of policy.json's env_options read here, with their types (the rest go to the environment)."""
+ENV_OPTION_TYPES = {"action_mode": str, "trajectory": (str, dict), "disturbance": bool, "preset": str}
+"""The keys of policy.json's env_options read here, with their types (the rest go to the environment); a
+trajectory is a named path, or a path file's record {"file", "kind", "sha256"} (`setup.options_record`)."""
+PATH_RECORD = ("file", "kind", "sha256")
+"""The keys of a path file's record in policy.json: the file is not in the policy directory, its hash is."""
 TRAINING_ONLY_OPTIONS = ("randomize", "initial_noise")
 """Env options of the training that scoring leaves out unless asked: a score is of the nominal episode."""
-_JSON_TYPES = {int: "an integer", str: "a string", dict: "an object", bool: "true or false"}
+_JSON_TYPES = {int: "an integer", str: "a string", dict: "an object", bool: "true or false",
+               (str, dict): "a path's name or a path file's record"}
 
 
 class SavedPolicy:
@@ -51,8 +56,6 @@ class SavedPolicy:
     network that does not match policy.json, is a ValueError that names the file."""
 
     def __init__(self, directory: str | Path):
-        from puma_env.envs.train import ALGOS, READABLE_FORMATS, build_model
-
         self.directory = d = Path(directory)
         if not d.is_dir():
             raise ValueError(f"not a policy directory: {'not a directory' if d.exists() else 'no such directory'} "
@@ -67,6 +70,7 @@ class SavedPolicy:
             raise ValueError(f"policy.json has format {s['format']!r}, this version reads "
                              f"{', '.join(map(str, READABLE_FORMATS))} ({d})")
         _check_types(s["env_options"], ENV_OPTION_TYPES, "env_options.", settings_file)
+        self.path_record = _path_record(s["env_options"]["trajectory"], settings_file)
         _check_choice(s["algo"], ALGOS, "algo", settings_file)
         _check_choice(s["env_options"]["action_mode"], ACTION_MODES, "env_options.action_mode", settings_file)
         self.base_gains = read_gains_file(d / "base_gains.json", len(GAIN_NAMES), check_gains)
@@ -78,6 +82,8 @@ class SavedPolicy:
         from puma_env.envs.sb3 import Puma560SB3VecEnv  # gymnasium and SB3: once the files have been checked
 
         training = {**self.env_options, **({"gains": self.base_gains} if self.action_mode == "residual" else {})}
+        if self.path_record is not None:  # the network's shapes do not depend on the path: a named one builds it
+            training["trajectory"] = "circle"
         try:
             shell = Puma560SB3VecEnv(1, nthread=1, **training)
         except (TypeError, ValueError) as err:
@@ -105,13 +111,35 @@ class SavedPolicy:
         """The environment of a score: the training's options without `TRAINING_ONLY_OPTIONS`, then `overrides`."""
         options = {k: v for k, v in self.env_options.items() if k not in TRAINING_ONLY_OPTIONS}
         options.update(overrides)
+        self.check_path(options["trajectory"])
         if self.action_mode == "residual":
             options["gains"] = self.base_gains
         return options
 
+    def check_path(self, trajectory: object) -> None:
+        """Refuse a path the policy cannot be scored on: its own path file when none is given (the policy
+        directory holds its hash, not the file), a path file other than its own (another SHA-256), or a path file
+        for a policy trained on a named path."""
+        record = self.path_record
+        if isinstance(trajectory, dict):
+            raise ValueError(f"the policy was trained on the path file {record['file']} (SHA-256 "
+                             f"{record['sha256'][:16]}...), which its directory does not hold: give that file as "
+                             f"the trajectory (evaluate --policy {self.directory} --trajectory {record['file']})")
+        if not isinstance(trajectory, PathFile):
+            return
+        if record is None:
+            raise ValueError(f"the policy was trained on a named path: score it on one of {', '.join(NAMED)}, "
+                             f"not on the path file {trajectory.name} ({self.directory})")
+        if trajectory.digest != record["sha256"]:
+            raise ValueError(f"{trajectory.name} is not the path file the policy was trained on: its SHA-256 "
+                             f"{trajectory.digest[:16]}... differs from {record['file']}'s {record['sha256'][:16]}... "
+                             f"({self.directory})")
+
     def scenario(self, **overrides: Any) -> str:
         o = {**self.env_options, **overrides}
-        return f"{o['trajectory']}{'+D' if o['disturbance'] else ''} ({o['preset']} preset)"
+        path = o["trajectory"]
+        name = path["file"] if isinstance(path, dict) else getattr(path, "name", path)
+        return f"{name}{'+D' if o['disturbance'] else ''} ({o['preset']} preset)"
 
     def normalize(self, obs: np.ndarray) -> np.ndarray:
         r = self.obs_rms
@@ -129,13 +157,10 @@ class SavedPolicy:
     def base_score(self, **overrides: Any) -> dict[str, Any]:
         """Action 0 on the same episode as `score`'s: the base PID in "residual" mode, k0 in "gains", 0 V (no PID,
         the feedforward alone if the options have one) in "voltage"."""
-        from puma_env.envs.train import ZeroAction
-
         return self._rollout(ZeroAction(self.model.action_space.shape[0]), None, overrides)
 
     def _rollout(self, model: Any, normalize: Any, overrides: dict[str, Any]) -> dict[str, Any]:
         from puma_env.envs.sb3 import Puma560SB3VecEnv
-        from puma_env.envs.train import rollout
 
         venv = Puma560SB3VecEnv(1, nthread=1, **self._options(overrides))
         try:
@@ -145,8 +170,6 @@ class SavedPolicy:
 
     def compare(self, **overrides: Any) -> dict[str, dict[str, Any]]:
         """{policy label: score, action 0's label: score} on one episode (see the module docstring)."""
-        from puma_env.envs.train import baseline_label
-
         feedforward = {**self.env_options, **overrides}.get("feedforward")
         return {f"{self.algo} policy ({self.action_mode})": self.score(**overrides),
                 baseline_label(self.action_mode, self.base_source, feedforward): self.base_score(**overrides)}
@@ -163,21 +186,26 @@ def _flat(err: BaseException) -> str:
 
 def _read_json(path: Path) -> dict[str, Any]:
     """A JSON object from `path`; every error names the file."""
-    try:
-        data = json.loads(path.read_text())
-    except UnicodeDecodeError:
-        raise ValueError(f"{path.name} is not JSON text ({path})") from None
-    except json.JSONDecodeError as err:
-        raise ValueError(f"{path.name} is not valid JSON: {err.msg} at line {err.lineno} column {err.colno} "
-                         f"({path})") from None
-    except OSError as err:
-        raise ValueError(f"cannot read {path.name}: {err.strerror} ({path})") from None
+    data = read_json_file(path, path.name)
     if not isinstance(data, dict):
         raise ValueError(f"{path.name} must hold a JSON object, got {type(data).__name__} ({path})")
     return data
 
 
-def _check_types(data: dict[str, Any], types: dict[str, type], prefix: str, path: Path) -> None:
+def _path_record(trajectory: str | dict, path: Path) -> dict[str, str] | None:
+    """The record of the path file a policy was trained on (None: a named path), checked."""
+    if isinstance(trajectory, str):
+        if trajectory not in NAMED:
+            raise ValueError(f"{path.name}'s env_options.trajectory must be one of {', '.join(NAMED)} or a path file's "
+                             f"record, got {trajectory!r} ({path})")
+        return None
+    if set(trajectory) != set(PATH_RECORD) or not all(isinstance(v, str) for v in trajectory.values()):
+        raise ValueError(f"{path.name}'s env_options.trajectory must be a path file's record with the strings "
+                         f"{', '.join(PATH_RECORD)}, got {trajectory!r} ({path})")
+    return dict(trajectory)
+
+
+def _check_types(data: dict[str, Any], types: dict[str, type | tuple[type, ...]], prefix: str, path: Path) -> None:
     for key, kind in types.items():
         if key not in data:
             raise ValueError(f"{path.name} has no key {prefix}{key} ({path})")

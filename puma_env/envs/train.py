@@ -32,7 +32,6 @@ wherever they are read.
 
 from __future__ import annotations
 
-import copy
 import csv
 import itertools
 import json
@@ -44,30 +43,27 @@ from typing import Any
 import numpy as np
 
 from puma_env.envs import policy_files
+from puma_env.envs.policies import (
+    ALGOS,
+    POLICY_FORMAT,
+    ZeroAction,
+    baseline_label,
+    build_model,
+    rollout,
+    sb3,
+    scaled_reward,
+)
 from puma_env.episodes.engine import Episode
 from puma_env.episodes.gains import load_gains
+from puma_env.episodes.setup import options_record
 from puma_env.episodes.tracking import default_observation, tracking_options
+from puma_env.episodes.trajectories import PathFile
 from puma_env.rundir import run_directory, write_csv, write_text
 
-ALGOS = ("ppo", "sac", "td3")
 HYPERPARAMS_FILE = Path(__file__).with_name("hyperparams.json")
 PROGRESS_COLUMNS = ("env_steps", "wall_time", "eval_itse", "eval_isex", "eval_isey", "eval_diverged")
-POLICY_FORMAT = 2
-"""Version of the policy directory's layout (policy.json "format"). Format 2 adds the env steps of the save
-inside `policy.npz` and `obs_rms.npz` (`policy_files.STEP_ARRAY`); format 1 directories still load."""
-READABLE_FORMATS = (1, 2)
-"""The policy directory formats `puma_env.envs.saved_policy` reads."""
 CHECKPOINT = "checkpoint"
 """The run directory's entry holding its checkpoints (`policy_files.latest_checkpoint`)."""
-
-
-def _sb3():
-    try:
-        import stable_baselines3
-    except ImportError as err:
-        raise RuntimeError("training needs the 'rl' extra: pip install torch==2.13.0, then "
-                           "pip install -e '.[rl]'") from err
-    return stable_baselines3
 
 
 def hyperparameters(algo: str) -> dict[str, Any]:
@@ -81,54 +77,11 @@ def hyperparameters(algo: str) -> dict[str, Any]:
             "policy_kwargs": dict(entry["policy_kwargs"]), "action_noise_std": entry.get("action_noise_std")}
 
 
-def zero_residual(model: Any) -> None:
-    """Zero the weights and bias of the layer that outputs the action's mean (Silver et al. 2018, residual RL).
-
-    PPO's deterministic action is that mean, SAC's tanh of it and TD3's
-    actor ends in tanh of it: all are 0 however the observation looks, so the
-    untrained policy adds no residual and the controller is the base PID.
-    The layers before still get gradients once the zeroed layer moves.
-    """
-    import torch
-
-    algo = type(model).__name__
-    if algo == "PPO":
-        layer = model.policy.action_net
-    elif algo == "SAC":
-        layer = model.actor.mu
-    elif algo == "TD3":
-        layer = [m for m in model.actor.mu if isinstance(m, torch.nn.Linear)][-1]
-    else:
-        raise ValueError(f"zero_residual knows PPO, SAC and TD3, got {algo}")
-    with torch.no_grad():
-        layer.weight.zero_()
-        layer.bias.zero_()
-    if algo == "TD3":
-        model.actor_target.load_state_dict(model.actor.state_dict())
-
-
-def build_model(algo: str, venv: Any, seed: int, hp: dict[str, Any], residual: bool) -> Any:
-    """The SB3 model of `algo` on `venv` with the settings `hp` (`hyperparameters`); zero residual if `residual`."""
-    sb3 = _sb3()
-    from stable_baselines3.common.noise import NormalActionNoise
-
-    kwargs = dict(hp["hyperparameters"])
-    if algo == "td3":
-        size = venv.action_space.shape[0]
-        kwargs["action_noise"] = NormalActionNoise(np.zeros(size), np.full(size, hp["action_noise_std"]))
-    algo_class = {"ppo": sb3.PPO, "sac": sb3.SAC, "td3": sb3.TD3}[algo]
-    model = algo_class("MlpPolicy", venv, seed=seed, verbose=0, policy_kwargs=copy.deepcopy(hp["policy_kwargs"]),
-                       device="cpu", **kwargs)
-    if algo == "td3" and not (model.gradient_steps > 0 and model.gradient_steps % model.policy_delay == 0):
-        raise ValueError(f"td3: gradient_steps must be a positive multiple of policy_delay ({model.policy_delay}), "
-                         f"got {model.gradient_steps}: then every update round ends on a delayed policy update, and "
-                         f"a resumed run's count of updates, from 0, keeps the same phase")
-    if residual:
-        zero_residual(model)
-    return model
-
-
 def _jsonable(value: Any) -> Any:
+    """A value of the run's settings as JSON: a CSV path by its file name, form and SHA-256 (as gains.json
+    records it, `setup.options_record`), numpy scalars and arrays as numbers and lists."""
+    if isinstance(value, PathFile):
+        return options_record({"trajectory": value})["trajectory"]
     if isinstance(value, np.generic):
         return value.item()
     if isinstance(value, np.ndarray):
@@ -151,7 +104,7 @@ class PolicyRun:
         self.env_options = env_options
         self.raw = Puma560SB3VecEnv(hp["env"]["num_envs"], nthread=nthread, **env_options)
         self.raw.seed(s["seed"])
-        scaled = _scaled_reward(VecMonitor(self.raw), s["reward_scale"])
+        scaled = scaled_reward(VecMonitor(self.raw), s["reward_scale"])
         self.venv = VecNormalize(scaled, norm_obs=hp["env"]["normalize_observations"], norm_reward=False,
                                  clip_obs=hp["env"]["clip_observations"])
         nominal = {k: v for k, v in env_options.items() if k not in ("randomize", "initial_noise")}
@@ -272,21 +225,6 @@ def _update_counter() -> Any:
     return UpdateCounter()
 
 
-def _scaled_reward(venv: Any, scale: float) -> Any:
-    """`venv` with its reward multiplied by a fixed factor (a VecEnvWrapper, defined here: SB3 is optional)."""
-    from stable_baselines3.common.vec_env import VecEnvWrapper
-
-    class ScaledReward(VecEnvWrapper):
-        def reset(self) -> np.ndarray:
-            return self.venv.reset()
-
-        def step_wait(self) -> Any:
-            obs, reward, done, infos = self.venv.step_wait()
-            return obs, (reward * scale).astype(np.float32), done, infos
-
-    return ScaledReward(venv)
-
-
 def _optimizers(model: Any) -> dict[str, Any]:
     found = {"policy": getattr(model.policy, "optimizer", None),
              "actor": getattr(model.actor, "optimizer", None) if hasattr(model, "actor") else None,
@@ -300,43 +238,6 @@ def _checkpoint_of(out: Path) -> tuple[Path, int]:
     if found is None:
         raise ValueError(f"no checkpoint to resume from ({out / CHECKPOINT})")
     return found
-
-
-def rollout(model: Any, venv: Any, normalize: Any = None) -> dict[str, Any]:
-    """One deterministic episode of `model` on the one-arm `venv` (seeded 0): its ITSE, ISEX, ISEY and diverged.
-
-    A diverged episode scores inf, as in the engine (`puma_env.episodes.metrics`), not the finite sums it had
-    accrued when its state blew up.
-    """
-    venv.seed(0)
-    obs = venv.reset()
-    while True:
-        action, _ = model.predict(obs if normalize is None else normalize(obs), deterministic=True)
-        obs, _, done, infos = venv.step(action)
-        if done[0]:
-            info = infos[0]
-            diverged = bool(info["diverged"])
-            return {**{key: math.inf if diverged else float(info[key]) for key in ("itse", "isex", "isey")},
-                    "diverged": diverged}
-
-
-class ZeroAction:
-    """A policy that always acts 0: the base PID in "residual" mode, k0 in "gains", 0 V (no PID) in "voltage"."""
-
-    def __init__(self, action_size: int):
-        self.action_size = action_size
-
-    def predict(self, obs: np.ndarray, deterministic: bool = True) -> tuple[np.ndarray, None]:
-        return np.zeros((len(obs), self.action_size), np.float32), None
-
-
-def baseline_label(action_mode: str, gains_source: str, feedforward: str | None = None) -> str:
-    """What action 0 is in `action_mode`, as the label of its score beside a policy's."""
-    if action_mode == "residual":
-        return f"base PID ({gains_source})" + (f" + {feedforward} feedforward" if feedforward else "")
-    if action_mode == "gains":
-        return "untuned PID (action 0)"
-    return "feedforward alone, no PID (action 0)" if feedforward else "0 V, no PID (action 0)"
 
 
 def _progress_callback(run: PolicyRun, total: int, eval_freq: int, quiet: bool) -> Any:
@@ -480,32 +381,34 @@ def train(
     eval_freq = hp["eval_freq"] if eval_freq is None else int(eval_freq)
     if eval_freq < 1:
         raise ValueError(f"eval_freq must be a positive number of env steps, got {eval_freq!r}")
-    _sb3()
+    sb3()
     import torch
 
     env_options = {"preset": preset, "trajectory": trajectory, "disturbance": disturbance,
                    "action_mode": action_mode, **env_options}
     torch.set_num_threads(1)
-    with run_directory(out, resume=resume, overwrite=overwrite) as out:
-        saved = _saved_settings(out, algo, env_options, seed) if resume else None
-        if saved is not None:
-            hp, gains, gains_spec = saved["hyperparams"], np.asarray(saved["base_gains"]), saved["base_gains_source"]
-            seed = saved["seed"]
-            env_options.setdefault("observation", saved["env_options"]["observation"])
-        else:
-            gains, gains_spec = base_reference(action_mode, base_gains, preset)
-            seed = 0 if seed is None else seed
-        if action_mode != "gains":
-            env_options.setdefault("voltage_scale", hp["env"]["voltage_scale"])
-        _, episode_options = tracking_options(**env_options)
-        env_options.setdefault("observation", default_observation(episode_options))
-        with Episode(episode_options) as episode:
-            base = episode.run(gains)
-        settings = _settings(algo, seed, timesteps, env_options, gains, gains_spec, base, hp)
-        write_text(out / "base_gains.json", json.dumps({"gains": gains.tolist(), "source": gains_spec,
-                                                         "preset": preset}, indent=2) + "\n")
-        run = PolicyRun(settings, out, nthread=nthread)
-        try:
+    out = Path(out)
+    # Everything that can refuse the run, before the run directory is touched.
+    saved = _saved_settings(out, algo, env_options, seed) if resume else None
+    if saved is not None:
+        hp, gains, gains_spec = saved["hyperparams"], np.asarray(saved["base_gains"]), saved["base_gains_source"]
+        seed = saved["seed"]
+        env_options.setdefault("observation", saved["env_options"]["observation"])
+    else:
+        gains, gains_spec = base_reference(action_mode, base_gains, preset)
+        seed = 0 if seed is None else seed
+    if action_mode != "gains":
+        env_options.setdefault("voltage_scale", hp["env"]["voltage_scale"])
+    _, episode_options = tracking_options(**env_options)
+    env_options.setdefault("observation", default_observation(episode_options))
+    with Episode(episode_options) as episode:
+        base = episode.run(gains)
+    settings = _settings(algo, seed, timesteps, env_options, gains, gains_spec, base, hp)
+    run = PolicyRun(settings, out, nthread=nthread)
+    try:
+        with run_directory(out, resume=resume, overwrite=overwrite):
+            write_text(out / "base_gains.json", json.dumps({"gains": gains.tolist(), "source": gains_spec,
+                                                             "preset": preset}, indent=2) + "\n")
             done = run.load_checkpoint() if saved is not None else 0
             trim_progress(out / "progress.csv", done if saved is not None else None)
             if done < timesteps:
@@ -515,10 +418,10 @@ def train(
             score = read_progress(out / "progress.csv")[-1]
             score = {key: score[f"eval_{key}"] for key in ("itse", "isex", "isey", "diverged")}
             baseline = rollout(ZeroAction(run.eval_env.action_space.shape[0]), run.eval_env)
-        finally:
-            run.close()
-        summary = _summary(settings, score, baseline, run.model.num_timesteps, run.wall_time)
-        write_text(out / "evaluation.json", json.dumps(summary, indent=2, default=_jsonable) + "\n")
+            summary = _summary(settings, score, baseline, run.model.num_timesteps, run.wall_time)
+            write_text(out / "evaluation.json", json.dumps(summary, indent=2, default=_jsonable) + "\n")
+    finally:
+        run.close()
     return summary
 
 
@@ -554,10 +457,15 @@ def _settings(algo: str, seed: int, timesteps: int, env_options: dict[str, Any],
         if not (math.isfinite(base_itse) and base_itse > 0) or bool(base.diverged[0]):
             raise ValueError(f"reward_scale 'auto' needs a stable base PID, but {gains_spec} scores ITSE {base_itse}")
         reward_scale = control_steps(env_options) / base_itse
-    return {"format": POLICY_FORMAT, "algo": algo, "seed": seed, "timesteps": int(timesteps),
-            "env_options": env_options, "base_gains": gains.tolist(), "base_gains_source": gains_spec,
-            "base_itse": base_itse, "reward_scale": float(reward_scale), "hyperparams": hp,
-            "versions": _versions()}
+    settings = {"format": POLICY_FORMAT, "algo": algo, "seed": seed, "timesteps": int(timesteps),
+                "env_options": env_options, "base_gains": gains.tolist(), "base_gains_source": gains_spec,
+                "base_itse": base_itse, "reward_scale": float(reward_scale), "hyperparams": hp,
+                "versions": _versions()}
+    try:
+        json.dumps(settings, default=_jsonable)
+    except TypeError as err:
+        raise ValueError(f"policy.json cannot record the run's env options: {err}") from None
+    return settings
 
 
 def control_steps(env_options: dict[str, Any]) -> int:

@@ -151,19 +151,25 @@ def existing_gains_file(spec: str | os.PathLike, allowed: str) -> Path:
     return path
 
 
+def read_json_file(path: str | Path, what: str) -> object:
+    """The JSON value a file holds (JSON only: reading it runs no code); every error is a ValueError naming the
+    file, `what` saying what it is ("the gains file", "policy.json")."""
+    try:
+        return json.loads(Path(path).read_text())
+    except UnicodeDecodeError:
+        raise ValueError(f"{what} is not JSON text ({path})") from None
+    except json.JSONDecodeError as err:
+        raise ValueError(f"{what} is not valid JSON: {err.msg} at line {err.lineno} column {err.colno} "
+                         f"({path})") from None
+    except OSError as err:
+        raise ValueError(f"cannot read {what}: {err.strerror} ({path})") from None
+
+
 def read_gains_file(path: str | Path, count: int, check: Callable[[np.ndarray], np.ndarray]) -> np.ndarray:
     """The gain set under the key "gains" of a JSON file (`tune`'s gains.json, a policy's base_gains.json),
     checked by `check` (a controller's `check_gains`, `count` gains); every error is a ValueError that names
     the file and what it should hold."""
-    try:
-        data = json.loads(Path(path).read_text())
-    except UnicodeDecodeError:
-        raise ValueError(f"the gains file is not JSON text ({path})") from None
-    except json.JSONDecodeError as err:
-        raise ValueError(f"the gains file is not valid JSON: {err.msg} at line {err.lineno} column {err.colno} "
-                         f"({path})") from None
-    except OSError as err:
-        raise ValueError(f"cannot read the gains file: {err.strerror} ({path})") from None
+    data = read_json_file(path, "the gains file")
     try:
         gains = np.asarray(data["gains"], dtype=float)
     except (KeyError, TypeError, IndexError, ValueError):  # no such key, not an object, strings, ragged lists
@@ -187,7 +193,7 @@ def recorded_tuning(spec: str) -> dict | None:
     """
     if spec in ("untuned", "tuned", "table1"):
         return None
-    data = json.loads(Path(spec).read_text())
+    data = read_json_file(spec, "the gains file")
     recorded = {key: data[key] for key in RECORDED_TUNING if isinstance(data, dict) and key in data}
     if not isinstance(recorded.get("scenario", {}), dict):
         raise ValueError(f"the gains file's \"scenario\" must be an object of episode options (as `tune` writes "
