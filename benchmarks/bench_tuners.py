@@ -6,7 +6,7 @@ disturbance D) on both presets, every method of `COMPARED` over
 `DURATION` s (a third of the full circle: the machine is shared, and the
 comparison is about evaluations, not seconds; `--duration 0` runs the whole path). Printed: each method's median
 episodes to reach 1.01 x f_best (a run that misses counts as inf), the ERT table
-(`puma_env.reproduction.runtime_report`), and whether per-joint needs at most half the episodes of the best other
+(`tuners.runtime_report`), and whether per-joint needs at most half the episodes of the best other
 method; the ECDF figures go to `--out` as ecdf_<preset>_<scenario>.png. f_best is the best ITSE any run found,
 or on whole paths the shipped tuned gains' ITSE there (`puma_env/episodes/tuned_gains/`) if that is lower.
 Finished runs are kept in `--out` (one JSON file each: the history, the best gains and the wall time) and not run
@@ -45,14 +45,6 @@ import numpy as np
 
 from puma_env.episodes.engine import Episode
 from puma_env.episodes.gains import tuned_itse, untuned_gains
-from puma_env.reproduction.runtime_report import (
-    ert_header,
-    ert_rows,
-    markdown_table,
-    runs_of,
-    scenario_best,
-    write_ecdf,
-)
 from puma_env.reproduction.tuning import (
     PAPER_GENERATIONS,
     ITSEObjective,
@@ -63,6 +55,14 @@ from puma_env.reproduction.tuning import (
 )
 from tuners import METHODS, MIGO, IterationRecord, LeastSquares, make_method, minimize
 from tuners.runtime import ert_per_target, median_evaluations
+from tuners.runtime_report import (
+    ert_header,
+    ert_rows,
+    markdown_table,
+    runs_of,
+    scenario_best,
+    write_ecdf,
+)
 
 VARIANTS = {"least-squares-committed": lambda: LeastSquares(constrained_step="backtrack", start="x0")}
 """Configured methods compared under a name of their own."""

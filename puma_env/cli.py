@@ -29,12 +29,12 @@ from puma_env.episodes.presets import PRESETS
 from puma_env.episodes.randomization import MODEL_ERROR
 from puma_env.episodes.randomization import PARAMETERS as RANDOMIZED
 from puma_env.episodes.randomization import UNITS as RANDOMIZED_UNITS
+from puma_env.episodes.scenarios import SCENARIOS
 from puma_env.episodes.setup import ROBUST, describe_scenario, options_record
 from puma_env.episodes.tracking import ACTION_MODES, OBSERVATIONS
 from puma_env.episodes.trajectories import NAMED as TRAJECTORIES
 from puma_env.model import kinematics, params
 from puma_env.model.load import load_model
-from puma_env.reproduction.paper import SCENARIOS
 from puma_env.rundir import run_kind
 from puma_env.scenario_args import (
     ArgumentGroup,
@@ -513,7 +513,7 @@ def _reproduce(args: argparse.Namespace) -> None:
 
 def _bench_problems(_: argparse.Namespace) -> None:
     from puma_env.benchmark import problem, problems
-    from puma_env.reproduction.runtime_report import markdown_table
+    from tuners.runtime_report import markdown_table
 
     rows = []
     for name in problems():

@@ -20,11 +20,11 @@ from puma_env.benchmark.archive import ARCHIVE, read_archive
 from puma_env.cli import main
 from puma_env.episodes.engine import Episode
 from puma_env.episodes.gains import TUNED_GAINS_DIR
-from puma_env.reproduction.runtime_report import ert_rows
 from puma_env.reproduction.tuning import VIOLATION_SCORE, ITSEObjective, ms_constraint
 from puma_env.rundir import RunDirectoryError
 from tuners import IterationRecord
 from tuners.runtime import EPSILONS
+from tuners.runtime_report import ert_rows
 
 ROOT = Path(__file__).resolve().parents[1]
 NAMES = ["hardware/circle", "hardware/circle+D", "hardware/butterfly", "hardware/butterfly+D", "paper/circle",
@@ -290,3 +290,4 @@ def test_bench_problems_prints_every_problem_with_its_f_best(capsys):
         with benchmark.problem(row[0].lstrip("| ")) as p:
             assert float(row[3]) == pytest.approx(p.f_best, rel=1e-3)
             assert row[2] == ("none" if p.ms_bound is None else f"Ms <= {p.ms_bound:g} per joint")
+

@@ -74,3 +74,22 @@ def test_a_layer_imports_only_the_layers_below_it(layer):
 
 def test_rundir_imports_no_layer_of_puma_env():
     assert _puma_imports(ROOT / "puma_env" / "rundir.py") == set()
+
+
+def test_the_benchmark_suite_imports_nothing_from_the_reproduction():
+    """The suite poses its problems with the episodes' pieces and the tuners' runtime arithmetic alone, the same
+    ones the reproduction uses (`episodes.feasibility`, `episodes.scenarios`, `tuners.runtime_report`)."""
+    for path in sorted((ROOT / "puma_env" / "benchmark").rglob("*.py")):
+        assert "reproduction" not in _puma_imports(path), f"{path.relative_to(ROOT)} imports puma_env.reproduction"
+
+
+def test_a_saved_policy_imports_nothing_from_training():
+    """Loading and scoring a policy needs the policy building and scoring of `envs.policies`, not the trainer."""
+    import ast
+
+    tree = ast.parse((ROOT / "puma_env" / "envs" / "saved_policy.py").read_text())
+    modules = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
+    modules |= {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
+    assert "puma_env.envs.train" not in modules
+    assert not any(isinstance(node, ast.ImportFrom) and node.module == "puma_env.envs"
+                   and any(alias.name == "train" for alias in node.names) for node in ast.walk(tree))

@@ -20,8 +20,8 @@ from puma_env.envs.view import SCENE_SHARE
 from puma_env.episodes.engine import Episode
 from puma_env.episodes.gains import TABLE1_GAINS, gain_bounds, untuned_gains
 from puma_env.episodes.presets import MS_BOUND
+from puma_env.episodes.scenarios import SCENARIOS
 from puma_env.reproduction.invocations import INVOCATIONS_NAME
-from puma_env.reproduction.paper import SCENARIOS
 from puma_env.reproduction.projection import batch_pattern, expected_evaluations, jobs_to_do, projected_seconds
 from puma_env.reproduction.report import claims
 from puma_env.reproduction.reproduce import FULL, QUICK, TUNED_METHODS, Protocol, Reproduction, reproduce

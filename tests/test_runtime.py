@@ -97,7 +97,7 @@ def _result(run):
 
 
 def test_report_rows_per_method_share_the_scenarios_f_best():
-    from puma_env.reproduction.runtime_report import ert_header, ert_rows, markdown_table
+    from tuners.runtime_report import ert_header, ert_rows, markdown_table
 
     groups = {"circle": {"a": [_result(RUN_A), _result(RUN_B)], "b": [_result(RUN_C)]}}
     header = ert_header()
@@ -114,7 +114,7 @@ def test_report_rows_per_method_share_the_scenarios_f_best():
 
 
 def test_report_ecdf_figure_is_a_png_with_one_line_per_method(tmp_path):
-    from puma_env.reproduction.runtime_report import ecdf_figure, write_ecdf
+    from tuners.runtime_report import ecdf_figure, write_ecdf
 
     groups = {"circle": {"a": [_result(RUN_A), _result(RUN_B)], "b": [_result(RUN_C)]}}
     figure = ecdf_figure(groups, "paper")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from numbers import Integral, Real
 
 import numpy as np
@@ -60,12 +61,24 @@ def _real(value: object) -> bool:
     return isinstance(value, Real) and not isinstance(value, (bool, np.bool_))
 
 
-def real_points(name: str, values: object) -> np.ndarray:
-    """An array of real numbers (ints or floats; not bools, strings or complex numbers) as floats."""
+def real_points(name: str, values: object, show: Callable[[object], str] | None = None,
+                wrong_kind: type[Exception] = TypeError, expected: str = "an array of numbers") -> np.ndarray:
+    """An array of real numbers (ints or floats; not bools, strings or complex numbers) as floats.
+
+    The one check of "real numbers" for the tuners and the package alike; the callers' messages differ only by
+    the parameters: `show` puts the values in the message (default: their dtype only), `wrong_kind` is the
+    exception for values of another kind, `expected` says what a ragged sequence should have been.
+
+    Raises:
+        ValueError: a ragged nesting of sequences.
+        wrong_kind: values of another kind.
+    """
     try:
         array = np.asarray(values)
     except ValueError:
-        raise ValueError(f"{name} must be an array of numbers, got a ragged sequence") from None
+        raise ValueError(f"{name} must be {expected}, got a ragged sequence"
+                         + ("" if show is None else f" {show(values)}")) from None
     if array.dtype.kind not in "iuf":
-        raise TypeError(f"{name} must be real numbers (ints or floats), got {array.dtype} values")
+        raise wrong_kind(f"{name} must be real numbers (ints or floats), got "
+                         + (f"{array.dtype} values" if show is None else show(values)))
     return array.astype(float)

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from puma_env.reproduction.tuning import VIOLATION_SCORE
+from puma_env.episodes.feasibility import VIOLATION_SCORE
 from puma_env.rundir import write_csv
 
 ARCHIVE = Path(__file__).with_name("archive") / "runs.csv"

@@ -1,6 +1,6 @@
 """Comparing observed runs with the archive's: the ERT table and the ECDF figure of one problem.
 
-The definitions are the reports' (`puma_env.reproduction.runtime_report` on `tuners.runtime`): runs are
+The definitions are the reports' (`tuners.runtime_report` on `tuners.runtime`): runs are
 grouped by optimizer (an observed run's label is its optimizer's name), each run's budget B_i is the
 evaluations it spent, and the targets are f_best·(1 + ε) with f_best the problem's (`BenchmarkProblem.f_best`),
 or a run's lower best if one of the compared runs beat it (then every row's targets move with it, and
@@ -18,8 +18,8 @@ from puma_env.benchmark.archive import ARCHIVE, Improvement, RecordedRun, read_a
 from puma_env.benchmark.reference import best_known
 from puma_env.benchmark.runlog import RunLog, read_run
 from puma_env.benchmark.suite import problem_options, split_name
-from puma_env.reproduction.runtime_report import ert_header, ert_rows, markdown_table, write_ecdf
 from puma_env.rundir import write_csv
+from tuners.runtime_report import ert_header, ert_rows, markdown_table, write_ecdf
 
 TABLE_NAME = "ert.csv"
 

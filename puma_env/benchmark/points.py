@@ -12,23 +12,19 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from tuners.validation import real_points
+
 
 def checked_points(X: object, lower: np.ndarray, upper: np.ndarray,
                    names: Sequence[str]) -> tuple[np.ndarray, bool]:
     """(points (n, d) as floats, whether X was a single point (d,)); refuses anything else (module docs)."""
     d = lower.size
-    try:
-        array = np.asarray(X)
-    except ValueError:
-        raise ValueError(f"points must be one point ({d},) or a batch (n, {d}) of numbers, got a ragged "
-                         "sequence") from None
-    if array.dtype.kind not in "iuf":
-        raise ValueError(f"points must be real numbers, got {array.dtype} values")
+    array = real_points("points", X, wrong_kind=ValueError, expected=f"one point ({d},) or a batch (n, {d}) of numbers")
     single = array.ndim == 1
     if not ((single and array.shape == (d,)) or (array.ndim == 2 and array.shape[1] == d and len(array) > 0)):
         raise ValueError(f"points must be one point ({d},) or a batch (n, {d}) with n >= 1, got shape "
                          f"{array.shape}")
-    points = np.atleast_2d(array.astype(float))
+    points = np.atleast_2d(array)
     bad_rows = np.flatnonzero(~np.isfinite(points).all(axis=1))
     if bad_rows.size:
         row = int(bad_rows[0])

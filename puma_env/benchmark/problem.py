@@ -10,7 +10,7 @@ One evaluation is one episode: every row of `p(X)` and of `p.residuals(X)` count
 read-only. Points are checked before any episode runs (`puma_env.benchmark.points`): a wrong shape, a NaN
 or inf, or a point outside [lower, upper] is refused with a `ValueError` and counts nothing.
 
-The constraint is the tuners' own Ms check (`puma_env.reproduction.tuning.ms_constraint`), negated so that
+The constraint is the tuners' own Ms check (`puma_env.episodes.feasibility.ms_constraint`), negated so that
 >= 0 is feasible (SciPy's and nevergrad's sign): per joint 1/Ms - 1/bound for a stable loop and
 -(1/bound + ρ - 1) for an unstable one (ρ the closed loop's spectral radius), finite everywhere. A point
 with a negative margin on some joint breaks the bound: the episode is not run and its value is inf, as the
@@ -30,7 +30,7 @@ from puma_env.benchmark.reference import best_known, target_values
 from puma_env.benchmark.suite import problem_options
 from puma_env.episodes.controllers import gain_names, untuned_gains
 from puma_env.episodes.engine import Episode
-from puma_env.reproduction.tuning import ms_constraint, search_box
+from puma_env.episodes.feasibility import ms_constraint, search_box
 
 
 def _read_only(array: np.ndarray) -> np.ndarray:

@@ -13,7 +13,7 @@ from collections.abc import Mapping
 from types import MappingProxyType
 
 from puma_env.episodes.presets import PRESETS
-from puma_env.reproduction.paper import SCENARIOS
+from puma_env.episodes.scenarios import SCENARIOS
 
 PROBLEMS: Mapping[str, Mapping[str, object]] = MappingProxyType({
     f"{preset}/{scenario}": MappingProxyType(

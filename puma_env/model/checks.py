@@ -13,6 +13,8 @@ from numbers import Integral, Real
 
 import numpy as np
 
+from tuners.validation import real_points
+
 _LARGEST = np.iinfo(np.int64).max
 _REPR = reprlib.Repr()
 _REPR.maxlist = _REPR.maxtuple = 4
@@ -63,16 +65,11 @@ def check_count(name: str, value: object, minimum: int = 1) -> int:
 
 
 def real_array(name: str, values: object) -> np.ndarray:
-    """An array of real numbers (ints or floats, not bools, strings or complex numbers) as floats.
+    """An array of real numbers (ints or floats, not bools, strings or complex numbers) as floats: the tuners'
+    check (`tuners.validation.real_points`), with the values shown in its messages.
 
     Raises:
         TypeError: values of another kind.
         ValueError: a ragged nesting of sequences.
     """
-    try:
-        array = np.asarray(values)
-    except ValueError:
-        raise ValueError(f"{name} must be an array of numbers, got a ragged sequence {shown(values)}") from None
-    if array.dtype.kind not in "iuf":
-        raise TypeError(f"{name} must be real numbers (ints or floats), got {shown(values)}")
-    return array.astype(float)
+    return real_points(name, values, show=shown)

@@ -29,7 +29,7 @@ from puma_env.episodes.controllers import untuned_gains as untuned_controller_ga
 from puma_env.episodes.engine import Episode
 from puma_env.episodes.feedforward import FEEDFORWARDS
 from puma_env.episodes.gains import untuned_gains
-from puma_env.reproduction import paper
+from puma_env.episodes.scenarios import SCENARIOS
 from puma_env.reproduction.protocol import ROBUSTNESS_VARIANTS, Reproduction
 from puma_env.reproduction.tuning import read_run, tune
 
@@ -86,7 +86,7 @@ def model_based_study(out: Path, rep: Reproduction, *, resume: bool, quiet: bool
     controllers = dict(zip(CONTROLLERS, [(k0, pid), (alone, pid), (k0, with_ff), (alone, with_ff),
                                          (retuned, with_ff), (untuned_controller_gains(COMPUTED_TORQUE, preset), ct),
                                          (torque.x, ct)], strict=True))
-    conditions = {scenario: {"trajectory": t, "disturbance": d} for scenario, (t, d) in paper.SCENARIOS.items()}
+    conditions = {scenario: {"trajectory": t, "disturbance": d} for scenario, (t, d) in SCENARIOS.items()}
     if robustness:
         tuning = {"trajectory": rep.tune_on[0], "disturbance": rep.tune_on[1]}
         conditions.update({f"robustness: {variant}": {**tuning, **options}

@@ -2,13 +2,6 @@
 
 from __future__ import annotations
 
-SCENARIOS: dict[str, tuple[str, bool]] = {
-    "circle": ("circle", False),
-    "circle+D": ("circle", True),
-    "butterfly": ("butterfly", False),
-    "butterfly+D": ("butterfly", True),
-}
-"""The four test scenarios, in the tables' column order: name -> (trajectory, with the disturbance)."""
 METHODS = ("untuned", "ga", "sa", "gps", "ga-sa", "ga-gps")
 CLAIMED_RANKING = ("ga-gps", "gps", "sa", "ga", "untuned")
 """The order of the methods the paper claims, best first."""

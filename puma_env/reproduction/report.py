@@ -22,17 +22,18 @@ from puma_env.envs.video import render_episode
 from puma_env.episodes.engine import Episode, trace
 from puma_env.episodes.gains import TABLE1_GAINS, box_factors
 from puma_env.episodes.presets import GAIN_TYPES
+from puma_env.episodes.scenarios import SCENARIOS as SCENARIOS_BY_NAME
 from puma_env.episodes.setup import DEFAULT_SETTLE_TIME, EpisodeOptions, describe_scenario, uses_servo
 from puma_env.model import params
-from puma_env.reproduction import control_terms, paper, runtime_report
+from puma_env.reproduction import control_terms, paper
 from puma_env.reproduction.figures import cartesian_tracking, convergence_over_seeds, itse_bars, joint_tracking
 from puma_env.reproduction.model_based import COMPUTED_TORQUE_RUN, CONTROLLERS, FEEDFORWARD, RETUNING_METHOD
 from puma_env.reproduction.protocol import TUNED_METHODS, Reproduction
 from puma_env.reproduction.tuning import scenario_name
 from puma_env.rundir import write_csv, write_text
-from tuners import Result
+from tuners import Result, runtime_report
 
-SCENARIOS = tuple(paper.SCENARIOS)
+SCENARIOS = tuple(SCENARIOS_BY_NAME)
 """Names of the scenarios, the tables' column order."""
 LABELS = (paper.METHODS[0], *TUNED_METHODS, "table1")
 """Rows of the tables: untuned k0, the tuning methods (the paper's, CMA-ES, per-joint, least-squares, and the classical
@@ -592,7 +593,7 @@ def _figures(rep: Reproduction, out: Path, videos: bool) -> list[str]:
               fig_dir / "table2.png")
     lines.append("* Table II as bars: ![table2](figures/table2.png)")
     shown = [label for label in ("untuned", "ga", "ga-gps") if label in rep.gains]
-    for scen, (trajectory, disturbance) in paper.SCENARIOS.items():
+    for scen, (trajectory, disturbance) in SCENARIOS_BY_NAME.items():
         episode = Episode(trajectory=trajectory, disturbance=disturbance, preset=rep.preset,
                           feedforward=rep.feedforward, **rep.scenario)
         traces = {label: trace(episode, rep.gains[label][_best_seed(rep, label)]) for label in shown}

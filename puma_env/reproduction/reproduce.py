@@ -29,7 +29,7 @@ from puma_env.episodes.feedforward import check_feedforward
 from puma_env.episodes.gains import TABLE1_GAINS, untuned_gains
 from puma_env.episodes.metrics import EpisodeResult
 from puma_env.episodes.presets import check_preset
-from puma_env.reproduction import paper
+from puma_env.episodes.scenarios import SCENARIOS
 from puma_env.reproduction.invocations import invocation_clock
 from puma_env.reproduction.model_based import model_based_study
 from puma_env.reproduction.projection import projected_seconds
@@ -110,14 +110,14 @@ def reproduce(
         if int(seeds) != seeds or seeds < 1:
             raise ValueError(f"seeds must be a positive integer, got {seeds!r}")
         protocol = dataclasses.replace(protocol, seeds=int(seeds))
-    if tune_on not in paper.SCENARIOS:
-        raise ValueError(f"tune_on must be one of {', '.join(paper.SCENARIOS)}, got {tune_on!r}")
+    if tune_on not in SCENARIOS:
+        raise ValueError(f"tune_on must be one of {', '.join(SCENARIOS)}, got {tune_on!r}")
     unknown = [m for m in methods if m not in TUNED_METHODS]
     if unknown:
         raise ValueError(f"unknown methods {unknown}; valid: {', '.join(TUNED_METHODS)}")
     with run_directory(out, resume=resume, overwrite=overwrite) as out_dir, \
             invocation_clock(out_dir, resume=resume) as clock:
-        rep = Reproduction(protocol, paper.SCENARIOS[tune_on], preset, feedforward, scenario)
+        rep = Reproduction(protocol, SCENARIOS[tune_on], preset, feedforward, scenario)
         rep = _run(out_dir, rep, resume, quiet, nthread, methods, robustness, cluster)
         model_based_study(out_dir, rep, resume=resume, quiet=quiet, nthread=nthread, robustness=robustness,
                           cluster=cluster)
@@ -175,7 +175,7 @@ def _run(out: Path, rep: Reproduction, resume: bool, quiet: bool, nthread: int |
     for label, gain_sets in rep.gains.items():
         batch = np.stack(gain_sets)
         rep.scores[label] = {}
-        for scenario, (trajectory, disturbance) in paper.SCENARIOS.items():
+        for scenario, (trajectory, disturbance) in SCENARIOS.items():
             episode = Episode(trajectory=trajectory, disturbance=disturbance, preset=preset, **shared)
             r, broken = score_beyond_bound(episode, batch, nthread, cluster)
             rep.scores[label][scenario] = [_pick(r, i) for i in range(len(batch))]

@@ -20,23 +20,23 @@ import contextlib
 import dataclasses
 import json
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from puma_env.episodes.controllers import gain_bounds, gain_names, untuned_gains
+from puma_env.episodes.controllers import gain_names, untuned_gains
 from puma_env.episodes.engine import Episode
+from puma_env.episodes.feasibility import VIOLATION_SCORE, loop_model, ms_constraint, search_box
 from puma_env.episodes.metrics import EpisodeResult
-from puma_env.episodes.robustness import bound_margins, loop_plant, max_sensitivity
+from puma_env.episodes.scenarios import SCENARIOS
 from puma_env.episodes.setup import ROBUST, options_record
-from puma_env.model import params
 from puma_env.reproduction.figures import convergence_plot
-from puma_env.reproduction.paper import GA_GENERATIONS, SCENARIOS
+from puma_env.reproduction.paper import GA_GENERATIONS
 from puma_env.rundir import run_directory, write_csv, write_text
-from tuners import Box, Loops, Result, make_method, minimize
+from tuners import Result, make_method, minimize
 from tuners.ga import GA
 from tuners.validation import check_integer
 
@@ -64,18 +64,6 @@ _DRAWING = threading.Lock()
 def scenario_name(trajectory: str, disturbance: bool) -> str:
     """The name of a scenario in `SCENARIOS` (e.g. "butterfly+D")."""
     return f"{trajectory}{'+D' if disturbance else ''}"
-
-
-def search_box(preset: str = "paper", controller: str = "pid") -> Box:
-    """The controller's box under the preset (the PID's in the paper's by default), log-scaled."""
-    lower, upper = gain_bounds(controller, preset)
-    return Box(lower, upper, log=True)
-
-
-VIOLATION_SCORE = 1e6
-"""Objective of a gain set that breaks the episode's robustness constraint, plus its violation: above the
-ITSE of any episode that satisfies it, so that every feasible gain set ranks first and, among infeasible
-ones, the nearer to feasible ranks first (Deb's feasibility rules)."""
 
 
 class TuningStopped(RuntimeError):
@@ -162,54 +150,6 @@ class ITSEObjective:
             joints = result.itse_per_joint.shape[1]
             return np.where(result.violated[:, None], infeasible[:, None] / joints, result.itse_per_joint)
         return np.where(result.violated, infeasible, result.itse)
-
-
-def ms_constraint(episode: Episode | Sequence[Episode]) -> Callable[[np.ndarray], np.ndarray] | None:
-    """The episode's Ms bound as a constraint on PID gain sets (n, 18) -> (n, 6), feasible where <= 0 (None
-    without a bound): `robustness.bound_margins` with the servo's timestep, delay and derivative filter, on the
-    loops of the scenario's arm (its payload, masses and friction). For several episodes, every one's bound:
-    per joint the largest margin.
-
-    The bound is on the PID's linear loop, so an episode of another controller (computed torque) has none,
-    as its own `violations` (all zero) says."""
-    if not isinstance(episode, Episode):
-        constraints = [c for c in map(ms_constraint, episode) if c is not None]
-        return None if not constraints else lambda gains: np.max([c(gains) for c in constraints], axis=0)
-    bound = episode.options.ms_bound
-    if episode.servo is None or bound is None or episode.options.controller != "pid":
-        return None
-    s, o = episode.servo.settings, episode.options
-    plant = loop_plant(o.payload, o.mass_scale, o.friction_scale)
-    return lambda gains: bound_margins(gains, bound, s.timestep, s.delay, s.derivative_filter, plant)
-
-
-def loop_model(episode: Episode | Sequence[Episode]) -> Loops | None:
-    """The PID's six joint loops as model-based methods (`tuners.migo`) see them: gain sets (n, 18) -> each joint
-    loop's Ms (n, 6) (`robustness.max_sensitivity`, with the servo's timestep, delay and derivative filter, or
-    the paper's PID without a servo, on the scenario's arm), and the episode's Ms bound (None on the paper
-    preset); None for computed torque, whose loops the model does not describe. For several episodes (a
-    scenario set), each loop's largest Ms over them under the tightest of their bounds, the one `ms_constraint`
-    enforces."""
-    if not isinstance(episode, Episode):
-        models = [loop_model(e) for e in episode]
-        if any(m is None for m in models):
-            return None
-        bounds = [m.bound for m in models if m.bound is not None]
-        return Loops(lambda gains: np.max([m.sensitivity(gains) for m in models], axis=0),
-                     min(bounds) if bounds else None, JOINT_LOOPS)
-    o = episode.options
-    if o.controller != "pid":
-        return None
-    plant = loop_plant(o.payload, o.mass_scale, o.friction_scale)
-    if episode.servo is None:
-        return Loops(lambda gains: max_sensitivity(gains, o.timestep, plant=plant), o.ms_bound, JOINT_LOOPS)
-    s = episode.servo.settings
-    return Loops(lambda gains: max_sensitivity(gains, s.timestep, s.delay, s.derivative_filter, plant), o.ms_bound,
-                 JOINT_LOOPS)
-
-
-JOINT_LOOPS = tuple(f"joint {j + 1}" for j in range(params.NJOINTS))
-"""How the tuners' messages name the PID's six loops."""
 
 
 @dataclass

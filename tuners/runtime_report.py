@@ -1,4 +1,4 @@
-"""Runtime to target in the report: an ERT table and an ECDF figure from the tuning runs' histories.
+"""Runtime to target in a report: an ERT table and an ECDF figure from tuning runs' histories.
 
 Input: runs grouped by scenario and method, each a list of results (one per
 seed) with a `history` of (nfev, best) records. Per scenario, f_best is the
@@ -8,16 +8,17 @@ for ε in `tuners.runtime.EPSILONS` (`tuners.runtime` computes the counts).
 The table has one row per (scenario, method) and one ERT column per target;
 the figure `figures/ecdf_<preset>.png` has one panel per scenario, one
 curve per method: the fraction of (run, target) pairs solved against
-episodes, on a log axis.
+episodes, on a log axis. The reproduction's report and the benchmark suite's
+comparison both use it; it knows nothing of the robot.
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-from matplotlib.figure import Figure
 
 from tuners.runtime import EPSILONS, Run, best_value, ecdf, ert_per_target, median_evaluations, targets
 
@@ -26,6 +27,9 @@ MEDIAN_EPSILON = 0.01
 
 RunsByScenario = Mapping[str, Mapping[str, Sequence[object]]]
 """{scenario: {method: [result with .history, one per seed]}}."""
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
 KnownBest = Mapping[str, float]
 """{scenario: the best ITSE known there apart from the runs}; a scenario it lacks takes the runs' best alone."""
 
@@ -80,7 +84,10 @@ def markdown_table(header: list[str], rows: list[list[object]]) -> list[str]:
 
 def ecdf_figure(groups: RunsByScenario, preset: str, epsilons: Sequence[float] = EPSILONS,
                 known_best: KnownBest | None = None) -> Figure:
-    """The ECDF of solved (run, target) pairs against episodes, one panel per scenario, one line per method."""
+    """The ECDF of solved (run, target) pairs against episodes, one panel per scenario, one line per method
+    (matplotlib imported here: the arithmetic above needs none)."""
+    from matplotlib.figure import Figure
+
     scenarios = list(groups)
     fig = Figure(figsize=(4.2 * len(scenarios), 3.6), dpi=120)
     axes = fig.subplots(1, len(scenarios), squeeze=False)[0]
