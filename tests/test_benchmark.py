@@ -291,3 +291,21 @@ def test_bench_problems_prints_every_problem_with_its_f_best(capsys):
             assert float(row[3]) == pytest.approx(p.f_best, rel=1e-3)
             assert row[2] == ("none" if p.ms_bound is None else f"Ms <= {p.ms_bound:g} per joint")
 
+
+def test_compare_refuses_a_run_whose_points_are_not_of_its_problems_dimension(tmp_path, capsys):
+    """A run log that says hardware/circle but holds points of 12 coordinates (computed torque's, say) is not a
+    run of that problem: refused, naming the file's line, before any table is made."""
+    from puma_env.benchmark.runlog import RUN_NAME, batch_line, header_line
+
+    run = tmp_path / "twelve"
+    run.mkdir()
+    points = np.full((2, 12), 10.0)
+    (run / RUN_NAME).write_bytes(header_line("hardware/circle", "mine", "1.0", 0, "0.1.0")
+                                 + batch_line(points, np.array([1.0, 2.0]), 2, 1.0))
+    with pytest.raises(ValueError, match=r"line 2 holds points of 12 coordinates, but a point of hardware/circle "
+                                         r"has 18 \(its gains\)"):
+        benchmark.compare([run])
+    with pytest.raises(SystemExit) as stop:
+        main(["bench", "compare", str(run), "--out", str(tmp_path / "cmp"), "--quiet"])
+    assert stop.value.code == 1 and "12 coordinates" in capsys.readouterr().err
+    assert not (tmp_path / "cmp").exists()

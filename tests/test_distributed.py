@@ -181,11 +181,13 @@ def _fake_project(root, init):
     return root
 
 
-def _start_worker(address, pythonpath, cwd):
-    """A `dask worker` process (no nanny: one pid) whose imports come first from `pythonpath`."""
+def _start_worker(address, pythonpath, cwd, port=None):
+    """A `dask worker` process (no nanny: one pid) whose imports come first from `pythonpath`, listening on `port`
+    (default: any free one)."""
     env = {**os.environ, "PYTHONPATH": str(pythonpath)}
+    fixed = [] if port is None else ["--worker-port", str(port)]
     return subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", address, "--nthreads", "1",
-                             "--no-nanny", "--dashboard-address", NO_OPEN_PORT, "--host", LOOPBACK],
+                             "--no-nanny", "--dashboard-address", NO_OPEN_PORT, "--host", LOOPBACK, *fixed],
                             env=env, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
 
 
@@ -211,6 +213,50 @@ def test_a_mismatched_worker_is_refused_at_connect_with_the_reason(tmp_path, ini
             assert "\n" not in str(refused.value)
             assert worker.poll() is None, "the worker stays up for the clients whose software it runs"
             _assert_nothing_left_on(watcher)
+    finally:
+        scheduler.close()
+        if worker is not None:
+            worker.kill()
+            worker.wait()
+
+
+def test_a_worker_restarted_at_its_address_with_other_software_is_checked_again(tmp_path, caplog):
+    """A worker accepted at connect, then replaced at the same host:port (a fixed --worker-port) by one of other
+    software, between two looks of the client: the address is the same, the worker is not, and its earlier
+    verdict must not carry over."""
+    import socket
+
+    with socket.socket() as probe:
+        probe.bind((LOOPBACK, 0))
+        port = probe.getsockname()[1]
+    scheduler = distributed.LocalCluster(n_workers=0, host=LOOPBACK, dashboard_address=NO_OPEN_PORT)
+    worker = None
+    try:
+        worker = _start_worker(scheduler.scheduler_address, ROOT, tmp_path, port)
+        with distributed.Client(scheduler, set_as_default=False) as watcher:
+            watcher.wait_for_workers(1, timeout=60)
+            with connect(scheduler.scheduler_address) as cluster:
+                address = next(iter(cluster.workers()))
+                assert address.endswith(f":{port}")
+                worker.kill()
+                worker.wait()
+                deadline = time.time() + 60
+                while watcher.nthreads() and time.time() < deadline:
+                    time.sleep(0.05)
+                worker = _start_worker(scheduler.scheduler_address, _fake_project(tmp_path / "fake", OTHER_VERSION),
+                                       tmp_path, port)
+                watcher.wait_for_workers(1, timeout=60)
+                assert list(watcher.nthreads()) == [address], "the new worker has the old one's address"
+                time.sleep(THREADS_REFRESH)
+                deadline = time.time() + 30
+                while cluster.workers() and time.time() < deadline:
+                    time.sleep(0.05)
+                assert cluster.workers() == {}, "the new worker is checked, not taken on the old one's verdict"
+                deadline = time.time() + 30
+                while "0.0.0-other here" not in caplog.text and time.time() < deadline:
+                    cluster.workers()
+                    time.sleep(0.05)
+                assert "0.0.0-other here" in caplog.text, "and refused for its software"
     finally:
         scheduler.close()
         if worker is not None:

@@ -302,3 +302,37 @@ def test_a_joint_path_whose_spline_leaves_the_limits_between_rows_is_refused_nam
     message = str(err.value)
     assert f"leaves joint 3's limits [{params.QMIN[2]:.4f}, {params.QMAX[2]:.4f}] rad at t = {first:.3f} s" in message
     assert "between rows 3 and 4" in message and message.endswith(f"({path})")
+
+
+def test_the_worst_scenarios_residuals_keep_each_scenarios_own_slot():
+    """`robust="worst"` with residuals: at each point the worst scenario's weighted errors in its own slot, the
+    other's zeros, whichever is worst there (checked on points where the worst switches)."""
+    from puma_env.episodes.engine import Episode
+    from puma_env.episodes.gains import gain_bounds
+    from puma_env.reproduction.tuning import ITSEObjective
+
+    lower, upper = gain_bounds()
+    gains = np.exp(np.random.default_rng(0).uniform(np.log(lower), np.log(upper), (16, 18)))
+    episodes = [Episode(trajectory="circle", disturbance=True, duration=0.3),
+                Episode(trajectory="butterfly", payload=2.5, duration=0.2)]
+    own = [e.run(gains, residuals=True).residuals.reshape(len(gains), -1) for e in episodes]
+    itse = np.stack([np.sum(r**2, axis=1) for r in own])
+    worst = np.argmax(itse, axis=0)
+    assert set(worst) == {0, 1}, "the case: the worst scenario switches between the points"
+    residuals = ITSEObjective(episodes, residuals=True, robust="worst")(gains)
+    size = own[0].shape[1]
+    assert residuals.shape == (len(gains), size + own[1].shape[1])
+    for i, w in enumerate(worst):
+        slots = (residuals[i, :size], residuals[i, size:])
+        np.testing.assert_array_equal(slots[w], own[w][i])
+        assert not slots[1 - w].any()
+    np.testing.assert_allclose(np.sum(residuals**2, axis=1), itse.max(axis=0), rtol=1e-12)
+
+
+def test_robust_worst_without_a_scenario_set_is_refused_in_one_line(capsys, tmp_path):
+    out = tmp_path / "run"
+    code, _, err = _run(capsys, "tune", "--method", "ga", "--generations", "1", "--robust", "worst", "--duration",
+                        "0.05", "--out", out)
+    assert code == 1 and err.count("\n") == 1
+    assert "robust='worst' combines several scenarios: give them with scenarios (--scenario)" in err
+    assert not out.exists()

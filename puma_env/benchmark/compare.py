@@ -17,7 +17,7 @@ from pathlib import Path
 from puma_env.benchmark.archive import ARCHIVE, Improvement, RecordedRun, read_archive
 from puma_env.benchmark.reference import best_known
 from puma_env.benchmark.runlog import RunLog, read_run
-from puma_env.benchmark.suite import problem_options, split_name
+from puma_env.benchmark.suite import problem_dimension, problem_options, split_name
 from puma_env.rundir import write_csv
 from tuners.runtime_report import ert_header, ert_rows, markdown_table, write_ecdf
 
@@ -55,8 +55,9 @@ def compare(run_dirs: Sequence[str | os.PathLike], problem: str | None = None,
     CSV (default: the package's; another one, written by `benchmarks/archive_runs.py`, also sets f_best).
 
     Raises:
-        ValueError: no runs, a directory that is not a run or holds no evaluations, runs of several problems
-            without `problem`, no run of `problem`, or an observed optimizer named like an archived method.
+        ValueError: no runs, a directory that is not a run or holds no evaluations, a run whose points have
+            another dimension than its problem's, runs of several problems without `problem`, no run of
+            `problem`, or an observed optimizer named like an archived method.
     """
     if not run_dirs:
         raise ValueError("compare needs at least one run directory")
@@ -68,6 +69,12 @@ def compare(run_dirs: Sequence[str | os.PathLike], problem: str | None = None,
             raise ValueError(f"{log.path}: {error}") from None
         if not log.batches:
             raise ValueError(f"{log.path}: the run has no evaluations yet")
+        dimension = problem_dimension(log.header["problem"])
+        wrong = next((i for i, batch in enumerate(log.batches) if batch.points.shape[1] != dimension), None)
+        if wrong is not None:
+            raise ValueError(f"{log.path}: line {wrong + 2} holds points of {log.batches[wrong].points.shape[1]} "
+                             f"coordinates, but a point of {log.header['problem']} has {dimension} (its gains): "
+                             "not a run of that problem")
     if problem is not None:
         problem_options(problem)
         logs = [log for log in logs if log.header["problem"] == problem]

@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from types import MappingProxyType
 
+from puma_env.episodes.controllers import gain_names
 from puma_env.episodes.presets import PRESETS
 from puma_env.episodes.scenarios import SCENARIOS
 
@@ -40,3 +41,8 @@ def split_name(name: str) -> tuple[str, str]:
     """(preset, scenario) of a problem name: "hardware/circle+D" -> ("hardware", "circle+D")."""
     preset, scenario = problem_options(name)["preset"], name.split("/", 1)[1]
     return str(preset), scenario
+
+
+def problem_dimension(name: str) -> int:
+    """The number of gains a point of a named problem has (its controller's: the PID's 18)."""
+    return len(gain_names(str(problem_options(name).get("controller", "pid"))))

@@ -162,6 +162,9 @@ class Cluster:
         """Workers checked and found not to: address -> why, in one line."""
         self._pending: dict[str, PendingCheck] = {}
         """Workers whose version check has not come back: address -> the check. Never sent twice."""
+        self._identities: dict[str, str] = {}
+        """The scheduler's id of the worker each verdict or pending check above is of: address -> id. A worker
+        restarted at the same address (a fixed --worker-port) is another worker, checked again."""
         self._checked_at = float("-inf")
         self._lock = threading.Lock()
         """Guards the three dicts and `_checked_at` above: concurrent tuning runs (`reproduce`) share one Cluster."""
@@ -187,18 +190,31 @@ class Cluster:
         the checks that have come back. Never waits for a check (see `PendingCheck`)."""
         with self._lock:
             if force or time.monotonic() - self._checked_at > THREADS_REFRESH:
-                present = self.client.nthreads()
-                self._accepted = {a: present[a] for a in self._accepted if a in present}
-                self._refused = {a: why for a, why in self._refused.items() if a in present}
-                for address in [a for a in self._pending if a not in present]:
+                present = self._present()
+
+                def same(address: str) -> bool:
+                    return address in present and present[address][0] == self._identities.get(address)
+
+                self._accepted = {a: present[a][1] for a in self._accepted if same(a)}
+                self._refused = {a: why for a, why in self._refused.items() if same(a)}
+                for address in [a for a in self._pending if not same(a)]:
                     self._pending.pop(address).future.cancel()
-                for address in present:
+                for address, (identity, threads) in present.items():
                     if address not in self._accepted and address not in self._refused and address not in self._pending:
-                        self._pending[address] = PendingCheck(self._submit_check(address), present[address],
+                        self._identities[address] = identity
+                        self._pending[address] = PendingCheck(self._submit_check(address), threads,
                                                               time.monotonic() + self.wait_timeout)
+                self._identities = {a: i for a, i in self._identities.items() if a in present}
                 self._checked_at = time.monotonic()
             self._take_answers()
             return dict(self._accepted)
+
+    def _present(self) -> dict[str, tuple[str, int]]:
+        """The scheduler's workers now: address -> (the worker process's own id, its threads). The id is the
+        worker's `server_id`, new in every worker process (its "name", by default its address, is not)."""
+        return self.client.run_on_scheduler(
+            lambda dask_scheduler: {address: (str(ws.server_id), int(ws.nthreads))
+                                    for address, ws in dask_scheduler.workers.items()})
 
     def _submit_check(self, address: str) -> Future:
         """Send the version check to the worker at `address` (only there), to be looked at later."""

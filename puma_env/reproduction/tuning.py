@@ -97,8 +97,11 @@ class ITSEObjective:
     episode in turn. The structure stays: block scores are the sum of the
     scenarios' per-joint ITSE, or the worst scenario's (so a row still sums
     to the objective); residuals are the scenarios' side by side (their sum
-    of squares is the summed ITSE), or the worst scenario's, padded with
-    zeros to the longest episode.
+    of squares is the summed ITSE), or, `robust="worst"`, the same layout with
+    every scenario's slot zero but the worst's (its sum of squares is the
+    worst ITSE, and an entry means the same sample of the same episode at every
+    point, so a least-squares method's differences between points never set
+    one episode's error against another's).
 
     With `stop`, a batch asked for once the event is set raises `TuningStopped` instead of running: a run
     in another thread ends within one batch, before its checkpoint gets the unfinished iteration.
@@ -135,9 +138,14 @@ class ITSEObjective:
         worst = np.argmax(totals, axis=0)
         if not (self.residuals or self.per_joint):
             return totals[worst, np.arange(len(worst))]
-        out = np.zeros((len(worst), max(p.shape[1] for p in parts)))
+        if self.per_joint:
+            return np.stack([parts[scenario][i] for i, scenario in enumerate(worst)])
+        # Residuals: every scenario keeps its own slot, the others' zero, so that an entry is always the same
+        # sample of the same episode, whichever scenario is the worst at a point.
+        edges = np.cumsum([0, *(p.shape[1] for p in parts)])
+        out = np.zeros((len(worst), edges[-1]))
         for i, scenario in enumerate(worst):
-            out[i, : parts[scenario].shape[1]] = parts[scenario][i]
+            out[i, edges[scenario]: edges[scenario + 1]] = parts[scenario][i]
         return out
 
     def _one(self, episode: Episode, gains: np.ndarray) -> np.ndarray:
@@ -236,6 +244,9 @@ def tune(
         raise ValueError("resume and overwrite need the run directory `out`")
     check_integer("max_evals", max_evals, optional=True)  # bad budgets are refused before the directory is touched
     check_integer("generations", generations, optional=True)
+    if robust != "sum" and not scenarios:
+        raise ValueError(f"robust={robust!r} combines several scenarios: give them with scenarios (--scenario); over "
+                         "the one scenario of the run it would be that scenario's ITSE, as the sum is")
     episode = Episode(trajectory=trajectory, disturbance=disturbance, **episode_options)
     preset, controller = episode.options.preset, episode.options.controller
     episodes = [episode] if not scenarios else _scenario_episodes(trajectory, disturbance, episode_options, scenarios)
