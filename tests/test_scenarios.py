@@ -263,8 +263,10 @@ def test_option_rotation_takes_the_matrix_row_by_row_and_reaches_the_episode(cap
     expected = puma_env.evaluate(puma_env.untuned_gains(), "circle", duration=0.05, rotation=rotation).itse[0]
     assert cli.main(["evaluate", "--gains", "untuned", "--trajectory", "circle", "--no-disturbance", "--duration",
                      "0.05", "--option", "rotation=" + ",".join(repr(float(x)) for x in rotation.ravel())]) == 0
-    row = next(line for line in capsys.readouterr().out.splitlines() if line.startswith("circle"))
+    printed = capsys.readouterr().out.splitlines()
+    row = next(line for line in printed if line.startswith("circle"))
     assert float(row.split()[1]) == pytest.approx(expected, rel=1e-5)
+    assert printed[0].startswith("gains untuned") and printed[0].endswith(":") and "rotation [[" in printed[0]
     code, _, err = _run(capsys, "evaluate", "--gains", "untuned", "--option", "rotation=1,0,0")
     assert code == 2 and "rotation=1,0,0: expected the 3x3 matrix's 9 numbers row by row" in err
     code, _, err = _run(capsys, "evaluate", "--gains", "untuned", "--option", "rotation=1,0,0,0,1,0,0,0,2")

@@ -317,7 +317,7 @@ def describe_scenario(options: dict) -> str:
         elif name == "payload":
             parts.append(f"payload {value:g} kg")
         elif isinstance(value, np.ndarray):
-            parts.append(f"{name} {np.array2string(value, precision=4, separator=',')}")
+            parts.append(f"{name} {np.array2string(value, precision=4, separator=',').replace(chr(10), '')}")
         else:
             parts.append(f"{name} {value}")
     return ", ".join(parts)
