@@ -26,6 +26,7 @@ def add(command: Command, groups: Groups) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
+    """Print a gain set's figures in control terms; with --json and --plots, write them."""
     from puma_env.episodes.analysis import analyze
     from puma_env.reproduction.figures import effort_plot, loop_plots
     from puma_env.rundir import write_text

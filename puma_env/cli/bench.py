@@ -30,6 +30,7 @@ def add(sub: argparse._SubParsersAction, groups: Groups) -> None:
 
 
 def problems(_: argparse.Namespace) -> None:
+    """List the suite's problems with their constraint and f_best."""
     from puma_env.benchmark import problem, problems
     from tuners.runtime_report import markdown_table
 
@@ -42,6 +43,7 @@ def problems(_: argparse.Namespace) -> None:
 
 
 def compare(args: argparse.Namespace) -> None:
+    """Compare observed runs with the archive's: print the ERT table, write it and the ECDF."""
     from puma_env.benchmark import compare
 
     comparison = compare(args.runs, args.problem, args.out, *([args.archive] if args.archive else []))

@@ -38,6 +38,7 @@ def add(command: Command, groups: Groups) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
+    """Score a gain set on the paper's scenarios (or the path given), or a policy beside its base."""
     from puma_env.distributed import cluster_for
     from puma_env.episodes.engine import Episode
 

@@ -30,6 +30,7 @@ def add(command: Command, groups: Groups) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
+    """Render the episode of one gain set, or of several side by side, to --out."""
     from puma_env.envs.video import controller_label, render_episodes
 
     specs = ["untuned" if args.gains is None else args.gains] if args.compare is None else args.compare.split(",")

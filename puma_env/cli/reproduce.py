@@ -30,6 +30,7 @@ def add(command: Command, groups: Groups) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
+    """Run the paper's protocol into --out (resumable) and write its report."""
     from puma_env.distributed import cluster_for
     from puma_env.reproduction.reproduce import FULL, QUICK, reproduce
 

@@ -53,6 +53,7 @@ def add(command: Command, groups: Groups) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
+    """Train (or resume) a policy in --out and print its last evaluation beside its base."""
     from puma_env.envs.train import train
 
     common.check_run_directory(args.out, "train", args)

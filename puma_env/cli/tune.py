@@ -36,6 +36,7 @@ def add(command: Command, groups: Groups) -> None:
 
 
 def run(args: argparse.Namespace) -> None:
+    """Tune, print the result, its scores on the four scenarios and, with --out, write the run and its analysis."""
     from puma_env.distributed import cluster_for
     from puma_env.reproduction.tuning import tune
 
