@@ -40,8 +40,9 @@ import time
 import numpy as np
 
 from puma_env.episodes.engine import Episode
+from puma_env.episodes.feasibility import search_box
 from puma_env.episodes.presets import BOX_FACTORS, PRESET_OPTIONS
-from puma_env.reproduction.tuning import search_box, tune
+from puma_env.reproduction.tuning import tune
 
 INTERIOR = (0.02, 0.98)
 PRESET = "hardware"

@@ -51,8 +51,9 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
+from puma_env.envs.policies import ALGOS
 from puma_env.envs.saved_policy import POLICY_FILES, load_policy
-from puma_env.envs.train import ALGOS, control_steps, read_progress, train
+from puma_env.envs.train import control_steps, read_progress, train
 from puma_env.episodes.disturbance import load_step_and_chirp
 from puma_env.episodes.engine import Episode
 from puma_env.episodes.gains import TUNED_GAINS_DIR, load_gains
