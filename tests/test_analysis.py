@@ -1,5 +1,6 @@
-"""`analyze`: a gain set's loop figures against a loop built here from the motor equations with python-control,
-the classical bounds that Ms sets on the margins, and the episode's voltages against their limits."""
+"""`analyze`: a gain set's loop figures against the coupled arm's loops built with python-control from the DH
+equations of motion (`reference.coupled_loop`), the classical bounds that Ms sets on the margins, and the
+episode's voltages against their limits."""
 
 import json
 import math
@@ -7,9 +8,10 @@ import math
 import control
 import numpy as np
 import pytest
+from reference import coupled_loop
 
 from puma_env.episodes.analysis import FIGURES, analyze
-from puma_env.episodes.gains import load_gains, nominal_inertia, untuned_gains
+from puma_env.episodes.gains import load_gains, untuned_gains
 from puma_env.episodes.presets import AMPLIFIER_VOLTAGE_LIMIT, DERIVATIVE_FILTER_TIME, MS_BOUND
 from puma_env.episodes.robustness import bound_margins
 from puma_env.episodes.servo import COUNTS_PER_RADIAN
@@ -24,24 +26,27 @@ def hardware():
     return gains, analyze(gains, preset="hardware", **SHORT)
 
 
-def _independent_loop(j, gains, delay, derivative_filter, inertia=None):
-    """Joint j's loop L = C·G from eqs. (2)-(5) and the servo's description, and C's part on the measured angle."""
-    h, m = params.TIMESTEP, params.MOTORS[j]
-    J = nominal_inertia()[j] if inertia is None else inertia
-    s, z = control.TransferFunction.s, control.TransferFunction.z
-    velocity = m.N * m.Km / ((m.L * s + m.R) * (J * s + m.B * m.N**2) + m.N**2 * m.Km * m.Ke)
-    angle = control.sample_system(velocity / s, h, method="zoh")
-    rate = control.sample_system(velocity, h, method="zoh")
-    kp, ki, kd = gains[j], gains[6 + j], gains[12 + j]
-    lag = 1 / z if delay else 1
-    pi = kp + ki * h / (z - 1)
-    if derivative_filter is None:
-        loop = lag * (pi * angle + kd * rate)
-        measured = lag * pi
-    else:
-        measured = lag * (pi + kd * (z - 1) / ((derivative_filter + h) * z - derivative_filter))
-        loop = measured * angle
-    return control.minreal(loop, verbose=False), control.minreal(measured, verbose=False)
+def _stable(gains, delay, derivative_filter):
+    """Whether the coupled arm's closed loop (python-control's) has every pole inside the unit circle."""
+    return bool(np.max(np.abs(coupled_loop.input_sensitivity(gains, delay, derivative_filter).poles())) < 1.0)
+
+
+def _scaled(gains, joint, factor):
+    g = np.array(gains, dtype=float)
+    g[[joint, 6 + joint, 12 + joint]] *= factor
+    return g
+
+
+def _gain_margin(gains, joint, delay, derivative_filter, steps=22):
+    """The factor on one joint's gains at which python-control's closed loop goes unstable (bisection, log)."""
+    low, high = 1.0, 1e3
+    if _stable(_scaled(gains, joint, high), delay, derivative_filter):
+        return math.inf
+    for _ in range(steps):
+        middle = math.sqrt(low * high)
+        low, high = (middle, high) if _stable(_scaled(gains, joint, middle), delay, derivative_filter) else (low,
+                                                                                                            middle)
+    return math.sqrt(low * high)
 
 
 @pytest.mark.parametrize("preset", ["hardware", "paper"])
@@ -51,28 +56,25 @@ def test_loop_figures_equal_an_independent_construction(preset, hardware):
     delay, tf = (True, DERIVATIVE_FILTER_TIME) if preset == "hardware" else (False, None)
     h = params.TIMESTEP
     omega = np.geomspace(1e-2, math.pi / h, 40000)
+    sensitivities, on_angle = coupled_loop.responses(gains, delay, tf, omega)
+    closed = coupled_loop.input_sensitivity(gains, delay, tf)
+    damping = [-p.real / abs(p) for p in np.log(closed.poles().astype(complex)) / h]
     for j, figures in enumerate(result.joints):
-        loop, measured = _independent_loop(j, gains, delay, tf)
-        response = loop(np.exp(1j * omega * h))
-        sensitivity = 1 / (1 + response)
+        sensitivity = sensitivities[j]
         assert figures.ms == pytest.approx(np.max(np.abs(sensitivity)), rel=1e-3)
         assert figures.mt == pytest.approx(np.max(np.abs(1 - sensitivity)), rel=1e-3)
-        _, pm, _, _, w_gc, _ = control.stability_margins(loop, method="frd")
+        _, pm, _, _, w_gc, _ = control.stability_margins(control.frd(1 / sensitivity - 1, omega))
         assert figures.phase_margin_deg == pytest.approx(pm, rel=1e-3)
         assert figures.gain_crossover_rad_s == pytest.approx(w_gc, rel=1e-3)
-        upward = [g for g in np.atleast_1d(control.stability_margins(loop, returnall=True, method="frd")[0])
-                  if g > 1]
-        assert figures.gain_margin == pytest.approx(min(upward) if upward else math.inf, rel=1e-3)
-        noise = np.abs(measured(np.exp(1j * omega * h)) * sensitivity)
-        assert figures.noise_gain == pytest.approx(np.max(noise), rel=1e-3)
-        closed = control.feedback(loop, 1)
-        step = control.step_info(closed)
+        assert figures.gain_margin == pytest.approx(_gain_margin(gains, j, delay, tf), rel=1e-4)
+        assert figures.noise_gain == pytest.approx(np.max(np.abs(on_angle[j] * sensitivity)), rel=1e-3)
+        curve = result.curves[j]
+        response = control.step_response(closed, curve.step_t, input=j, output=j)
+        step = control.step_info(1.0 - np.ravel(response.outputs), timepts=curve.step_t, SettlingTimeThreshold=0.02)
         assert figures.overshoot == pytest.approx(step["Overshoot"] / 100, rel=1e-3, abs=1e-6)
         assert figures.rise_time_s == pytest.approx(step["RiseTime"], abs=1.5 * h)
         assert figures.settling_time_s == pytest.approx(step["SettlingTime"], abs=1.5 * h)
-        poles = closed.poles()
-        slowest = np.log(poles[np.argmax(np.abs(poles))]) / h
-        assert figures.slowest_pole_damping == pytest.approx(-slowest.real / abs(slowest), rel=1e-4)
+        assert min(abs(figures.slowest_pole_damping - d) for d in damping) < 1e-4, "a pole of the arm's loop"
         below = omega[np.abs(1 - sensitivity) < 1 / math.sqrt(2)][0]
         assert figures.bandwidth_rad_s == pytest.approx(below, rel=5e-3)  # the sweep steps by 0.3%
 
@@ -125,3 +127,50 @@ def test_computed_torque_has_the_episodes_figures_only():
                      **SHORT)
     assert all(j.ms is None and j.gain_margin is None for j in result.joints)
     assert all(j.peak_current > 0 for j in result.joints)
+
+
+def test_saturation_counts_the_amplifier_at_its_limit_when_the_disturbance_enters_as_an_armature_voltage():
+    """With D added to the armature voltage after the amplifier, the traced voltage is the amplifier's plus D:
+    the amplifier is at its ±5 V limit where |traced - D| reaches 5 V, counted here from the trace itself."""
+    from puma_env.episodes.engine import Episode, trace
+
+    gains = 4 * untuned_gains("hardware")
+    options = {"preset": "hardware", "ms_bound": None, "voltage_limit": 5.0, "current_limit": None,
+               "disturbance_entry": "armature_voltage", "duration": 0.4}
+    result = analyze(gains, "butterfly", True, **options)
+    with Episode(trajectory="butterfly", disturbance=True, **options) as episode:
+        traced = trace(episode, gains)
+        amplifier = traced.voltage - episode.disturbance_torque
+    assert np.abs(amplifier).max() == pytest.approx(5.0, rel=1e-9), "the amplifier's own limit holds"
+    at_limit = (np.abs(amplifier) >= 5.0 * (1 - 1e-6)).mean(axis=0)
+    assert max(at_limit) > 0.5, "a case where the amplifier sits at its limit much of the time"
+    np.testing.assert_allclose([j.saturation_fraction for j in result.joints], at_limit, atol=1e-3)
+
+
+def test_the_paper_presets_gain_reduction_margins_are_where_the_arm_goes_unstable():
+    """The paper preset's tuned loops have two integrators: their phase nears -180° from above far below the
+    sweep, where a crossing of the frequency response is no margin. Margins come from the arm's poles: a
+    reported gain reduction margin is where python-control's closed loop goes unstable (stable a little above
+    it, unstable a little below: gravity pulls joint 2 down once its gains fall far enough), and a joint without
+    one is stable for every factor down to 1e-3."""
+    gains = load_gains("tuned", "paper")
+    result = analyze(gains, **SHORT)
+    for j, figures in enumerate(result.joints):
+        margin = figures.gain_reduction_margin
+        if margin is None:
+            assert all(_stable(_scaled(gains, j, k), False, None) for k in np.geomspace(1e-3, 1.0, 13)), j + 1
+        else:
+            assert _stable(_scaled(gains, j, margin * 1.001), False, None), j + 1
+            assert not _stable(_scaled(gains, j, margin * 0.999), False, None), j + 1
+
+
+def test_an_unstable_loop_has_no_margins_and_the_table_says_unstable():
+    gains = untuned_gains("hardware").copy()
+    gains[0] *= 30.0  # joint 1's kp, far past what the delayed loop takes
+    assert not _stable(gains, True, DERIVATIVE_FILTER_TIME), "the case: an unstable closed loop"
+    result = analyze(gains, preset="hardware", ms_bound=None, duration=0.05)
+    for joint in result.joints:  # the arm's loops are unstable together
+        assert joint.gain_margin is None and joint.phase_margin_deg is None and joint.gain_reduction_margin is None
+        assert joint.stable is False and joint.ms == math.inf
+    row = next(line for line in result.table().splitlines() if line.startswith("stable"))
+    assert row.split()[1:] == ["unstable"] * 6

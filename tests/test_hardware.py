@@ -13,7 +13,6 @@ from puma_env.episodes.hardware import ServoEpisode
 from puma_env.episodes.presets import AMPLIFIER_CURRENT_LIMIT, PRESET_OPTIONS
 from puma_env.episodes.robustness import closed_loop_poles, max_sensitivity
 from puma_env.episodes.servo import ServoSettings, decoded_angles, encoder_counts
-from puma_env.model import params
 
 HARDWARE = PRESET_OPTIONS["hardware"]
 EFFECTS = {
@@ -211,45 +210,19 @@ def test_hardware_box_contains_every_joint_loop_that_keeps_the_ms_bound():
 
 
 def test_max_sensitivity_against_python_control():
-    """Ms and the closed loop's poles from an independent construction: the arm linearized at qn from the DH
-    equations of motion (tests/reference/dh_dynamics.py: M and gravity's stiffness), the paper's motors, as a
-    python-control state space sampled by its zero-order hold, each joint's servo law as a transfer function,
-    the six loops closed together by python-control; each joint's Ms the peak of the diagonal of the input
-    sensitivity (I + C·P)⁻¹ on a dense sweep."""
-    import control
-    from reference import dh_dynamics
+    """Ms and the closed loop's poles against the coupled arm built with python-control from the DH equations of
+    motion (`reference.coupled_loop`): each joint's Ms the peak of the diagonal of its input sensitivity
+    (I + K·P)⁻¹ on a dense sweep, the poles those of python-control's closed loop."""
+    from reference import coupled_loop
 
     gains = _gains_near_k0(1, seed=2, spread=2.0)[0]
-    h, tf, n = 1e-3, 2.5e-3, params.NJOINTS
-    qn = np.array(params.NAMED_POSES["qn"])
-    inertia = dh_dynamics.inertia_matrix(qn)
-    step = 1e-6
-    stiffness = np.array([(dh_dynamics.bias(qn + step * e, np.zeros(n)) - dh_dynamics.bias(qn - step * e, np.zeros(n)))
-                          / (2 * step) for e in np.eye(n)]).T
-    inv = np.linalg.inv(inertia)
-    torque = np.array([m.N * m.Km for m in params.MOTORS])
-    a = np.block([
-        [np.zeros((n, n)), np.eye(n), np.zeros((n, n))],
-        [-inv @ stiffness, -inv @ np.diag(params.VISCOUS), inv @ np.diag(torque)],
-        [np.zeros((n, n)), -np.diag([m.Ke * m.N / m.L for m in params.MOTORS]),
-         -np.diag([m.R / m.L for m in params.MOTORS])]])
-    b = np.vstack([np.zeros((2 * n, n)), np.diag([1 / m.L for m in params.MOTORS])])
-    plant = control.sample_system(control.ss(a, b, np.hstack([np.eye(n), np.zeros((n, 2 * n))]), 0), h, "zoh")
-    z = control.TransferFunction.z
-    laws = [(gains[j] + gains[6 + j] * h / (z - 1) + gains[12 + j] * (z - 1) / ((tf + h) * z - tf)) / z
-            for j in range(n)]
-    controller = control.append(*[control.ss(law) for law in laws])
-    closed = control.feedback(plant, controller)
-    expected_radius = np.abs(control.poles(closed)).max()
+    h, tf = 1e-3, 2.5e-3
     omega = np.geomspace(1e-2, math.pi / h, 20000)
-    p_response = plant(np.exp(1j * omega * h))                      # (6, 6, F)
-    c_response = np.array([law(np.exp(1j * omega * h)) for law in laws])  # (6, F)
-    ratio = np.moveaxis(c_response[:, None, :] * p_response, -1, 0)
-    expected = np.abs(np.diagonal(np.linalg.inv(np.eye(n) + ratio), axis1=1, axis2=2)).max(axis=0)
-    ms = max_sensitivity(gains, delay=True, derivative_filter=tf)[0]
-    np.testing.assert_allclose(ms, expected, rtol=1e-3)
-    assert np.abs(closed_loop_poles(gains, delay=True, derivative_filter=tf)[0]).max() == pytest.approx(
-        expected_radius, rel=1e-6)
+    expected = np.abs(coupled_loop.responses(gains, True, tf, omega)[0]).max(axis=1)
+    np.testing.assert_allclose(max_sensitivity(gains, delay=True, derivative_filter=tf)[0], expected, rtol=1e-3)
+    radius = np.abs(coupled_loop.input_sensitivity(gains, True, tf).poles()).max()
+    assert np.abs(closed_loop_poles(gains, delay=True, derivative_filter=tf)[0]).max() == pytest.approx(radius,
+                                                                                                      rel=1e-6)
 
 
 def test_gains_that_break_the_bound_are_flagged_not_simulated():

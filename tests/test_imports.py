@@ -1,8 +1,9 @@
-"""What the paper's path imports: neither the digital servo's compiled loop nor the Ms-bound model.
+"""What the package imports, and when: `import puma_env` loads neither the compiled loop nor the loop model.
 
-numba (LLVM), the ctypes MuJoCo calls and scipy.signal cost most of a second and a hundred megabytes on
-import; only an episode with the servo outside the model needs them. Checked in a fresh interpreter,
-where nothing else has imported them.
+numba (LLVM) and the ctypes MuJoCo calls cost most of a second on import: every episode steps in the compiled
+loop (both presets), so an episode loads them, but importing the package does not. The loop model
+(`robustness`, with scipy.linalg) loads only where a gain set is checked against the Ms bound. Checked in a
+fresh interpreter, where nothing else has imported them.
 """
 
 import json
@@ -14,8 +15,8 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-SERVO_MODULES = ("numba", "scipy.signal", "puma_env.episodes.native", "puma_env.episodes.servo",
-                 "puma_env.episodes.hardware", "puma_env.episodes.robustness")
+SERVO_MODULES = ("numba", "puma_env.episodes.native", "puma_env.episodes.servo", "puma_env.episodes.hardware",
+                 "puma_env.episodes.robustness")
 
 
 def _loaded_after(code: str) -> list[str]:
@@ -26,17 +27,20 @@ def _loaded_after(code: str) -> list[str]:
     return json.loads(done.stdout.splitlines()[-1])
 
 
+def test_importing_the_package_loads_neither_the_compiled_loop_nor_the_loop_model():
+    assert _loaded_after("import puma_env") == []
+
+
 @pytest.mark.parametrize("code", [
-    "import puma_env",
     "import puma_env; puma_env.evaluate(puma_env.untuned_gains(), 'butterfly', True, duration=0.05)",
     "import gymnasium as gym, puma_env; env = gym.make('Puma560Track-v0', duration=0.05); env.reset(seed=0); "
     "env.step(env.action_space.sample())",
 ])
-def test_the_paper_path_loads_neither_numba_nor_scipy_signal(code):
-    assert _loaded_after(code) == []
+def test_a_paper_episode_loads_the_compiled_loop_but_not_the_loop_model(code):
+    assert set(_loaded_after(code)) == set(SERVO_MODULES) - {"puma_env.episodes.robustness"}
 
 
-def test_a_servo_episode_loads_the_compiled_loop_and_the_ms_bound_model():
+def test_an_episode_with_an_ms_bound_loads_the_loop_model_too():
     loaded = _loaded_after("import puma_env; puma_env.evaluate(puma_env.untuned_gains(), 'circle', "
                            "preset='hardware', duration=0.05)")
     assert set(loaded) == set(SERVO_MODULES)
@@ -74,3 +78,22 @@ def test_a_layer_imports_only_the_layers_below_it(layer):
 
 def test_rundir_imports_no_layer_of_puma_env():
     assert _puma_imports(ROOT / "puma_env" / "rundir.py") == set()
+
+
+def test_the_benchmark_suite_imports_nothing_from_the_reproduction():
+    """The suite poses its problems with the episodes' pieces and the tuners' runtime arithmetic alone, the same
+    ones the reproduction uses (`episodes.feasibility`, `episodes.scenarios`, `tuners.runtime_report`)."""
+    for path in sorted((ROOT / "puma_env" / "benchmark").rglob("*.py")):
+        assert "reproduction" not in _puma_imports(path), f"{path.relative_to(ROOT)} imports puma_env.reproduction"
+
+
+def test_a_saved_policy_imports_nothing_from_training():
+    """Loading and scoring a policy needs the policy building and scoring of `envs.policies`, not the trainer."""
+    import ast
+
+    tree = ast.parse((ROOT / "puma_env" / "envs" / "saved_policy.py").read_text())
+    modules = {node.module for node in ast.walk(tree) if isinstance(node, ast.ImportFrom)}
+    modules |= {alias.name for node in ast.walk(tree) if isinstance(node, ast.Import) for alias in node.names}
+    assert "puma_env.envs.train" not in modules
+    assert not any(isinstance(node, ast.ImportFrom) and node.module == "puma_env.envs"
+                   and any(alias.name == "train" for alias in node.names) for node in ast.walk(tree))

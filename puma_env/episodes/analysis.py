@@ -45,13 +45,16 @@ class JointAnalysis:
     """One joint's figures (the JSON keys of `puma560 analyze --json`); None where a figure does not apply."""
 
     joint: int
+    stable: bool | None
+    """Whether the arm's linear closed loop is stable (every pole of the six loops together inside the unit
+    circle); the margins and the step response are of a stable loop, None for an unstable one."""
     ms: float | None
     """Maximum sensitivity, max_ω |S|, S = 1/(1 + L)."""
     mt: float | None
     """Maximum complementary sensitivity, max_ω |T|, T = L/(1 + L)."""
     gain_margin: float | None
-    """The factor by which the loop gain (its kp, ki, kd together) may rise before the arm goes unstable (inf:
-    a thousandfold and more); None for an arm that is unstable."""
+    """The factor by which the loop gain (its kp, ki, kd together, the other joints held) may rise before the
+    arm goes unstable (inf: a thousandfold and more); None for an arm that is unstable already."""
     gain_reduction_margin: float | None
     """The factor below 1 by which the loop gain may fall before it goes unstable, for a conditionally stable
     loop (the PID's integral on the motor's integrator makes most of them so); None where it may fall a
@@ -130,16 +133,23 @@ class Analysis:
                 "joints": [{k: value(v) for k, v in asdict(j).items()} for j in self.joints]}
 
     def table(self) -> str:
-        """The figures as a text table, a row per figure and a column per joint ("unstable" for the margins of
-        an unstable arm, "-" where a figure does not apply)."""
+        """The figures as a text table, a row per figure and a column per joint ("-": does not apply; a loop
+        that is not stable says "unstable" in its row `stable`)."""
+        def cell(value: object) -> str:
+            if value is None:
+                return "-"
+            if isinstance(value, bool):
+                return "yes" if value else "unstable"
+            return format(value, ".4g")
+
         rows = [f"{'figure':24s}" + "".join(f"{'joint ' + str(j.joint):>12s}" for j in self.joints)]
         for name in FIGURES:
-            cells = [_cell(j, name) for j in self.joints]
-            rows.append(f"{name:24s}" + "".join(f"{c:>12s}" for c in cells))
+            rows.append(f"{name:24s}" + "".join(f"{cell(getattr(j, name)):>12s}" for j in self.joints))
         return "\n".join(rows)
 
     def worst(self, name: str) -> float | None:
-        """The worst joint's value of a figure: the largest, but the smallest of a margin or a bandwidth."""
+        """The worst joint's value of a figure: the largest, but the smallest of a margin or a bandwidth (joints
+        whose figure is None left out: an unstable loop shows in its Ms, inf)."""
         values = [getattr(j, name) for j in self.joints if getattr(j, name) is not None]
         if not values:
             return None
@@ -151,14 +161,6 @@ class Analysis:
 
 FIGURES = tuple(f.name for f in fields(JointAnalysis) if f.name != "joint")
 """The figures of a joint, in the order of the printed table."""
-_MARGINS = ("gain_margin", "gain_reduction_margin", "phase_margin_deg")
-
-
-def _cell(joint: JointAnalysis, name: str) -> str:
-    value = getattr(joint, name)
-    if value is None:
-        return "unstable" if name in _MARGINS and joint.ms == math.inf else "-"
-    return format(value, ".4g")
 
 
 def analyze(gains: np.ndarray, trajectory: object = "circle", disturbance: object = False,
@@ -228,15 +230,16 @@ def _loop_figures(gains: np.ndarray, options: EpisodeOptions) -> tuple[list[dict
         curves.append(LoopCurves(omega, loop[j], sensitivity[j], step_t, step_y, simulated[j]))
         noise = float(np.max(np.abs(angle_part[j] * sensitivity[j])))
         out.append({
+            "stable": stable,
             "ms": float(peak[j]) if stable else math.inf,
             "mt": float(np.max(np.abs(t))) if stable else math.inf,
             **margins,
             **_mismatch(omega, loop[j], simulated[j], margins["gain_crossover_rad_s"]),
             "bandwidth_rad_s": float(omega[below[0]]) if below.size else math.nan,
             "slowest_pole_damping": _slowest_damping(found, j, h),
-            "rise_time_s": float(step.get("RiseTime", math.nan)),
-            "overshoot": float(step.get("Overshoot", math.nan)) / 100.0,
-            "settling_time_s": float(step.get("SettlingTime", math.nan)),
+            "rise_time_s": float(step["RiseTime"]) if stable else None,
+            "overshoot": float(step["Overshoot"]) / 100.0 if stable else None,
+            "settling_time_s": float(step["SettlingTime"]) if stable else None,
             "noise_gain": noise,
             "noise_gain_per_count": noise / COUNTS_PER_RADIAN[j] if options.encoder_quantization else None,
         })
@@ -245,7 +248,7 @@ def _loop_figures(gains: np.ndarray, options: EpisodeOptions) -> tuple[list[dict
 
 _UNSTABLE_MARGINS = {"gain_margin": None, "phase_crossover_rad_s": math.nan, "gain_reduction_margin": None,
                      "phase_margin_deg": None, "gain_crossover_rad_s": math.nan}
-"""An unstable arm's loops have no margins: the table says so ("unstable")."""
+"""An unstable arm's loops have no margins (its table says "unstable" in the row `stable`)."""
 
 
 def _margins(gains: np.ndarray, joint: int, omega: np.ndarray, loop: np.ndarray, structure: tuple,
@@ -324,7 +327,8 @@ def control_step_info(response: np.ndarray, times: np.ndarray) -> dict:
 def _effort_figures(traced: EpisodeTrace, options: EpisodeOptions,
                     armature_disturbance: np.ndarray | float) -> list[dict]:
     """Per joint, the episode's voltage, current, saturation and energy (see the module docstring);
-    `armature_disturbance` (steps, 6), V, is the part of the voltage that enters after the amplifier."""
+    `armature_disturbance` (steps, 6), V, is the part of the traced voltage that enters after the amplifier
+    (D as an armature voltage): the amplifier's limits hold the rest, so saturation is judged on the rest."""
     h = options.timestep
     current = traced.current
     voltage = traced.voltage
@@ -333,14 +337,14 @@ def _effort_figures(traced: EpisodeTrace, options: EpisodeOptions,
         peak = [nan] * params.NJOINTS if current is None else np.abs(current).max(axis=0)
         return [{"peak_voltage": nan, "rms_voltage": nan, "peak_current": float(peak[j]),
                  "saturation_fraction": nan, "energy_j": nan} for j in range(params.NJOINTS)]
+    amplifier = voltage - armature_disturbance  # what the amplifier puts out, the part its limits hold
     saturated = np.zeros(voltage.shape, dtype=bool)
     if options.voltage_limit is not None:
-        saturated |= np.abs(voltage) >= options.voltage_limit * (1 - SATURATION_TOLERANCE)
+        saturated |= np.abs(amplifier) >= options.voltage_limit * (1 - SATURATION_TOLERANCE)
     if options.current_limit is not None:
         emf = np.array([m.Ke * m.N for m in params.MOTORS]) * traced.qd[:-1]
         band = np.array([m.R for m in params.MOTORS]) * np.broadcast_to(options.current_limit, (params.NJOINTS,))
-        held = voltage - armature_disturbance
-        saturated |= np.abs(held - emf) >= band * (1 - SATURATION_TOLERANCE)
+        saturated |= np.abs(amplifier - emf) >= band * (1 - SATURATION_TOLERANCE)
     power = voltage * (current[1:] + current[:-1]) / 2
     return [{"peak_voltage": float(np.abs(voltage[:, j]).max()),
              "rms_voltage": float(np.sqrt(np.mean(voltage[:, j] ** 2))),

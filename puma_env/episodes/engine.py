@@ -29,7 +29,6 @@ import numpy as np
 
 from puma_env.episodes.controllers import check_gains
 from puma_env.episodes.disturbance import Disturbance
-from puma_env.episodes.hardware import ServoEpisode
 from puma_env.episodes.metrics import EpisodeResult
 from puma_env.episodes.setup import EpisodeOptions, EpisodeSetup, state_slices
 from puma_env.episodes.trajectories import JointReference
@@ -39,6 +38,7 @@ from puma_env.model.motor import armature_currents, has_current_state
 
 if TYPE_CHECKING:
     from puma_env.distributed import Cluster
+    from puma_env.episodes.hardware import ServoEpisode
 
 __all__ = ["Episode", "EpisodeOptions", "EpisodeTrace", "evaluate", "trace"]
 
@@ -66,12 +66,15 @@ class Episode:
         else:
             self.options = replace(options, **overrides) if overrides else options
         self.setup = EpisodeSetup(self.options)
+        # The runners compile their loops with numba: imported with the first episode, not with the package.
         self.servo: ServoEpisode
         if self.options.controller == "computed_torque":
             from puma_env.episodes.computed_torque import ComputedTorqueEpisode
 
             self.servo = ComputedTorqueEpisode(self.options, self.setup.reference, self.setup.torques)
         else:
+            from puma_env.episodes.hardware import ServoEpisode
+
             self.servo = ServoEpisode(self.options, self.setup.reference, self.setup.torques, self.setup.feedforward)
         self._closed = False
 

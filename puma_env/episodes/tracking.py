@@ -38,23 +38,23 @@ import os
 from collections.abc import Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import mujoco
 import numpy as np
 
 from puma_env.episodes.disturbance import joint_torques
 from puma_env.episodes.gains import box_factors
-from puma_env.episodes.hardware import ServoEpisode
 from puma_env.episodes.metrics import MetricsAccumulator
-from puma_env.episodes.native import check_step_memory, servo_steps
 from puma_env.episodes.randomization import MODEL_PARAMETERS, Randomization
-from puma_env.episodes.servo import ServoLaw
 from puma_env.episodes.setup import EpisodeOptions, EpisodeSetup, has_servo_effects, split_options, state_slices
 from puma_env.model import params
 from puma_env.model.checks import check_count, check_real, real_array
 from puma_env.model.kinematics import tool_position
 from puma_env.model.load import load_model
+
+if TYPE_CHECKING:
+    pass
 
 ACTION_MODES = ("gains", "voltage", "residual")
 OBSERVATIONS = ("measured", "true")
@@ -173,6 +173,10 @@ class TrackingBatch:
         if self.randomization is not None and self.randomization.changes_disturbance and o.disturbance in (None, False):
             raise ValueError("randomize: disturbance_scale and disturbance_phase need a disturbance (disturbance=True "
                              "or a callable)")
+        # The servo runner and law compile with numba: imported with the first batch, not with the package.
+        from puma_env.episodes.hardware import ServoEpisode
+        from puma_env.episodes.servo import ServoLaw
+
         self.setup = EpisodeSetup(o, gains=t.gains)
         self.k0 = self.setup.untuned_gains
         self.box_below, self.box_above = box_factors(o.preset)
@@ -256,6 +260,8 @@ class TrackingBatch:
 
     def _apply_variation(self, rows: np.ndarray) -> None:
         """Rebuild the models of the arms `rows` with their drawn model parameters (`variation`)."""
+        from puma_env.episodes.native import check_step_memory
+
         o = self.options
         for i in rows:
             overrides = {name: self.variation[name][i] for name in MODEL_PARAMETERS if name in self.variation}
@@ -352,6 +358,8 @@ class TrackingBatch:
         reference, the disturbance, and the feedforward plus the residual action, which holds over the control
         step. Every operation is per arm, so the groups do not change the result.
         """
+        from puma_env.episodes.native import servo_steps
+
         servo = self.servo
         steps = np.minimum(start[None] + np.arange(n)[:, None], self.nsteps - 1)
         residual = 0.0 if self.action_mode == "gains" else a[idx] * self.voltage_scale

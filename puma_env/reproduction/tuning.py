@@ -20,22 +20,23 @@ import contextlib
 import dataclasses
 import json
 import threading
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from puma_env.episodes.controllers import gain_bounds, gain_names, untuned_gains
+from puma_env.episodes.controllers import gain_names, untuned_gains
 from puma_env.episodes.engine import Episode
+from puma_env.episodes.feasibility import VIOLATION_SCORE, loop_model, ms_constraint, search_box
 from puma_env.episodes.metrics import EpisodeResult
-from puma_env.episodes.robustness import HeldLoops, bound_margins, loop_plant, max_sensitivity, sampled_plant
+from puma_env.episodes.scenarios import SCENARIOS
 from puma_env.episodes.setup import ROBUST, options_record
 from puma_env.reproduction.figures import convergence_plot
-from puma_env.reproduction.paper import GA_GENERATIONS, SCENARIOS
+from puma_env.reproduction.paper import GA_GENERATIONS
 from puma_env.rundir import run_directory, write_csv, write_text
-from tuners import Box, Loops, Result, make_method, minimize
+from tuners import Result, make_method, minimize
 from tuners.ga import GA
 from tuners.validation import check_integer
 
@@ -63,18 +64,6 @@ _DRAWING = threading.Lock()
 def scenario_name(trajectory: str, disturbance: bool) -> str:
     """The name of a scenario in `SCENARIOS` (e.g. "butterfly+D")."""
     return f"{trajectory}{'+D' if disturbance else ''}"
-
-
-def search_box(preset: str = "paper", controller: str = "pid") -> Box:
-    """The controller's box under the preset (the PID's in the paper's by default), log-scaled."""
-    lower, upper = gain_bounds(controller, preset)
-    return Box(lower, upper, log=True)
-
-
-VIOLATION_SCORE = 1e6
-"""Objective of a gain set that breaks the episode's robustness constraint, plus its violation: above the
-ITSE of any episode that satisfies it, so that every feasible gain set ranks first and, among infeasible
-ones, the nearer to feasible ranks first (Deb's feasibility rules)."""
 
 
 class TuningStopped(RuntimeError):
@@ -108,8 +97,11 @@ class ITSEObjective:
     episode in turn. The structure stays: block scores are the sum of the
     scenarios' per-joint ITSE, or the worst scenario's (so a row still sums
     to the objective); residuals are the scenarios' side by side (their sum
-    of squares is the summed ITSE), or the worst scenario's, padded with
-    zeros to the longest episode.
+    of squares is the summed ITSE), or, `robust="worst"`, the same layout with
+    every scenario's slot zero but the worst's (its sum of squares is the
+    worst ITSE, and an entry means the same sample of the same episode at every
+    point, so a least-squares method's differences between points never set
+    one episode's error against another's).
 
     With `stop`, a batch asked for once the event is set raises `TuningStopped` instead of running: a run
     in another thread ends within one batch, before its checkpoint gets the unfinished iteration.
@@ -146,9 +138,14 @@ class ITSEObjective:
         worst = np.argmax(totals, axis=0)
         if not (self.residuals or self.per_joint):
             return totals[worst, np.arange(len(worst))]
-        out = np.zeros((len(worst), max(p.shape[1] for p in parts)))
+        if self.per_joint:
+            return np.stack([parts[scenario][i] for i, scenario in enumerate(worst)])
+        # Residuals: every scenario keeps its own slot, the others' zero, so that an entry is always the same
+        # sample of the same episode, whichever scenario is the worst at a point.
+        edges = np.cumsum([0, *(p.shape[1] for p in parts)])
+        out = np.zeros((len(worst), edges[-1]))
         for i, scenario in enumerate(worst):
-            out[i, : parts[scenario].shape[1]] = parts[scenario][i]
+            out[i, edges[scenario]: edges[scenario + 1]] = parts[scenario][i]
         return out
 
     def _one(self, episode: Episode, gains: np.ndarray) -> np.ndarray:
@@ -161,63 +158,6 @@ class ITSEObjective:
             joints = result.itse_per_joint.shape[1]
             return np.where(result.violated[:, None], infeasible[:, None] / joints, result.itse_per_joint)
         return np.where(result.violated, infeasible, result.itse)
-
-
-def _loop_structure(episode: Episode) -> tuple:
-    """The loop model's structure of a PID episode: (timestep, delay, derivative filter, sampled plant of the
-    scenario's arm: its payload, masses and friction)."""
-    s, o = episode.servo.settings, episode.options
-    plant = sampled_plant(s.timestep, loop_plant(o.payload, o.mass_scale, o.friction_scale))
-    return s.timestep, s.delay, s.derivative_filter, plant
-
-
-def ms_constraint(episode: Episode | Sequence[Episode]) -> Callable[[np.ndarray], np.ndarray] | None:
-    """The episode's Ms bound as a constraint on PID gain sets (n, 18) -> (n, 6), feasible where <= 0 (None
-    without a bound): `robustness.bound_margins` with the servo's timestep, delay and derivative filter, on the
-    loops of the scenario's arm (its payload, masses and friction). For several episodes, every one's bound:
-    per joint the largest margin.
-
-    The bound is on the PID's linear loop, so an episode of another controller (computed torque) has none,
-    as its own `violations` (all zero) says."""
-    if not isinstance(episode, Episode):
-        constraints = [c for c in map(ms_constraint, episode) if c is not None]
-        return None if not constraints else lambda gains: np.max([c(gains) for c in constraints], axis=0)
-    bound = episode.options.ms_bound
-    if bound is None or episode.options.controller != "pid":
-        return None
-    structure = _loop_structure(episode)
-    return lambda gains: bound_margins(gains, bound, *structure)
-
-
-def loop_model(episode: Episode | Sequence[Episode]) -> Loops | None:
-    """The PID's six joint loops as model-based methods (`tuners.migo`) see them: gain sets (n, 18) -> each joint
-    loop's Ms (n, 6), the others closed (`robustness.max_sensitivity`, with the servo's timestep, delay and
-    derivative filter, on the scenario's arm), the episode's Ms bound (None on the paper preset), and the
-    loops one at a time about a point (`robustness.HeldLoops`: the loops are coupled); None for computed
-    torque, whose loops the model does not describe. For several episodes (a scenario set), each loop's
-    largest Ms over them."""
-    if not isinstance(episode, Episode):
-        models = [loop_model(e) for e in episode]
-        if any(m is None for m in models):
-            return None
-        return Loops(lambda gains: np.max([m.sensitivity(gains) for m in models], axis=0), _tightest(models),
-                     lambda point, bound: Loops(lambda gains: np.max(
-                         [m.around(point, bound).sensitivity(gains) for m in models], axis=0)))
-    if episode.options.controller != "pid":
-        return None
-    structure = _loop_structure(episode)
-
-    def around(point: np.ndarray, bound: float) -> Loops:
-        held = HeldLoops(point, *structure)
-        return Loops(lambda gains: held.max_sensitivity(gains, bound))
-
-    return Loops(lambda gains: max_sensitivity(gains, *structure), episode.options.ms_bound, around)
-
-
-def _tightest(models: Sequence[Loops]) -> float | None:
-    """The tightest Ms bound of a scenario set's loop models (None where none has one)."""
-    bounds = [m.bound for m in models if m.bound is not None]
-    return min(bounds) if bounds else None
 
 
 @dataclass
@@ -304,6 +244,9 @@ def tune(
         raise ValueError("resume and overwrite need the run directory `out`")
     check_integer("max_evals", max_evals, optional=True)  # bad budgets are refused before the directory is touched
     check_integer("generations", generations, optional=True)
+    if robust != "sum" and not scenarios:
+        raise ValueError(f"robust={robust!r} combines several scenarios: give them with scenarios (--scenario); over "
+                         "the one scenario of the run it would be that scenario's ITSE, as the sum is")
     episode = Episode(trajectory=trajectory, disturbance=disturbance, **episode_options)
     preset, controller = episode.options.preset, episode.options.controller
     episodes = [episode] if not scenarios else _scenario_episodes(trajectory, disturbance, episode_options, scenarios)
