@@ -54,12 +54,11 @@ def test_migo_needs_a_loop_model():
 
 
 def test_migo_on_the_hardware_joint_loops_puts_each_at_the_ms_bound_by_python_control():
-    """The design's Ms, per joint, from loops built here with python-control (c2d, the delayed PID with its
-    filtered derivative, a dense sweep): at the preset's bound 2 within 1%, and not above it by more than the
-    sweep's resolution."""
-    import control
+    """The design's Ms, per joint with the other five closed, from the coupled arm built with python-control
+    (`reference.coupled_loop`: the DH equations of motion, the delayed PID with its filtered derivative, a dense
+    sweep): stable, at the preset's bound 2 within 1%, and not above it by more than the sweep's resolution."""
+    from reference import coupled_loop
 
-    import puma_env
     from puma_env.episodes.engine import Episode
     from puma_env.episodes.presets import DERIVATIVE_FILTER_TIME, MS_BOUND
     from puma_env.model import params
@@ -68,20 +67,13 @@ def test_migo_on_the_hardware_joint_loops_puts_each_at_the_ms_bound_by_python_co
     with Episode(trajectory="circle", preset="hardware", duration=0.1) as episode:
         loops = loop_model(episode)
     result = minimize("migo", lambda X: X.sum(axis=1), search_box("hardware"), loops=loops)
-    gains, h, tf = result.x, params.TIMESTEP, DERIVATIVE_FILTER_TIME
-    J = puma_env.episodes.gains.nominal_inertia()
-    s, z = control.TransferFunction.s, control.TransferFunction.z
-    for j, m in enumerate(params.MOTORS):
-        plant = m.N * m.Km / (s * ((m.L * s + m.R) * (J[j] * s + m.B * m.N**2) + m.N**2 * m.Km * m.Ke))
-        plant_d = control.sample_system(plant, h, method="zoh")
-        kp, ki, kd = gains[j], gains[6 + j], gains[12 + j]
-        loop = control.minreal((kp + ki * h / (z - 1) + kd * (z - 1) / ((tf + h) * z - tf)) * plant_d / z,
-                               verbose=False)
-        assert np.abs(control.poles(control.feedback(loop, 1))).max() < 1.0, f"joint {j + 1} unstable"
-        omega = np.geomspace(1e-2, math.pi / h, 40000)
-        ms = np.max(1.0 / np.abs(1.0 + loop(np.exp(1j * omega * h))))
-        assert ms == pytest.approx(MS_BOUND, rel=1e-2), f"joint {j + 1}"
-        assert ms <= MS_BOUND * (1 + 1e-3), f"joint {j + 1}"
+    gains = result.x
+    closed = coupled_loop.input_sensitivity(gains, True, DERIVATIVE_FILTER_TIME)
+    assert np.abs(closed.poles()).max() < 1.0, "the arm's loops are unstable"
+    omega = np.geomspace(1e-2, math.pi / params.TIMESTEP, 40000)
+    ms = np.abs(coupled_loop.responses(gains, True, DERIVATIVE_FILTER_TIME, omega)[0]).max(axis=1)
+    np.testing.assert_allclose(ms, MS_BOUND, rtol=1e-2)
+    assert np.all(ms <= MS_BOUND * (1 + 1e-3)), ms
 
 
 def test_migo_refuses_a_bound_no_gains_in_the_box_keep_naming_each_loop_and_its_lowest_ms():
@@ -167,6 +159,9 @@ def test_least_squares_starts_from_the_migo_design_under_an_ms_bound_and_from_k0
     with Episode(trajectory="circle", duration=0.1, preset="hardware") as episode:
         ms = loop_model(episode).sensitivity(first.x[None])[0]
     assert LeastSquares().start_margin == 0.02
-    np.testing.assert_allclose(ms, 2.0 * (1 - 0.02), rtol=1e-5)
+    # Every loop at the bound 2% inside, to the bisections' resolution (the coupled loops are settled one at a
+    # time, each to its own ki's last halving).
+    np.testing.assert_allclose(ms, 2.0 * (1 - 0.02), rtol=5e-4)
+    assert np.all(ms <= 2.0 * (1 - 0.02) * (1 + 1e-9))
     paper = tune("least-squares", "circle", max_evals=1, quiet=True, duration=0.1).result
     np.testing.assert_allclose(paper.x, untuned_gains(), rtol=1e-12)
