@@ -1,0 +1,36 @@
+"""Write a tuning run's gains as a preset's shipped tuned gains (`puma_env/episodes/tuned_gains/<preset>.json`).
+
+The file records the gains, the method and scenario they were tuned with, where they come from (`--source`, the
+command and commit of the run), and their ITSE on the paper's four scenarios, scored here;
+`tests/test_tuned_gains.py` holds the file to those scores.
+
+Run: python scripts/ship_tuned_gains.py RUN_DIR --source "the command and commit that produced RUN_DIR"
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from puma_env.episodes.gains import TUNED_GAINS_DIR
+from puma_env.reproduction.tuning import evaluate_scenarios
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("run", type=Path, help="a tuning run's directory (its gains.json)")
+    parser.add_argument("--source", required=True, help="the command and commit that produced the run")
+    args = parser.parse_args()
+    run = json.loads((args.run / "gains.json").read_text())
+    preset = run["preset"]
+    scores = evaluate_scenarios(run["gains"], preset=preset)
+    shipped = {"gains": run["gains"], "preset": preset, "method": run["method"], "tuned_on": run["trajectory"],
+               "source": args.source, "itse": {name: float(score.itse[0]) for name, score in scores.items()}}
+    path = TUNED_GAINS_DIR / f"{preset}.json"
+    path.write_text(json.dumps(shipped, indent=2) + "\n")
+    print(f"wrote {path}: " + ", ".join(f"{name} {itse:.6g}" for name, itse in shipped["itse"].items()))
+
+
+if __name__ == "__main__":
+    main()
