@@ -23,7 +23,7 @@ def test_info_prints_the_published_arm():
     done = puma560("info")
     assert done.returncode == 0, done.stderr
     lines = done.stdout.splitlines()
-    assert "nq=6 nu=6" in lines[0] and "timestep=1 ms" in lines[0]
+    assert "nq=6 nu=6" in lines[0] and "sampled every 1 ms, 1 RK4-forward step per sample" in lines[0]
     # Link masses 17.4 + 4.8 + 0.82 + 0.34 + 0.09 kg (Armstrong, Khatib & Burdick 1986; link 1 has none).
     assert "total mass 23.450 kg" in lines[1]
     # Joint limits, degrees (Wang & Chen 1991).

@@ -10,6 +10,7 @@ import numpy as np
 from puma_env.cli.options import Command, Groups
 from puma_env.model import kinematics, params
 from puma_env.model.load import load_model
+from puma_env.model.options import ModelOptions
 
 
 def add(command: Command, groups: Groups) -> None:
@@ -19,10 +20,12 @@ def add(command: Command, groups: Groups) -> None:
 
 def run(_: argparse.Namespace) -> None:
     """Load the model and print the figures a user checks first."""
-    model = load_model()
+    options = ModelOptions()
+    model = load_model(options)
     data = mujoco.MjData(model)
-    print(f"PUMA 560, MuJoCo {mujoco.__version__}: nq={model.nq} nu={model.nu} na={model.na} "
-          f"timestep={model.opt.timestep * 1e3:g} ms, integrator Euler")
+    steps = f"{options.substeps} {options.integrator} step{'s' if options.substeps > 1 else ''}"
+    print(f"PUMA 560, MuJoCo {mujoco.__version__}: nq={model.nq} nu={model.nu} na={model.na}, "
+          f"sampled every {options.timestep * 1e3:g} ms, {steps} per sample")
     print(f"total mass {model.body_subtreemass[0]:.3f} kg (links 2-6 as published)")
     print("joint  limits (deg)        armature (kg m2)  damping (N m s)  gear")
     for j in range(params.NJOINTS):
