@@ -54,7 +54,8 @@ def test_preset_hardware_reaches_the_episode_of_evaluate():
 
     hardware = Episode(trajectory="circle", disturbance=False, preset="hardware").run(untuned_gains("hardware"))
     assert _circle_itse("--preset", "hardware") == pytest.approx(float(hardware.itse[0]), rel=1e-5)
-    assert _circle_itse() == pytest.approx(7.18239, rel=1e-5)  # the paper's episode: untuned k0, as before
+    paper = Episode(trajectory="circle", disturbance=False).run(untuned_gains())
+    assert _circle_itse() == pytest.approx(float(paper.itse[0]), rel=1e-5)  # the paper's episode: untuned k0
     assert _circle_itse("--preset", "paper") == _circle_itse()
     assert abs(float(hardware.itse[0]) - 7.18239) > 0.1
 

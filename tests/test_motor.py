@@ -74,7 +74,8 @@ def test_single_joint_matches_paper_equations(j):
 
 
 def test_whole_arm_matches_paper_equations_with_rigid_body_dynamics():
-    model = load_model(coulomb=False)
+    """MuJoCo's own Euler step (with the `dcmotor`'s actearly, as `paper_motor` steps it) on the whole arm."""
+    model = load_model(coulomb=False, integrator="Euler", actearly=True)
     q0 = params.NAMED_POSES["qn"]
     voltages = _voltage_profile(600, [12.0, 14.0, 10.0, 3.0, 3.0, 3.0], seed=11)
     angles, _, _ = _run_mujoco(model, voltages, q0=q0)

@@ -6,7 +6,10 @@ here is the loop it replaced: per physics step, one `ServoLaw.command` for
 all arms and one `mujoco.rollout` step of every arm on its own model. Both
 must give the same states bit for bit, in every action mode, with and
 without the feedforward, with randomized models and disturbances, and with
-arms at different samples whose episodes end inside the control step.
+arms at different samples whose episodes end inside the control step. Both
+step each sample with MuJoCo's Euler integrator, which rollout steps; the
+default stepping (RK4-forward) is held to the plain-Python loop elsewhere
+(tests/test_engine.py, and the environments' ITSE against the engine's).
 """
 
 import mujoco
@@ -19,7 +22,7 @@ from puma_env.episodes.tracking import TrackingBatch
 from puma_env.model import params
 
 ARMS = 4
-SHORT = {"preset": "hardware", "duration": 0.055, "disturbance": True, "ms_bound": None}
+SHORT = {"preset": "hardware", "duration": 0.055, "disturbance": True, "ms_bound": None, "integrator": "Euler"}
 """55 physics steps: the sixth control step of an episode is cut to 5."""
 RANGES = {"payload": (0.5, 2.5), "mass_scale": (0.8, 1.2), "friction_scale": (0.5, 1.5),
           "disturbance_scale": (0.5, 1.5), "disturbance_phase": (0.0, 2.0)}
