@@ -1,6 +1,10 @@
 """Videos that show the tracking: the path fills the 3D view, the plane panel resolves a millimetre and tells
 gain sets apart, and `render_episodes` puts controllers side by side on one time base."""
 
+import os
+import subprocess
+import sys
+
 import imageio
 import mujoco
 import numpy as np
@@ -111,3 +115,15 @@ def test_compare_names_a_repeated_gain_set(tmp_path, capsys):
     assert stop.value.code == 1
     assert "--compare names a gain set twice: untuned,untuned" in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_opening_a_context_under_info_logging_prints_no_library_chatter():
+    # MUJOCO_GL unset: the context's OpenGL library is imported when the first frame is rendered, after a command
+    # has set its logging to INFO (as `puma560 reproduce` and `render` do), which is when PyOpenGL reports the
+    # optional accelerator it did not find.
+    code = ("import logging\nfrom puma_env.envs.render import gl_context\n"
+            "logging.basicConfig(level=logging.INFO)\ngl_context(64, 64)\nlogging.getLogger('x').info('shown')\n")
+    env = {k: v for k, v in os.environ.items() if k not in ("MUJOCO_GL", "DISPLAY", "WAYLAND_DISPLAY")}
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stderr.strip() == "INFO:x:shown"

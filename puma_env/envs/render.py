@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import importlib
 import itertools
+import logging
 import os
 import sys
 from pathlib import Path
@@ -53,6 +54,10 @@ PATH_FILL = 0.7
 GL_CONTEXTS = {"egl": "mujoco.egl", "osmesa": "mujoco.osmesa", "glfw": "mujoco.glfw", "cgl": "mujoco.cgl",
                "wgl": "mujoco.glfw"}
 """`MUJOCO_GL` values and the MuJoCo module whose `GLContext` each opens."""
+QUIET_LOGGERS = ("OpenGL.acceleratesupport",)
+"""Loggers of the libraries the contexts import that report, at INFO, an optional speed-up they did not find
+(PyOpenGL: "No OpenGL_accelerate module loaded"): under a command's INFO logging a user would read that as an
+error. Their warnings and errors still show."""
 
 
 def has_display() -> bool:
@@ -75,6 +80,8 @@ def gl_backend() -> str:
 
 def gl_context(width: int, height: int) -> Any:
     """A new off-screen OpenGL context of the `gl_backend()`, current on this thread."""
+    for name in QUIET_LOGGERS:
+        logging.getLogger(name).setLevel(logging.WARNING)
     context = importlib.import_module(GL_CONTEXTS[gl_backend()]).GLContext(width, height)
     context.make_current()
     return context
