@@ -56,3 +56,24 @@ def test_a_method_that_ran_no_iteration_is_a_panel_that_says_so(tmp_path):
     assert not idle.lines and idle.texts[0].get_text().startswith("no iteration"), "no curve"
     convergence_plot(_run([]), tmp_path / "one.png")
     assert (tmp_path / "one.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def _tick_labels(ax):
+    low, high = ax.get_ylim()
+    ticks = [t for t in ax.yaxis.get_major_ticks() + ax.yaxis.get_minor_ticks()
+             if low <= t.get_loc() <= high and t.label1.get_visible() and t.label1.get_text()]
+    return [t.label1.get_text() for t in ticks]
+
+
+def test_a_converged_runs_log_axis_has_distinct_tick_labels(tmp_path):
+    # The least-squares panel of the committed paper report: the best ITSE varies in its sixth digit only.
+    from puma_env.reproduction.figures import convergence_over_seeds, convergence_plot
+
+    history = [(10, 0.6935799), (50, 0.6935796), (200, 0.6935793), (600, 0.69357914)]
+    wide = [(10, 7.0), (50, 2.0), (200, 0.7)]
+    fig = convergence_over_seeds({"least-squares": [_run(history)], "ga": [_run(wide)]}, tmp_path / "c.png",
+                                 "circle")
+    for ax in fig.axes[:2]:
+        labels = _tick_labels(ax)
+        assert len(labels) >= 2 and len(set(labels)) == len(labels), labels
+    convergence_plot(_run(history), tmp_path / "one.png")

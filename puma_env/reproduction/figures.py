@@ -12,6 +12,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+from matplotlib import ticker
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
@@ -27,6 +28,37 @@ def _save(fig: Figure, path: str | Path) -> None:
     fig.tight_layout()
     with atomic_file(path, "wb") as fh:
         fig.savefig(fh, format=Path(path).suffix.lstrip(".") or "png")
+
+
+class DistinctFormatter(ticker.Formatter):
+    """Tick labels with the fewest significant digits (at least 2) that tell every label of the axis apart and
+    round none of them by more than a hundredth of the ticks' spacing."""
+
+    def __call__(self, x: float, pos: int | None = None) -> str:
+        return self.format_ticks([x])[0]
+
+    def format_ticks(self, values: list[float]) -> list[str]:
+        spacing = float(np.min(np.diff(np.sort(values)))) if len(values) > 1 else 0.0
+        for digits in range(2, 17):
+            labels = [f"{v:.{digits}g}" for v in values]
+            if len(set(labels)) == len(labels) and all(abs(float(t) - v) <= 0.01 * spacing
+                                                       for t, v in zip(labels, values, strict=True)):
+                break
+        return labels
+
+
+def log_y(ax: Axes) -> None:
+    """A log y axis whose tick labels differ from one another. Over a decade or more matplotlib's own ticks do;
+    over less (a converged run's best ITSE may vary in its sixth digit) its minor ticks repeat a rounded label
+    ("6.9358e-1" five times), so the axis takes evenly spaced ticks labelled with as many digits as tell them
+    apart."""
+    ax.set_yscale("log")
+    low, high = ax.get_ylim()
+    if high >= 10 * low:
+        return
+    ax.yaxis.set_major_locator(ticker.MaxNLocator(nbins=4))
+    ax.yaxis.set_major_formatter(DistinctFormatter())
+    ax.yaxis.set_minor_locator(ticker.NullLocator())
 
 
 def convergence_plot(result: Result, path: str | Path, title: str | None = None) -> None:
@@ -48,7 +80,7 @@ def convergence_plot(result: Result, path: str | Path, title: str | None = None)
     switch = result.extra.get("switch_iteration")
     if switch is not None:
         ax.axvline(switch, color="grey", ls="--", lw=1, label=f"switch after iteration {switch}")
-    ax.set_yscale("log")
+    log_y(ax)
     ax.set_xlabel("iteration (generation)")
     ax.set_ylabel("ITSE")
     ax.set_title(title)
@@ -94,7 +126,7 @@ def convergence_over_seeds(runs: dict[str, list[Result]], path: str | Path, scen
             ax.fill_between(grid, np.nanmin(curves, axis=0), np.nanmax(curves, axis=0), alpha=0.25,
                             color="tab:blue", label=f"min-max over {seeds} seeds")
             ax.plot(grid, np.nanmedian(curves, axis=0), color="tab:blue", lw=1.6, label="median best")
-        ax.set_yscale("log")
+        log_y(ax)
         ax.set_title(name)
         ax.set_xlabel("episodes")
         ax.set_ylabel(f"best ITSE ({scenario})")
