@@ -5,13 +5,14 @@ Layers, each importing only those before it: `model` (the arm) <- `episodes`
 runs, the report) <- `cli`. `rundir` (run directories, files written whole)
 imports none of them and serves `envs` and `reproduction` alike.
 
->>> import puma_env
->>> model = puma_env.load_model()
->>> model.nu  # six armature voltages, V
-6
->>> result = puma_env.evaluate(puma_env.untuned_gains(), "circle")
->>> round(float(result.itse[0]), 2)  # the untuned gains' ITSE on the circle, rad²·s²
-7.18
+Examples:
+    >>> import puma_env
+    >>> model = puma_env.load_model()
+    >>> model.nu  # six armature voltages, V
+    6
+    >>> result = puma_env.evaluate(puma_env.untuned_gains(), "circle")
+    >>> round(float(result.itse[0]), 2)  # the untuned gains' ITSE on the circle, rad²·s²
+    7.18
 """
 
 import gymnasium as gym

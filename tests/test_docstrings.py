@@ -4,14 +4,15 @@ import doctest
 import inspect
 
 import puma_env
+import puma_env.model.load
 import tuners
 from puma_env.reproduction.tuning import tune
 
 
 def test_the_package_docstrings_examples_print_what_they_show():
-    for module in (puma_env, tuners):
+    for module, least in ((puma_env, 4), (tuners, 4), (puma_env.model.load, 2)):
         failed, attempted = doctest.testmod(module, verbose=False, report=True)
-        assert attempted >= 4, f"{module.__name__}: {attempted} examples"
+        assert attempted >= least, f"{module.__name__}: {attempted} examples"
         assert failed == 0, f"{module.__name__}: {failed} of {attempted} examples failed"
 
 

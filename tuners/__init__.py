@@ -1,16 +1,17 @@
 """Batched black-box optimizers: GA, SA, GPS, hybrids, CMA-ES, SciPy's and the peers (Optuna, nevergrad).
 
->>> import numpy as np
->>> from tuners import Box, minimize
->>> box = Box(lower=np.full(18, -5.0), upper=np.full(18, 5.0))
->>> result = minimize("ga", lambda X: (X**2).sum(axis=1), box, seed=1, max_iter=200)
->>> result.nfev, round(result.fun, 2)
-(11403, 0.99)
-
 The objective takes a batch of points (n, d) and returns n values, or block
 scores (n, b) whose row sums are the values, so a whole generation or poll
 set is one call. This package knows nothing of robots;
 `puma_env.reproduction.tuning` wires it to the episode engine.
+
+Examples:
+    >>> import numpy as np
+    >>> from tuners import Box, minimize
+    >>> box = Box(lower=np.full(18, -5.0), upper=np.full(18, 5.0))
+    >>> result = minimize("ga", lambda X: (X**2).sum(axis=1), box, seed=1, max_iter=200)
+    >>> result.nfev, round(result.fun, 2)
+    (11403, 0.99)
 """
 
 from tuners.checkpoint import CheckpointMismatch, InvalidCheckpoint, read_checkpoint

@@ -10,8 +10,8 @@ One evaluation is one episode: every row of `p(X)` and of `p.residuals(X)` count
 read-only. Points are checked before any episode runs (`puma_env.benchmark.points`): a wrong shape, a NaN
 or inf, or a point outside [lower, upper] is refused with a `ValueError` and counts nothing.
 
-The constraint is the tuners' own Ms check (`puma_env.reproduction.tuning.ms_constraint`), negated so that
->= 0 is feasible (SciPy's and nevergrad's sign): per joint 1/Ms - 1/bound for a stable loop and
+The constraint is the tuners' own Ms check (`puma_env.reproduction.tuning.ms_constraint`), negated so that a
+margin >= 0 is feasible (SciPy's and nevergrad's sign): per joint 1/Ms - 1/bound for a stable loop and
 -(1/bound + ρ - 1) for an unstable one (ρ the closed loop's spectral radius), finite everywhere. A point
 with a negative margin on some joint breaks the bound: the episode is not run and its value is inf, as the
 tuners see it (they rank such points by their violation, `VIOLATION_SCORE`; a benchmark value is the

@@ -55,9 +55,6 @@ __all__ = ["CHUNK_STEPS", "CONTROL_SPEC", "Episode", "EpisodeOptions", "EpisodeT
 class Episode:
     """A tracking episode, set up once and run for any number of gain sets.
 
-    >>> with Episode(trajectory="butterfly", disturbance=True) as episode:
-    ...     result = episode.run(gains)          # gains (18,) or (n, 18)
-
     The options are an `EpisodeOptions`, its fields as keywords, or both (the
     keywords replace the instance's fields; a `preset` among them is refused,
     since the instance's servo options are already its own preset's). The set-up (`EpisodeSetup`: the
@@ -65,6 +62,12 @@ class Episode:
     model per candidate are built once and reused, which is what a tuner
     wants. The episode owns a thread and MuJoCo's rollout pools: `close()`
     it, or use it as a context manager.
+
+    Examples:
+        ```python
+        with Episode(trajectory="butterfly", disturbance=True) as episode:
+            result = episode.run(gains)  # gains (18,) or (n, 18)
+        ```
     """
 
     def __init__(self, options: EpisodeOptions | None = None, /, **overrides: object):

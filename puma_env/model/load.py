@@ -33,8 +33,6 @@ def load_model(
     test keeps them identical); the MJCF is generated from `puma_env.model.params`
     rather than read from disk so that installed copies need no data files.
 
-    >>> load_model(friction=False, payload=2.5)      # or load_model(ModelOptions(...))
-
     Args:
         options: the model's options (`puma_env.model.options.ModelOptions`:
             friction, coulomb, payload, timestep, inductance, mass_scale,
@@ -48,6 +46,12 @@ def load_model(
             paper's voltage gains onto them); required with a PID, refused without.
         payload_body: the payload's body even at 0 kg (`build_mjcf`).
         overrides: fields of `ModelOptions` replacing those of `options`.
+
+    Examples:
+        >>> from puma_env import load_model
+        >>> model = load_model(friction=False, payload=2.5)  # or load_model(ModelOptions(...))
+        >>> model.nu  # six armature voltages, V
+        6
     """
     return mujoco.MjModel.from_xml_string(build_mjcf(options, inputs=inputs, controller=controller,
                                                      payload_body=payload_body, **overrides))
