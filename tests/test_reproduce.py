@@ -235,16 +235,19 @@ def test_the_report_gives_the_whole_reproductions_wall_time_across_invocations(r
     assert len(entries) == 2 and entries[0]["seconds"] == EARLIER_INVOCATION
     assert 0 < entries[1]["seconds"] <= wall
     text = (out / "REPORT.md").read_text()
-    found = re.search(r"The tuning runs took ([\d.]+) min in all \(the sum of their wall times; the runs this "
-                      r"invocation tuned ran one after another\); this invocation, scoring included and figures and "
-                      r"videos not, ([\d.]+) min; the whole reproduction, 2 invocations \(the pauses between them not "
-                      r"counted\) from its first start to this report, ([\d.]+) min of wall time\.", text)
-    assert found, "the budgets section must state both times"
+    tuning = re.search(r"The tuning runs took ([\d.]+) min in all \(the sum of their wall times; the runs this "
+                       r"invocation tuned ran one after another\)", text)
+    assert tuning, "the budgets section must state the tuning runs' time"
+    provenance = text.split("\n## Provenance\n", 1)[1]
+    found = re.search(r"\* Wall time: this invocation, scoring included and figures and videos not, ([\d.]+) min; the "
+                      r"whole reproduction, 2 invocations \(the pauses between them not counted\) from its first "
+                      r"start to this report, ([\d.]+) min of wall time\.", provenance)
+    assert found, "the Provenance appendix must state both times"
     runs = sum(json.loads(g.read_text())["wall_time"] for g in (out / "runs").glob("*/gains.json")
                if g.parent.name in {f"{m}-seed0" for m in TUNED_METHODS})
-    assert float(found[1]) == pytest.approx(runs / 60, abs=0.051)
+    assert float(tuning[1]) == pytest.approx(runs / 60, abs=0.051)
     # The earlier invocation and this one up to its report: at least the former, at most both in full.
-    assert EARLIER_INVOCATION / 60 <= float(found[3]) <= (EARLIER_INVOCATION + wall) / 60 + 0.05
+    assert EARLIER_INVOCATION / 60 <= float(found[2]) <= (EARLIER_INVOCATION + wall) / 60 + 0.05
 
 
 def test_the_projection_counts_a_run_that_stops_by_its_own_rule_at_its_stop():
@@ -326,6 +329,11 @@ def test_reproduce_command_on_a_tiny_protocol(tmp_path):
     assert done.stdout.strip() == f"wrote {out}/REPORT.md with its tables, figures"
     text = (out / "REPORT.md").read_text()
     assert "* Produced by: `puma560 reproduce --seeds 1 --generations 2 --max-evals 40" in text
+    # What was measured and what it shows open the report; how it was produced closes it.
+    opening, rest = text.split("## Table II", 1)
+    assert "**What was measured:**" in opening and "**What it shows:**" in opening and "Produced by" not in opening
+    assert rest.rsplit("\n## ", 1)[1].startswith("Provenance") and "* Commit: " in rest.rsplit("\n## ", 1)[1]
+    assert " cores" not in text
     assert f"--out {out.name}`" in text and str(tmp_path) not in text
     assert "1 seeds; GA 2 generations of 60" in text and "40 episodes each" in text
     assert "* Preset: **paper**" in text and "paper preset's verdicts" not in text

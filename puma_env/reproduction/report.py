@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import datetime
 import itertools
-import os
 import platform
 import re
 import subprocess
@@ -334,9 +333,35 @@ def _render_budgets(t: Table, rep: Reproduction) -> list[str]:
             *markdown_table(("method", "episodes (median)", "iterations (median)", "wall time per run, median (s)",
                              "stop"), cells), "",
             f"The tuning runs took {tuning / 60:.1f} min in all (the sum of their wall times; {_how_runs_ran(rep)}); "
-            f"this invocation, scoring included and figures and videos not, {rep.total_time / 60:.1f} min; the whole "
-            f"reproduction, {_invocations(rep.invocations)} from its first start to this report, "
+            "the whole reproduction's wall time is in the Provenance appendix.", ""]
+
+
+def _render_provenance(rep: Reproduction) -> list[str]:
+    """The appendix: the command and commit that produced the report, and the wall time of its invocations."""
+    return ["## Provenance", "",
+            f"* Produced by: `{relative_command(rep.command)}`",
+            f"* Commit: {git_commit()}; {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC; "
+            f"Python {platform.python_version()}",
+            f"* Wall time: this invocation, scoring included and figures and videos not, {rep.total_time / 60:.1f} "
+            f"min; the whole reproduction, {_invocations(rep.invocations)} from its first start to this report, "
             f"{rep.reproduction_time / 60:.1f} min of wall time.", ""]
+
+
+def _summary(rep: Reproduction, found: list[Claim]) -> str:
+    """The report's opening: what it measured and what that shows, before the tables."""
+    tune = scenario_name(*rep.tune_on)
+    tuned = {label: _stat(rep, label, tune, "itse")[0] for label in _labels(rep)
+             if label not in ("untuned", "table1") and not _breaks(rep, label)}
+    best = min(tuned.values())
+    leaders = [label for label, value in tuned.items() if _same(value, best)]
+    judged = [c for c in found if not c.verdict.startswith("not evaluated")]
+    holding = [c for c in judged if c.verdict.startswith("holds")]
+    return (f"**What was measured:** each tuning method of the paper, and newer ones, tuned the six joint PIDs on "
+            f"the {tune} under the {rep.preset} preset, over {rep.protocol.seeds} seeds, and every tuned gain set "
+            f"was scored on the paper's four scenarios. **What it shows:** the best median ITSE on the {tune} is "
+            f"{_fmt(best)} ({', '.join(leaders)}), against {_fmt(_stat(rep, 'untuned', tune, 'itse')[0])} untuned; "
+            f"{len(holding)} of the paper's {len(judged)} claims judged here hold in this model "
+            "([the claims](#the-papers-claims-in-this-model)).")
 
 
 def _how_runs_ran(rep: Reproduction) -> str:
@@ -622,16 +647,16 @@ def _figures(rep: Reproduction, out: Path, videos: bool) -> list[str]:
 def write_report(rep: Reproduction, out: Path, *, videos: bool = True) -> Path:
     """Write REPORT.md, the CSV tables, figures and videos into `out`; return the report's path."""
     p = rep.protocol
+    computed, found = tables(rep), claims(rep)
     header = [
         "# Reproducing Mazhari & Kumar: PUMA 560 PID tuning by GA, SA, GPS and hybrids"
         + ("" if rep.preset == "paper" else f", {rep.preset} preset"),
         "",
+        _summary(rep, found),
+        "",
         _preset_line(rep),
         *([f"* Scenario: {describe_scenario(rep.scenario)} (laid over every episode, tuning and scoring; "
              "a robustness condition's own options win)"] if rep.scenario else []),
-        f"* Produced by: `{relative_command(rep.command)}`",
-        f"* Commit: {git_commit()}; {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC; "
-        f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
         f"* Mode: **{p.name}**: {p.seeds} seeds; GA {p.ga_generations} generations of 60; hybrids "
         f"{p.hybrid_generations} GA generations then SA/GPS; SA, GPS, hybrids, CMA-ES, per-joint and least-squares "
         f"{p.evals} "
@@ -645,7 +670,6 @@ def write_report(rep: Reproduction, out: Path, *, videos: bool = True) -> Path:
         _choices(rep),
         "",
     ]
-    computed, found = tables(rep), claims(rep)
     for table in computed.values():
         write_csv(out / f"{table.name}.csv", table.columns, table.values())
     body = (_render_table2(computed["table2"], rep) + _render_table3(computed["table3"], rep)
@@ -656,7 +680,7 @@ def write_report(rep: Reproduction, out: Path, *, videos: bool = True) -> Path:
             + _render_model_based(computed.get("model_based"), rep)
             + control_terms.render(computed["control_terms"].rows, lambda label: _marked(rep, label),
                                    _options(rep).voltage_limit, " ".join(_bound_note(rep, _labels(rep))))
-            + _figures(rep, out, videos))
+            + _figures(rep, out, videos) + _render_provenance(rep))
     path = out / "REPORT.md"
     write_text(path, "\n".join(header + body) + "\n")
     return path
