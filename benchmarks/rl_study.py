@@ -312,12 +312,10 @@ def _target_lines(finals_of: dict[str, list[dict[str, float]]], baselines: dict[
     return lines
 
 
-def _provenance(args: argparse.Namespace, preset: str, algos: list[str]) -> list[str]:
+def _measured(args: argparse.Namespace, preset: str, algos: list[str]) -> list[str]:
+    """What a preset's section measured: the scenario, the budgets, the seeds and what the policies observe."""
     budgets = ", ".join(f"{algo} {args.budget[algo]:,}" for algo in algos)
-    return [f"* Produced by: `python benchmarks/rl_study.py {shlex.join(args.argv)}`",
-            f"* Commit: {_commit()}; {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC; {args.jobs} runs at "
-            "a time, one core each",
-            f"* Scenario: butterfly+D (train and evaluate); env steps per run: {budgets} (a gains or voltage run: "
+    return [f"* Scenario: butterfly+D (train and evaluate); env steps per run: {budgets} (a gains or voltage run: "
             f"{args.mode_share:g} of its algorithm's); seeds 0..{args.seeds - 1}; settings: "
             "puma_env/envs/hyperparams.json; one deterministic evaluation episode per evaluation point",
             f"* Observation: {_observation(preset)}",
@@ -325,6 +323,16 @@ def _provenance(args: argparse.Namespace, preset: str, algos: list[str]) -> list
                f"`--randomize model-error` ({', '.join(f'{k} {lo:g}-{hi:g}' for k, (lo, hi) in MODEL_ERROR.items())}"
                f"), {KINDS['residual+ff']['voltage_scale']:g} V per unit of action (`KINDS` in "
                "benchmarks/rl_study.py)"] if args.feedforward_residual else []), ""]
+
+
+def _provenance(args: argparse.Namespace) -> list[str]:
+    """How a preset's runs were made, for the report's Provenance appendix: the command (its `--reason` given on a
+    line of its own rather than shell-quoted inside it), the commit and why it ran."""
+    argv = ["REASON" if i and args.argv[i - 1] == "--reason" else a for i, a in enumerate(args.argv)]
+    return [f"* Produced by: `python benchmarks/rl_study.py {shlex.join(argv)}`",
+            f"* Commit: {_commit()}; {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC; {args.jobs} runs at "
+            "a time, one core each",
+            *([f"* Why it ran: {args.reason}"] if args.reason else []), ""]
 
 
 def _observation(preset: str) -> str:
@@ -337,8 +345,10 @@ def _observation(preset: str) -> str:
             "true": "true: the simulated joint angles and speeds, as the PID sees them"}[seen]
 
 
-def _section(args: argparse.Namespace, preset: str, where: dict[tuple, Path]) -> tuple[list[str], dict[str, list]]:
-    """The report's section of `preset` and its rows of `WRITTEN_CSV`."""
+def _section(args: argparse.Namespace, preset: str,
+             where: dict[tuple, Path]) -> tuple[list[str], list[str], dict[str, list]]:
+    """The report's section of `preset`, the lines of its targets (what the study shows) and its rows of
+    `WRITTEN_CSV`."""
     out = Path(args.out)
     rows: dict[str, list] = {name: [] for name in WRITTEN_CSV}
     base = study_base(out, preset)
@@ -350,8 +360,9 @@ def _section(args: argparse.Namespace, preset: str, where: dict[tuple, Path]) ->
     finals_of = {label: [_final(r) for r in runs] for label, runs in groups.items()}
     figure = _learning_curves(out, preset, groups, baselines)
     table = _robustness(groups)
-    lines = [f"## {preset} preset", "", *_provenance(args, preset, sorted({label.split()[0] for label in groups})),
-             "Targets (median of the seeds):", "", *_target_lines(finals_of, baselines, table), "",
+    targets = _target_lines(finals_of, baselines, table)
+    lines = [f"## {preset} preset", "", *_measured(args, preset, sorted({label.split()[0] for label in groups})),
+             "Targets (median of the seeds):", "", *targets, "",
              "Baselines on butterfly+D: " + "; ".join(f"{k} {v:.4g}" for k, v in baselines.items())
              + f" (the tuned PID is the residual's base, `{base.name}`).", "",
              f"![learning curves]({figure.relative_to(out)})", "",
@@ -405,7 +416,7 @@ def _section(args: argparse.Namespace, preset: str, where: dict[tuple, Path]) ->
         rows["cost.csv"].append([preset, label, itse, episodes, tuner[label]])
     source = json.loads(base.read_text())["source"].rstrip(".")
     lines += ["", f"The tuned PID's gains (the residual's base) come from: {source}.", ""]
-    return lines, rows
+    return lines, targets, rows
 
 
 def _kept_sections(report: Path, presets: list[str]) -> dict[str, list[str]]:
@@ -418,6 +429,25 @@ def _kept_sections(report: Path, presets: list[str]) -> dict[str, list[str]]:
     for line in report.read_text().splitlines():
         if line.startswith("## "):
             name = line[3:].removesuffix(" preset")
+            current = name if name in PRESETS and name not in presets else None
+        if current is not None:
+            kept.setdefault(current, []).append(line)
+    return kept
+
+
+def _kept_provenance(report: Path, presets: list[str]) -> dict[str, list[str]]:
+    """The subsections ("### <preset> preset") of the presets not in `presets` in an existing report's
+    Provenance appendix."""
+    text = report.read_text() if report.exists() else ""
+    if "\n## Provenance\n" not in text:
+        return {}
+    kept: dict[str, list[str]] = {}
+    current = None
+    for line in text.split("\n## Provenance\n", 1)[1].splitlines():
+        if line.startswith("## "):
+            break
+        if line.startswith("### "):
+            name = line[4:].removesuffix(" preset")
             current = name if name in PRESETS and name not in presets else None
         if current is not None:
             kept.setdefault(current, []).append(line)
@@ -449,22 +479,32 @@ def study(args: argparse.Namespace) -> Path:
                  for seed in range(args.seeds)]
         where.update(_train_all(modes, args, args.mode_share))
     kept = _kept_sections(out / "REPORT.md", args.presets)
+    provenance = _kept_provenance(out / "REPORT.md", args.presets)
     sections: dict[str, list[str]] = dict(kept)
+    shows: dict[str, list[str]] = {}
     rows = {name: _kept_rows(out / name, args.presets) for name in WRITTEN_CSV}
     for preset in args.presets:
-        sections[preset], new_rows = _section(args, preset, where)
+        sections[preset], shows[preset], new_rows = _section(args, preset, where)
+        provenance[preset] = [f"### {preset} preset", "", *_provenance(args)]
         for name, values in new_rows.items():
             rows[name] += values
-    ran = ", ".join(args.presets)
     lines = ["# Learned controllers against the tuned PID and PID + feedforward", "",
-             f"Each preset's section names the command and commit that made it; the last study ran the {ran} "
-             f"preset{'s' if len(args.presets) > 1 else ''}"
-             + (f", and kept the {', '.join(kept)} preset's section as it was." if len(kept) == 1 else
-                f", and kept the sections of the {', '.join(kept)} presets as they were." if kept else ".")
-             + (f" Why it ran: {args.reason}." if args.reason else ""), ""]
+             "**What was measured:** policies trained by reinforcement learning on butterfly+D as residuals over "
+             "the tuned PID (and, where the section says so, over PID + feedforward under model error), in gains "
+             "and voltage modes, several seeds each, every one scored beside the PID baselines and on robustness "
+             "scenarios. **What it shows:** each preset's targets, median over seeds:", ""]
+    for preset in PRESETS:
+        if preset in shows:
+            lines += [f"* {preset} preset, {line[2:]}" for line in shows[preset]]
+        elif preset in sections:
+            lines.append(f"* {preset} preset: [its section](#{preset}-preset), from an earlier run of the study.")
+    lines.append("")
     for preset in PRESETS:
         if preset in sections:
             lines += sections[preset]
+    lines += ["## Provenance", "", "The command and commit that made each preset's runs.", ""]
+    for preset in PRESETS:
+        lines += provenance.get(preset, [])
     for name, columns in WRITTEN_CSV.items():
         write_csv(out / name, columns, sorted(rows[name], key=lambda row: PRESETS.index(row[0]) if row[0] in PRESETS
                                              else len(PRESETS)))

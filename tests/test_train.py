@@ -1,5 +1,6 @@
 """Training on the batched simulation: the zero-residual start, policy files without pickle, resume, the CLI."""
 
+import argparse
 import csv
 import importlib.util
 import json
@@ -387,6 +388,15 @@ def test_a_study_of_some_presets_keeps_the_other_presets_sections_and_rows(tmp_p
     assert list(kept) == ["paper"]
     assert kept["paper"] == ["## paper preset", "", "* Commit: a", "", "| t |", ""]
     assert study._kept_sections(report, ["paper", "hardware"]) == {}
+    report.write_text("# Title\n\n## paper preset\n\n| t |\n\n## Provenance\n\n### paper preset\n\n* Commit: a\n\n"
+                      "### hardware preset\n\n* Commit: b\n")
+    assert study._kept_sections(report, ["hardware"]) == {"paper": ["## paper preset", "", "| t |", ""]}
+    assert study._kept_provenance(report, ["hardware"]) == {"paper": ["### paper preset", "", "* Commit: a", ""]}
+    args = argparse.Namespace(argv=["--presets", "hardware", "--reason", "the base's gains changed"],
+                              reason="the base's gains changed", jobs=2)
+    produced, _, why, _ = study._provenance(args)
+    assert produced == "* Produced by: `python benchmarks/rl_study.py --presets hardware --reason REASON`"
+    assert why == "* Why it ran: the base's gains changed"
     table = tmp_path / "final.csv"
     table.write_text("preset,run\npaper,td3 residual\nhardware,ppo residual\n")
     assert study._kept_rows(table, ["hardware"]) == [["paper", "td3 residual"]]
