@@ -4,9 +4,14 @@ docs_dir: docs
 strict: true
 exclude_docs: |
   hooks/
+  outputs/
 
 hooks:
+  - docs/hooks/site.py
   - docs/hooks/cli.py
+
+extra_css:
+  - stylesheets/extra.css
 
 theme:
   name: material
@@ -19,6 +24,7 @@ theme:
 
 plugins:
   - search
+  - markdown-exec  # fast commands run at each build; see CONTRIBUTING.md, "Shown outputs"
   - mkdocstrings:
       default_handler: python
       handlers:
@@ -37,6 +43,7 @@ plugins:
 
 markdown_extensions:
   - admonition
+  - pymdownx.details  # collapsible blocks: the examples' sources
   - attr_list
   - tables
   - toc:
@@ -44,6 +51,9 @@ markdown_extensions:
   - pymdownx.superfences
   - pymdownx.highlight
   - pymdownx.inlinehilite
+  - pymdownx.snippets:  # recorded outputs, docs/outputs/*.md, written by scripts/refresh_docs_outputs.py
+      base_path: [docs, .]  # docs/outputs/, and the examples' sources from the repository's root
+      check_paths: true
 
 validation:
   omitted_files: warn
@@ -53,12 +63,14 @@ validation:
 
 nav:
   - Home: index.md
+  - Installation: installation.md
   - Tutorials:
       - Score gain sets: tutorials/score-gain-sets.md
       - Tune a PID: tutorials/tune-a-pid.md
       - Your own path and payload: tutorials/own-path-and-payload.md
-      - Train a policy: tutorials/train-a-policy.md
+      - Train a policy and compare it with the PID: tutorials/train-a-policy.md
       - Reproduce the paper: tutorials/reproduce-the-paper.md
+      - Examples: examples.md
   - How-to:
       - Use the hardware preset: how-to/hardware-preset.md
       - Model-based control: how-to/model-based-control.md
@@ -76,14 +88,15 @@ nav:
       - How each tuner works: explanation/tuners.md
       - Glossary: explanation/glossary.md
   - Reference:
-      - CLI: reference/cli.md
+      - CLI reference: reference/cli.md
       - Python API: reference/python-api.md
       - Puma560Track-v0: reference/environment.md
       - File formats: reference/file-formats.md
+      - Changelog: changelog.md
+      - Citing: citation.md
   - Results:
-      - Paper preset reproduction: results/REPORT.md
-      - Hardware preset reproduction: results/hardware/REPORT.md
+      - "Reproduction, paper preset": results/REPORT.md
+      - "Reproduction, hardware preset": results/hardware/REPORT.md
       - Learned controllers: results/rl/REPORT.md
-      - Training speed: results/rl/SPEED.md
       - The hardware preset, measured: hardware.md
       - Tuners, measured: tuners.md

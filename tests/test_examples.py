@@ -1,4 +1,6 @@
-"""Every script in examples/ runs to the end at its small budget and prints what its tutorial shows."""
+"""Every script in examples/ runs to the end at its small budget and prints what its tutorial and the examples
+page show: the output recorded in docs/outputs/example-NAME.json (scripts/refresh_docs_outputs.py), numbers
+within that entry's relative tolerance."""
 
 import importlib.util
 import os
@@ -15,14 +17,10 @@ NEEDS = {"train_policy.py": ("stable_baselines3", "the rl extra (pip install tor
          "benchmark_optuna.py": ("optuna", "the peers extra (pip install -e '.[peers]')"),
          "benchmark_pymoo.py": ("pymoo", "the bench extra (pip install -e '.[bench]')")}
 """Examples that need an optional extra: the module they import and the install that provides it."""
-SHOWS = {
-    "score_gains.py": "circle               7.182",  # the untuned gains' circle ITSE of docs/results/REPORT.md
-    "tune_pid.py": "least-squares: ITSE 0.69",
-    "reproduce_paper.py": "| untuned | 7.182 |",
-    "your_own_optimizer.py": "random-local",
-    "train_policy.py": "base PID (tuned)         ITSE 0.003039",
-}
-"""A line, or part of one, each example's tutorial shows from its output."""
+_spec = importlib.util.spec_from_file_location("refresh_docs_outputs", ROOT / "scripts" / "refresh_docs_outputs.py")
+refresh = importlib.util.module_from_spec(_spec)
+sys.modules[_spec.name] = refresh  # its dataclasses look their module up
+_spec.loader.exec_module(refresh)
 TIMEOUT = 300
 """Seconds one example may take on a loaded 2-core machine (each runs in well under a minute when idle)."""
 
@@ -42,6 +40,8 @@ def test_example_runs(script, tmp_path):
                           timeout=TIMEOUT)
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stdout.strip(), "printed nothing"
-    if script.name in SHOWS:
-        assert SHOWS[script.name] in done.stdout, done.stdout
+    entry = refresh.BY_NAME[f"example-{script.stem}"]
+    difference = refresh.same(entry, refresh.load(entry.name)["outputs"][0], done.stdout.rstrip("\n"))
+    assert difference is None, (f"{script.name} prints something else than the docs show: {difference}; refresh "
+                                f"it: python scripts/refresh_docs_outputs.py {entry.name}")
     assert not list(tmp_path.iterdir()), "an example left files in the current directory"

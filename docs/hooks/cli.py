@@ -76,8 +76,12 @@ def _row(action: argparse.Action) -> str:
         value = f"`{action.metavar or action.dest.upper()}`"
     if action.required:
         default = "required"
-    elif action.default in (None, argparse.SUPPRESS, False, []) or action.nargs == 0:
-        default = ""
+    elif isinstance(action, argparse.BooleanOptionalAction):
+        default = "on" if action.default else "off"
+    elif action.nargs == 0:
+        default = "off"  # a switch: not given
+    elif action.default in (None, argparse.SUPPRESS, False, []):
+        default = "—"  # no default value: the flag's help says what happens without it
     else:
         default = f"`{action.default}`"
     what = (action.help or "") % {**vars(action), "prog": "puma560"}  # argparse's own %(default)s expansion

@@ -649,8 +649,8 @@ def write_report(rep: Reproduction, out: Path, *, videos: bool = True) -> Path:
     p = rep.protocol
     computed, found = tables(rep), claims(rep)
     header = [
-        "# Reproducing Mazhari & Kumar: PUMA 560 PID tuning by GA, SA, GPS and hybrids"
-        + ("" if rep.preset == "paper" else f", {rep.preset} preset"),
+        f"# Reproduction, {rep.preset} preset: Mazhari & Kumar's PID tuning of the PUMA 560 by GA, SA, GPS and "
+        "hybrids",
         "",
         _summary(rep, found),
         "",

@@ -1,0 +1,167 @@
+"""Tables and figures that the documentation site and the README show, computed from their one source each.
+
+The extras table comes from `pyproject.toml`; the result tables from the committed studies' CSV files under
+docs/results/, so a rerun that rewrites those files rewrites every page that cites them. The site calls these
+functions at build time (markdown-exec blocks; docs/hooks/paths.py puts this folder on the import path), and
+`scripts/refresh_docs_outputs.py` writes the same text into the README's generated regions.
+"""
+
+from __future__ import annotations
+
+import csv
+import re
+import statistics
+import tomllib
+from collections.abc import Callable
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+RESULTS = ROOT / "docs" / "results"
+
+EXTRA_USES = {
+    "test": "`python -m pytest`, `ruff check .`",
+    "rl": "`puma560 train`; install PyTorch's CPU build first: `pip install torch==2.13.0`",
+    "cluster": "`--scheduler` on `tune`, `evaluate`, `reproduce`",
+    "peers": "the methods `optuna-tpe`, `optuna-cma`, `ngopt`",
+    "bench": "`examples/benchmark_pymoo.py` (the other benchmark examples need `peers` or nothing)",
+    "docs": "this site: `mkdocs serve`, `mkdocs build --strict`, and its browser test",
+    "all": "every extra above",
+}
+"""What each optional extra of pyproject.toml is for (pyproject.toml says what it installs)."""
+
+TIE = 1e-3
+"""Methods whose median ITSE lies within this relative distance of the best are named together as the best."""
+
+
+def extras() -> dict[str, list[str]]:
+    """Each optional extra of pyproject.toml and the distributions it installs, by name."""
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    return {extra: [re.split(r"[\[<>=!~ ;]", requirement, maxsplit=1)[0] for requirement in requirements]
+            for extra, requirements in project["optional-dependencies"].items()}
+
+
+def extras_table() -> str:
+    """The extras as a Markdown table: what each installs and what it is for."""
+    lines = ["| extra | installs | for |", "|---|---|---|"]
+    for extra, names in extras().items():
+        installs = "the extras above" if extra == "all" else ", ".join(names)
+        lines.append(f"| `{extra}` | {installs} | {EXTRA_USES[extra]} |")
+    return "\n".join(lines)
+
+
+def version() -> str:
+    """The package's version, as pyproject.toml takes it (`puma_env.__version__`)."""
+    import puma_env
+
+    return puma_env.__version__
+
+
+def _rows(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def _g(value: float) -> str:
+    return f"{value:.4g}"
+
+
+def table2_best(preset: str, scenario: str = "circle") -> tuple[float, float, list[str]]:
+    """(untuned ITSE, best median ITSE, the methods within TIE of it) of a committed reproduction's Table II:
+    the tuned methods only (not the untuned gains or Table I), and under the hardware preset only gain sets that
+    keep the Ms bound."""
+    folder = RESULTS if preset == "paper" else RESULTS / preset
+    rows = [r for r in _rows(folder / "table2.csv") if r["scenario"] == scenario]
+    untuned = next(float(r["itse_median"]) for r in rows if r["method"] == "untuned")
+    tuned = {r["method"]: float(r["itse_median"]) for r in rows
+             if r["method"] not in ("untuned", "table1") and r.get("breaks_ms_bound", "False") != "True"}
+    best = min(tuned.values())
+    return untuned, best, [m for m, v in tuned.items() if v <= best * (1 + TIE)]
+
+
+def _median(rows: list[dict[str, str]], key: str) -> float:
+    return statistics.median(float(r[key]) for r in rows)
+
+
+def rl_hardware(scenario: str = "butterfly+D (training)") -> dict[str, float | str]:
+    """The hardware RL study on one of its robustness scenarios: the tuned PID, the PID + feedforward, the best
+    residual over the PID (its run and median over seeds) and the residual over PID + feedforward."""
+    rows = [r for r in _rows(RESULTS / "rl" / "robustness.csv") if r["preset"] == "hardware"
+            and r["scenario"] == scenario]
+    runs = {run: [r for r in rows if r["run"] == run] for run in dict.fromkeys(r["run"] for r in rows)}
+    residual = {run: _median(group, "policy_itse") for run, group in runs.items() if run.endswith(" residual")}
+    best = min(residual, key=residual.get)
+    return {"pid": float(rows[0]["tuned_pid_itse"]), "pid_ff": float(rows[0]["tuned_pid_ff_itse"]),
+            "best_run": best, "best": residual[best], "residual_ff": _median(runs["ppo residual+ff"], "policy_itse")}
+
+
+def rl_paper() -> dict[str, float | str]:
+    """The paper preset's RL study on butterfly+D: the tuned PID and the best residual (run, median over seeds)."""
+    rows = [r for r in _rows(RESULTS / "rl" / "final.csv") if r["preset"] == "paper"]
+    runs = {run: [r for r in rows if r["run"] == run] for run in dict.fromkeys(r["run"] for r in rows)}
+    residual = {run: _median(group, "itse") for run, group in runs.items() if run.endswith(" residual")}
+    best = min(residual, key=residual.get)
+    pid = next(float(r["tuned_pid_itse"]) for r in _rows(RESULTS / "rl" / "generalization.csv")
+               if r["preset"] == "paper" and r["scenario"] == "butterfly+D (training)")
+    return {"pid": pid, "best_run": best, "best": residual[best], "pid_ff": paper_pid_ff()}
+
+
+def paper_pid_ff() -> float:
+    """ITSE on butterfly+D of the paper RL study's base PID with the inverse-dynamics feedforward (computed: the
+    paper preset's episode takes a fraction of a second)."""
+    import puma_env
+    from puma_env.episodes.gains import load_gains
+
+    gains = load_gains(str(RESULTS / "rl" / "base_gains_paper.json"))
+    return float(puma_env.evaluate(gains, "butterfly", True, feedforward="inverse_dynamics").itse[0])
+
+
+def _change(new: float, old: float) -> str:
+    return f"{100 * (new / old - 1):+.2g}%"
+
+
+def _run(run: str) -> str:
+    return run.split()[0].upper()
+
+
+def headline_results(link: Callable[[str], str]) -> str:
+    """The studies' headline numbers as a Markdown table; `link(path)` turns a path under docs/ into a link of
+    the page that shows the table."""
+    paper, hardware = table2_best("paper"), table2_best("hardware")
+    rl, rl_ff, rlp = rl_hardware(), rl_hardware("payload 2.5 kg, link masses x1.2"), rl_paper()
+    lines = ["| study | scenario | baseline ITSE | best ITSE | report |", "|---|---|---|---|---|",
+             f"| the paper's protocol, paper preset | circle | untuned {_g(paper[0])} | {_g(paper[1])} "
+             f"({', '.join(paper[2])}; median of seeds) | [paper preset]({link('results/REPORT.md')}) |",
+             f"| the paper's protocol, hardware preset | circle | untuned {_g(hardware[0])} | {_g(hardware[1])} "
+             f"({', '.join(hardware[2])}; median of seeds) | [hardware preset]({link('results/hardware/REPORT.md')}) |",
+             f"| residual RL over the tuned PID, hardware preset | butterfly+D | tuned PID {_g(rl['pid'])} | "
+             f"{_g(rl['best'])} ({_run(rl['best_run'])}, median of seeds, {_change(rl['best'], rl['pid'])}); "
+             f"PID + feedforward {_g(rl['pid_ff'])} | [learned controllers]({link('results/rl/REPORT.md')}) |",
+             f"| residual RL over PID + feedforward, trained under model error, hardware preset | butterfly+D, "
+             f"payload 2.5 kg, links x1.2 | PID + feedforward {_g(rl_ff['pid_ff'])} | {_g(rl_ff['residual_ff'])} "
+             f"(PPO, median of seeds, {_change(rl_ff['residual_ff'], rl_ff['pid_ff'])}) | "
+             f"[learned controllers]({link('results/rl/REPORT.md')}) |",
+             f"| residual RL over the tuned PID, paper preset | butterfly+D | tuned PID {_g(rlp['pid'])} | "
+             f"{_g(rlp['best'])} ({_run(rlp['best_run'])}, median of seeds, {_change(rlp['best'], rlp['pid'])}); "
+             f"PID + feedforward {_g(rlp['pid_ff'])} | [learned controllers]({link('results/rl/REPORT.md')}) |"]
+    return "\n".join(lines)
+
+
+def rl_study_table() -> str:
+    """The RL study's medians on butterfly+D per preset, beside the PID baselines."""
+    rl, rlp = rl_hardware(), rl_paper()
+    lines = ["| preset | tuned PID | best residual over it | tuned PID + inverse-dynamics feedforward | "
+             "residual over that, trained under model error |", "|---|---|---|---|---|",
+             f"| hardware | {_g(rl['pid'])} | {_g(rl['best'])} ({_run(rl['best_run'])}, "
+             f"{_change(rl['best'], rl['pid'])}) | {_g(rl['pid_ff'])} | {_g(rl['residual_ff'])} "
+             f"(PPO, {_change(rl['residual_ff'], rl['pid_ff'])}) |",
+             f"| paper | {_g(rlp['pid'])} | {_g(rlp['best'])} ({_run(rlp['best_run'])}, "
+             f"{_change(rlp['best'], rlp['pid'])}) | {_g(rlp['pid_ff'])} | not run |"]
+    return "\n".join(lines)
+
+
+def rl_timesteps(preset: str = "hardware", run: str = "ppo residual") -> int:
+    """The environment steps a run of the committed RL study took, to two significant digits (PPO rounds its
+    budget up to whole rollouts)."""
+    steps = max(float(r["env_steps"]) for r in _rows(RESULTS / "rl" / "final.csv")
+                if r["preset"] == preset and r["run"] == run)
+    return int(float(f"{steps:.2g}"))
