@@ -19,6 +19,7 @@ theme:
   features:
     - navigation.sections
     - navigation.top
+    - toc.integrate  # the page's sections in the left navigation: the content takes the right column's width
     - search.highlight
     - content.code.copy
 

@@ -1,7 +1,7 @@
 """Train a residual PPO policy over the tuned PID (hardware preset, circle) for a few thousand steps, and compare.
 
 Needs the rl extra: pip install torch==2.13.0 && pip install -e ".[rl]".
-Run: python examples/train_policy.py   (about 20 s; the study's runs take 300,000 steps)
+Run: python examples/train_policy.py   (about 20 s; the budgets of the study behind docs/results/rl/ are in its report)
 """
 
 import tempfile

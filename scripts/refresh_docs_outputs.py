@@ -105,9 +105,9 @@ result = puma_env.evaluate([puma_env.untuned_gains(), puma_env.TABLE1_GAINS], "c
 print(result.itse)''', python=True),)),
     Recorded("env-loop", (Step(ENV_LOOP, python=True),)),
     Recorded("tune-least-squares", console(TUNE_LS)),
-    Recorded("render-butterfly", (Step(TUNE_LS + " --quiet", shown=False), Step(RENDER))),
+    Recorded("render-butterfly", (Step(TUNE_LS + " --quiet", shown=False), Step(RENDER)), fast=False),  # 1.5 min
     Recorded("history-csv", (Step(TUNE_LS + " --quiet", shown=False), Step("head -3 runs/ls/history.csv")),
-             volatile=(r",[\d.]+$",)),  # the wall-time column
+             volatile=(WALL_TIME, r",[\d.]+$")),  # and the wall-time column
     Recorded("analyze-hardware", console("puma560 analyze --gains tuned --preset hardware")),
     Recorded("evaluate-tuned-hardware", console("puma560 evaluate --gains tuned --preset hardware")),
     Recorded("evaluate-feedforward",
@@ -133,9 +133,10 @@ for payload in (0.0, 2.5):
     Recorded("train-ppo", console("puma560 train --algo ppo --preset hardware --trajectory circle --timesteps 4096 "
                                   "--eval-freq 2048 --seed 0 --out runs/ppo")),
     Recorded("evaluate-policy", console(f"puma560 evaluate --policy {POLICY}",
-                                        f"puma560 evaluate --policy {POLICY} --trajectory circle")),
+                                        f"puma560 evaluate --policy {POLICY} --trajectory circle"), fast=False),
     Recorded("evaluate-policy-ff", console(f"puma560 evaluate --policy {POLICY}-ff",
-                                           f"puma560 evaluate --policy {POLICY}-ff --payload 2.5 --mass-scale 1.2")),
+                                           f"puma560 evaluate --policy {POLICY}-ff --payload 2.5 --mass-scale 1.2"),
+             fast=False),  # half a minute each on 2 cores
     *(example(path.stem) for path in sorted((ROOT / "examples").glob("*.py"))),
 )
 BY_NAME = {entry.name: entry for entry in RECORDED}

@@ -18,8 +18,7 @@ refresh = importlib.util.module_from_spec(_spec)
 sys.modules[_spec.name] = refresh  # its dataclasses look their module up
 _spec.loader.exec_module(refresh)
 FAST = [entry for entry in refresh.RECORDED if entry.fast]
-NEEDS = {"train-ppo": "stable_baselines3", "evaluate-policy": "stable_baselines3",
-         "evaluate-policy-ff": "stable_baselines3"}
+NEEDS = {"train-ppo": "stable_baselines3"}
 """Outputs whose commands need an optional extra (the rl extra): skipped without it."""
 PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
 
@@ -31,6 +30,8 @@ def test_a_fast_output_is_what_its_commands_print_now(entry, tmp_path):
     recorded = refresh.load(entry.name)
     fresh = refresh.run(entry, tmp_path)
     for step, old, new in zip(entry.steps, recorded["outputs"], fresh, strict=True):
+        if not (step.shown and step.output):  # a set-up step's, or an elided, output is not on the page
+            continue
         assert refresh.same(entry, old, new) is None, (f"{step.code.splitlines()[0]}: "
                                                        f"{refresh.same(entry, old, new)}; refresh it: "
                                                        f"python scripts/refresh_docs_outputs.py {entry.name}")

@@ -95,3 +95,13 @@ def test_the_cli_reference_lists_every_command_and_flag_of_the_parser():
         for action in command._actions:
             for flag in [] if action.dest == "help" else action.option_strings:
                 assert f"`{flag}`" in section, (name, flag)
+
+
+def test_the_version_has_one_source():
+    """pyproject.toml reads puma_env.__version__; CITATION.cff states the same version."""
+    import puma_env
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    assert "version" not in project["project"] and "version" in project["project"]["dynamic"]
+    assert project["tool"]["setuptools"]["dynamic"]["version"] == {"attr": "puma_env.__version__"}
+    assert str(_citation()["version"]) == puma_env.__version__
