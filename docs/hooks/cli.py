@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import html
+import re
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -88,6 +89,15 @@ def _row(action: argparse.Action) -> str:
     return f"| {flags} | {value} | {default} | {_cell(what)} |"
 
 
+PLACEHOLDER = re.compile(r"^([(\[]?)(\S*<[^<>\s]+>\S*?|--[A-Za-z][\w-]*(?:=\S*?)?)([.,;:)\]]*)$")
+"""A word holding a placeholder (`<out>.<timestamp>`) or naming a flag (`--out`): shown as code, so that a table
+cell never breaks it ("--|overwrite")."""
+
+
 def _cell(text: str) -> str:
-    """Text safe inside a Markdown table cell: HTML-escaped, pipes escaped, on one line."""
-    return html.escape(" ".join(text.split()), quote=False).replace("|", "\\|")
+    """Text safe inside a Markdown table cell: HTML-escaped, pipes escaped, on one line, placeholders as code."""
+    words = []
+    for word in text.split():
+        found = PLACEHOLDER.match(word)
+        words.append(f"{html.escape(found[1])}`{found[2]}`{found[3]}" if found else html.escape(word, quote=False))
+    return " ".join(words).replace("|", "\\|")
