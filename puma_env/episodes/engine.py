@@ -46,15 +46,18 @@ __all__ = ["Episode", "EpisodeOptions", "EpisodeTrace", "evaluate", "trace"]
 class Episode:
     """A tracking episode, set up once and run for any number of gain sets.
 
-    >>> with Episode(trajectory="butterfly", disturbance=True) as episode:
-    ...     result = episode.run(gains)          # gains (18,) or (n, 18)
-
     The options are an `EpisodeOptions`, its fields as keywords, or both (the
     keywords replace the instance's fields; a `preset` among them is refused,
     since the instance's servo options are already its own preset's). The set-up (`EpisodeSetup`: the
     joint reference and the disturbance) and the runner (`ServoEpisode`, or computed torque's) are built
     once and reused, which is what a tuner wants. The runner owns its threads: `close()` the episode, or
     use it as a context manager.
+
+    Examples:
+        ```python
+        with Episode(trajectory="butterfly", disturbance=True) as episode:
+            result = episode.run(gains)  # gains (18,) or (n, 18)
+        ```
     """
 
     def __init__(self, options: EpisodeOptions | None = None, /, **overrides: object):
