@@ -12,7 +12,7 @@ Examples:
     6
     >>> result = puma_env.evaluate(puma_env.untuned_gains(), "circle")
     >>> round(float(result.itse[0]), 2)  # the untuned gains' ITSE on the circle, rad²·s²
-    7.18
+    7.19
 """
 
 import gymnasium as gym

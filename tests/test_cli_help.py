@@ -27,6 +27,8 @@ PLOTS_HELP = ("the step response as PNG", "the step response as PNG (for the PID
 """#42: `analyze --plots` writes the episode's effort.png too."""
 NEWLY_DOCUMENTED = {"tune": "--method", "render": "--fps", "train": "--algo", "reproduce": "--tune-on"}
 """#43: the options that had no help."""
+STEPPING_KEYS = ("timestep, inductance,", "timestep, substeps, integrator, actearly, inductance,")
+"""#41: the plant's stepping options among the `--option` keys (every command with the scenario flags)."""
 
 
 def _flat(text: str) -> str:
@@ -58,6 +60,7 @@ def expected_help(path: str, baseline: str, parser: argparse.ArgumentParser) -> 
         text = text.replace("show this help message and exit", "show this help message and exit --version print the "
                             "package's version and exit", 1)
     text = text.replace(*OPTION_HELP)
+    text = text.replace(*STEPPING_KEYS)
     if path == "analyze":
         text = text.replace(*PLOTS_HELP)
     if path in NEWLY_DOCUMENTED:
