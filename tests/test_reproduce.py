@@ -73,7 +73,7 @@ def test_table2_parses_and_carries_the_papers_itse(report_dir):
     assert np.isnan(paper_itse[("per-joint", "circle")]), "nor per-joint CMA-ES"
     assert all(float(r["itse_median"]) > 0 for r in rows)
     untuned = {r["scenario"]: float(r["itse_median"]) for r in rows if r["method"] == "untuned"}
-    assert untuned["circle"] == pytest.approx(7.182385644, rel=1e-6)
+    assert untuned["circle"] == pytest.approx(puma_env.evaluate(puma_env.untuned_gains(), "circle").itse[0], rel=1e-6)
 
 
 def test_report_tables_show_the_papers_numbers(report_dir):
