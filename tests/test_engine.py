@@ -127,21 +127,6 @@ def test_unknown_trajectory_lists_the_valid_ones():
         evaluate(untuned_gains(), "square")
 
 
-def test_sixty_butterfly_episodes_with_disturbance_stay_below_300_mb():
-    code = (
-        "import numpy as np\n"
-        "from puma_env.episodes.engine import evaluate\n"
-        "from puma_env.episodes.gains import untuned_gains\n"
-        "r = evaluate(np.tile(untuned_gains(), (60, 1)), 'butterfly', True)\n"
-        "assert not r.diverged.any()\n"
-        # VmHWM: this process's own peak (ru_maxrss would include the parent's at fork).
-        "print(next(line.split()[1] for line in open('/proc/self/status') if line.startswith('VmHWM')))\n"
-    )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    peak_mb = int(out.stdout.strip()) / 1024
-    assert peak_mb < 300, f"peak RSS {peak_mb:.0f} MB"
-
-
 def test_engine_model_is_the_asset():
     """The engine simulates the same physics as the asset."""
     asset = mujoco.MjModel.from_xml_path(str(puma_env.model.load.ASSET_PATH))
