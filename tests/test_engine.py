@@ -259,3 +259,28 @@ def test_mujoco_warnings_are_logged_at_debug(caplog):
     records = [r for r in caplog.records if r.name == "puma_env.mujoco"]
     assert records and all(r.levelno == logging.DEBUG for r in records)
     assert "Nan, Inf or huge value" in records[0].getMessage()
+
+
+def test_the_on_board_pid_of_the_model_is_the_papers_loop():
+    """`load_model(inputs="pid")` keeps the paper's PID as the dcmotor's on-board controller (for plain MuJoCo):
+    stepped by mujoco.rollout with its setpoints, one MuJoCo Euler step per sample (the dcmotor's own stepping,
+    actearly on), it equals the paper's loop stepped the same way in plain Python."""
+    import mujoco
+    from mujoco import rollout
+
+    from puma_env.episodes.pid import setpoint_controls
+    from puma_env.episodes.setup import CONTROL_SPEC
+    from puma_env.model.options import LEGACY_STEPPING
+
+    gains = _random_gains(1, seed=31)[0]
+    with Episode(trajectory="circle", duration=0.6) as episode:
+        reference = episode.reference
+    model = puma_env.load_model(inputs="pid", controller=controller_settings(gains)[0], **LEGACY_STEPPING)
+    controls = np.concatenate([setpoint_controls(reference.q[:-1], reference.qd[:-1], None),
+                               np.zeros((reference.nsteps, 6))], axis=1)[None]
+    data = mujoco.MjData(model)
+    state = np.empty(mujoco.mj_stateSize(model, mujoco.mjtState.mjSTATE_FULLPHYSICS))
+    mujoco.mj_getState(model, data, state, mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    kept, _ = rollout.rollout(model, data, state[None], controls, control_spec=CONTROL_SPEC)
+    ref = paper_loop.run(gains, reference, np.zeros((reference.nsteps, 6)), **LEGACY_STEPPING)
+    np.testing.assert_allclose(kept[0][:, 1:7], ref["q"], rtol=0, atol=1e-9)
