@@ -13,7 +13,7 @@ from reference import coupled_loop
 from puma_env.episodes.analysis import FIGURES, analyze
 from puma_env.episodes.gains import load_gains, untuned_gains
 from puma_env.episodes.presets import AMPLIFIER_VOLTAGE_LIMIT, DERIVATIVE_FILTER_TIME, MS_BOUND
-from puma_env.episodes.robustness import bound_margins
+from puma_env.episodes.robustness import bound_margins, scaled_loop
 from puma_env.episodes.servo import COUNTS_PER_RADIAN
 from puma_env.model import params
 
@@ -32,9 +32,7 @@ def _stable(gains, delay, derivative_filter):
 
 
 def _scaled(gains, joint, factor):
-    g = np.array(gains, dtype=float)
-    g[[joint, 6 + joint, 12 + joint]] *= factor
-    return g
+    return scaled_loop(gains, joint, factor)[0]
 
 
 def _gain_margin(gains, joint, delay, derivative_filter, steps=22):

@@ -145,7 +145,7 @@ def rk4_step(model, data, delta, qpos, qvel, act, qacc, act_dot, start, slope):
     q̇·delta, 1 mrad in a 1 ms step at 1 rad/s, so what that freezes is of that order against what the
     inertia changes over a whole path. `start` and `slope` are scratch buffers of y's size.
     """
-    nq, nv, na = qpos.size, qvel.size, act.size
+    nq, nv = qpos.size, qvel.size
     # mj_step's own checks: a position, velocity or acceleration beyond MuJoCo's limits resets the data, with
     # a warning (`puma_env.model.mujoco_log`), and the metrics flag the run as diverged.
     _mj_check_pos(model, data)
@@ -155,29 +155,21 @@ def rk4_step(model, data, delta, qpos, qvel, act, qacc, act_dot, start, slope):
     start[nq + nv:] = act
     _mj_forward(model, data)
     _mj_check_acc(model, data)
+    y = (qpos, qvel, act)
+    rates = (qvel, qacc, act_dot)
+    offsets = (0, nq, nq + nv)
     for stage in range(4):
+        # Stage k's slope is in `rates`; the next stage's state is start + step·slope, the last one the combination.
         weight = 1.0 if stage in (0, 3) else 2.0
         step = 0.5 * delta if stage < 2 else delta
-        for i in range(nq):
-            rate = qvel[i]
-            slope[i] = weight * rate if stage == 0 else slope[i] + weight * rate
-            qpos[i] = start[i] + step * rate
-        for i in range(nv):
-            rate = qacc[i]
-            slope[nq + i] = weight * rate if stage == 0 else slope[nq + i] + weight * rate
-            qvel[i] = start[nq + i] + step * rate
-        for i in range(na):
-            rate = act_dot[i]
-            slope[nq + nv + i] = weight * rate if stage == 0 else slope[nq + nv + i] + weight * rate
-            act[i] = start[nq + nv + i] + step * rate
+        for part in range(3):
+            rate, state, offset = rates[part], y[part], offsets[part]
+            for i in range(rate.size):
+                total = weight * rate[i] if stage == 0 else slope[offset + i] + weight * rate[i]
+                slope[offset + i] = total
+                state[i] = start[offset + i] + (delta / 6.0 * total if stage == 3 else step * rate[i])
         if stage < 3:
             _mj_forward_skip(model, data, _SKIP_POSITION, 0)
-    for i in range(nq):
-        qpos[i] = start[i] + delta / 6.0 * slope[i]
-    for i in range(nv):
-        qvel[i] = start[nq + i] + delta / 6.0 * slope[nq + i]
-    for i in range(na):
-        act[i] = start[nq + nv + i] + delta / 6.0 * slope[nq + nv + i]
 
 
 @njit(nogil=True)  # not cached, as above

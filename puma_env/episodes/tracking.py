@@ -20,9 +20,9 @@ Action modes (each action component in [-1, 1], clipped):
 
 The PID is the servo law of `puma_env.episodes.servo` (the paper's, or the
 hardware preset's digital servo), sampled at 1 kHz: the law and the physics
-of a whole control step are one compiled call for all arms
-(`puma_env.episodes.native.servo_steps`, on the calling thread: splitting
-the arms over two threads measured slower on 2 cores); a voltage action is
+of a whole control step are one compiled call per group of arms
+(`puma_env.episodes.native.servo_steps`; `nthread` groups, each on its own
+thread); a voltage action is
 the law's output with zero gains, so it goes through the same delay and
 amplifier limits as the PID's, where the preset has them. With the episode
 option `feedforward`, its voltages are added in every mode, to the PID's
@@ -38,7 +38,7 @@ import os
 from collections.abc import Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -52,9 +52,6 @@ from puma_env.model import params
 from puma_env.model.checks import check_count, check_real, real_array
 from puma_env.model.kinematics import tool_position
 from puma_env.model.load import load_model
-
-if TYPE_CHECKING:
-    pass
 
 ACTION_MODES = ("gains", "voltage", "residual")
 OBSERVATIONS = ("measured", "true")
