@@ -379,6 +379,19 @@ def test_worker_side_episodes_are_closed_when_the_worker_shuts_down():
     assert tasks.cached_episodes() == 0, "the worker's shutdown closes its episodes"
 
 
+def _scheduler_address(scheduler_file, deadline):
+    """The address a dask-scheduler wrote to its scheduler file, waited for until it parses.
+
+    The scheduler creates the file before it has written it, so an empty or partial file means "not yet".
+    """
+    while time.time() < deadline:
+        try:
+            return json.loads(scheduler_file.read_text())["address"]
+        except (FileNotFoundError, json.JSONDecodeError, KeyError):
+            time.sleep(0.05)
+    raise TimeoutError(f"the scheduler wrote no address to {scheduler_file} in time")
+
+
 def test_a_lost_scheduler_ends_the_run_in_one_line_and_it_resumes_locally(tmp_path):
     scheduler_file = tmp_path / "scheduler.json"
     scheduler = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", LOOPBACK,
@@ -389,9 +402,7 @@ def test_a_lost_scheduler_ends_the_run_in_one_line_and_it_resumes_locally(tmp_pa
     out = tmp_path / "run"
     try:
         deadline = time.time() + 60
-        while not scheduler_file.exists() and time.time() < deadline:
-            time.sleep(0.05)
-        address = json.loads(scheduler_file.read_text())["address"]
+        address = _scheduler_address(scheduler_file, deadline)
         worker = _start_worker(address, os.pathsep.join(sys.path), tmp_path)
         with connect(address, timeout=5) as cluster:
             cluster.client.wait_for_workers(1, timeout=60)
