@@ -83,7 +83,7 @@ def _law(n):
 
 @pytest.mark.parametrize(("name", "bad", "says"), [
     ("q_ref", np.zeros((2, 6)), r"q_ref must have shape \(6,\) or \(1, 6\) or \(4, 6\), got \(2, 6\)"),
-    ("extra", np.zeros((4, 5)), r"extra must have shape \(4, 6\), got \(4, 5\)"),
+    ("extra", np.zeros((4, 5)), r"extra must have shape \(1, 6\) or \(4, 6\), got \(4, 5\)"),
     ("q", np.zeros((4, 6), dtype=complex), "q must hold real numbers"),
     ("out", np.zeros((6, 4)).T, "out must be a writeable C-contiguous float64 array"),
     ("out", np.zeros((4, 6), dtype=np.float32), "out must be a writeable C-contiguous float64 array"),
@@ -106,7 +106,7 @@ def _loop_arguments(episode, k=3):
     servo = episode.servo
     group = servo.group(np.tile(untuned_gains(), (k, 1)), np.tile(servo.initial_state, (k, 1)))
     references = (servo.q_ref, servo.qd_ref, servo.joint_torque, servo.disturbance_voltage, False,
-                  servo.feedforward)
+                  servo.feedforward, servo.known)
     return servo, group, references
 
 

@@ -189,7 +189,7 @@ def scenario_of(options: EpisodeOptions) -> dict:
     return {"trajectory": trajectory, "disturbance": bool(options.disturbance) if not callable(options.disturbance)
             else "custom", "duration": options.duration, "payload": options.payload,
             "mass_scale": options.mass_scale, "friction_scale": options.friction_scale, "height": options.height,
-            "feedforward": options.feedforward}
+            "feedforward": options.feedforward, **({"observer": options.observer} if options.observer else {})}
 
 
 _LOOP_FIGURES = FIGURES[: FIGURES.index("peak_voltage")]
@@ -204,6 +204,7 @@ def _loop_figures(gains: np.ndarray, options: EpisodeOptions) -> tuple[list[dict
     """Per joint, the linear loop's figures (see the module docstring) and its curves, the simulator's loop
     beside the model's."""
     from puma_env.episodes import robustness
+    from puma_env.episodes.hardware import servo_settings
     from puma_env.episodes.linearization import simulated_plant
     from puma_env.episodes.servo import COUNTS_PER_RADIAN
 
@@ -211,19 +212,21 @@ def _loop_figures(gains: np.ndarray, options: EpisodeOptions) -> tuple[list[dict
     delay, derivative_filter = bool(options.control_delay), options.derivative_filter
     plant = robustness.sampled_plant(h, robustness.loop_plant(options.payload, options.mass_scale,
                                                                options.friction_scale))
+    observer = servo_settings(options).observer
     structure = (h, delay, derivative_filter)
     omega = robustness.sweep_frequencies(h)
-    found = robustness.modes(gains, *structure, plant)
+    found = robustness.modes(gains, *structure, plant, observer)
     stable = bool(found.radius[0] < 1.0)
     sensitivity = found.sensitivity(omega, h)[0]
     loop = 1.0 / sensitivity - 1.0
-    simulated = 1.0 / robustness.modes(gains, *structure, simulated_plant(options)).sensitivity(omega, h)[0] - 1.0
+    simulated = 1.0 / robustness.modes(gains, *structure, simulated_plant(options), observer).sensitivity(
+        omega, h)[0] - 1.0
     peak = found.peak(h)[0]
-    angle_part = robustness.controller_responses(gains, omega, *structure)[0][0].T     # (6, F)
+    angle_part = robustness.controller_responses(gains, omega, *structure, observer)[0][0].T     # (6, F)
     out, curves = [], []
     for j in range(params.NJOINTS):
         t = 1.0 - sensitivity[j]
-        margins = _margins(gains, j, omega, loop[j], structure, plant) if stable else _UNSTABLE_MARGINS
+        margins = _margins(gains, j, omega, loop[j], structure, plant, observer) if stable else _UNSTABLE_MARGINS
         step_t, step_y = _step_response(found, j, h) if stable else (np.empty(0), np.empty(0))
         step = control_step_info(step_y, step_t) if stable else {}
         below = np.flatnonzero(np.abs(t) < 1 / math.sqrt(2))
@@ -252,7 +255,7 @@ _UNSTABLE_MARGINS = {"gain_margin": None, "phase_crossover_rad_s": math.nan, "ga
 
 
 def _margins(gains: np.ndarray, joint: int, omega: np.ndarray, loop: np.ndarray, structure: tuple,
-             plant: object) -> dict:
+             plant: object, observer: object) -> dict:
     """A stable loop's gain margin (the factor on its kp, ki, kd together, the other joints held, at which the
     coupled arm goes unstable; inf if it stays stable to a thousandfold), its gain reduction margin (the factor
     below 1 at which it does, for a conditionally stable loop; None if it may fall a thousandfold), the
@@ -266,12 +269,12 @@ def _margins(gains: np.ndarray, joint: int, omega: np.ndarray, loop: np.ndarray,
     from puma_env.episodes import robustness
 
     h = structure[0]
-    rise = robustness.stability_factor(gains, joint, True, *structure, plant)
-    fall = robustness.stability_factor(gains, joint, False, *structure, plant)
+    rise = robustness.stability_factor(gains, joint, True, *structure, plant, observer)
+    fall = robustness.stability_factor(gains, joint, False, *structure, plant, observer)
     crossing = math.nan
     if rise is not None:
         poles = robustness.closed_loop_poles(robustness.scaled_loop(gains, joint, rise * (1 + 1e-5)), *structure,
-                                             plant)[0]
+                                             plant, observer)[0]
         crossing = float(abs(np.angle(poles[np.argmax(np.abs(poles))])) / h)
     magnitude = np.log(np.abs(loop))
     crossings = np.flatnonzero(np.sign(magnitude[:-1]) != np.sign(magnitude[1:]))

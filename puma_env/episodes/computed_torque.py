@@ -173,7 +173,7 @@ class _Group:
                  ("disturbance_voltage", e.disturbance_voltage))]
         keep = out is not None
         kept = written_array("kept", out, (k, stop - start, nstate)) if keep else np.empty((0, 0, nstate))
-        effects, constants, per_joint = law.compiled_arguments()[-3:]
+        effects, constants, per_joint, _ = law.compiled_arguments()[-4:]
         _steps(address(e.model), address(self.data), address(e.nominal), address(nd), nd.qpos, nd.qvel, nd.qacc,
                self.torque, e.nominal.dof_armature, e.nominal.dof_damping, self.state, self.controls, kept, keep,
                start, stop, e.qpos.start, e.qvel.start, *rows, e.options.disturbance_entry == "armature_voltage",

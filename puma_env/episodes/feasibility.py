@@ -33,17 +33,17 @@ ones, the nearer to feasible ranks first (Deb's feasibility rules)."""
 
 def _loop_structure(episode: Episode) -> tuple:
     """The loop model's structure of a PID episode: (timestep, delay, derivative filter, sampled plant of the
-    scenario's arm: its payload, masses and friction)."""
+    scenario's arm: its payload, masses and friction, disturbance observer or None)."""
     s, o = episode.servo.settings, episode.options
     plant = sampled_plant(s.timestep, loop_plant(o.payload, o.mass_scale, o.friction_scale))
-    return s.timestep, s.delay, s.derivative_filter, plant
+    return s.timestep, s.delay, s.derivative_filter, plant, s.observer
 
 
 def ms_constraint(episode: Episode | Sequence[Episode]) -> Callable[[np.ndarray], np.ndarray] | None:
     """The episode's Ms bound as a constraint on PID gain sets (n, 18) -> (n, 6), feasible where <= 0 (None
-    without a bound): `robustness.bound_margins` with the servo's timestep, delay and derivative filter, on the
-    loops of the scenario's arm (its payload, masses and friction). For several episodes, every one's bound:
-    per joint the largest margin.
+    without a bound): `robustness.bound_margins` with the servo's timestep, delay, derivative filter and
+    observer, on the loops of the scenario's arm (its payload, masses and friction). For several episodes,
+    every one's bound: per joint the largest margin.
 
     The bound is on the PID's linear loop, so an episode of another controller (computed torque) has none,
     as its own `violations` (all zero) says."""

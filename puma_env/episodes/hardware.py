@@ -33,9 +33,10 @@ from typing import TYPE_CHECKING
 import mujoco
 import numpy as np
 
-from puma_env.episodes.feedforward import feedforward_voltage
+from puma_env.episodes.feedforward import feedforward_voltage, reference_acceleration
 from puma_env.episodes.metrics import EpisodeResult, MetricsAccumulator
 from puma_env.episodes.native import check_step_memory, servo_steps
+from puma_env.episodes.observer import nominal_voltage, observer_filter, oracle_voltage, parse_observer
 from puma_env.episodes.pid import check_gains
 from puma_env.episodes.presets import DISTURBANCE_ENTRIES
 from puma_env.episodes.servo import ServoLaw, ServoSettings
@@ -53,10 +54,12 @@ SCORE_CHUNK = 1000
 
 def servo_settings(options: EpisodeOptions) -> ServoSettings:
     o = options
+    spec = parse_observer(o.observer, o.preset)
+    observer = observer_filter(spec.bandwidth, o.timestep) if spec is not None and spec.kind == "dob" else None
     return ServoSettings(timestep=o.timestep, delay=bool(o.control_delay), quantization=bool(o.encoder_quantization),
                          derivative_filter=o.derivative_filter, voltage_limit=o.voltage_limit,
                          current_limit=o.current_limit, integral_limit=o.integral_limit,
-                         anti_windup=bool(o.anti_windup))
+                         anti_windup=bool(o.anti_windup), observer=observer)
 
 
 class ServoEpisode:
@@ -84,7 +87,7 @@ class ServoEpisode:
         zero = np.zeros_like(held)
         self.joint_torque = {"joint": held, "motor_shaft": params.GEAR * held}.get(o.disturbance_entry, zero)
         self.disturbance_voltage = held if o.disturbance_entry == "armature_voltage" else zero
-        self.feedforward = self._feedforward_rows(feedforward)
+        self.feedforward, self.known = self._feedforward_rows(feedforward)
         self.model = load_model(o, inputs="voltage")
         check_step_memory(self.model)
         if o.start_on_path:
@@ -106,24 +109,33 @@ class ServoEpisode:
     def nsteps(self) -> int:
         return self.reference.nsteps
 
-    def _feedforward_rows(self, feedforward: np.ndarray | None) -> np.ndarray:
-        """The feedforward voltages (steps, 6) the servo law adds to its output at each sample, V.
+    def _feedforward_rows(self, feedforward: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+        """The voltages (steps, 6) the servo law adds to its output at each sample, V, and the part of them the
+        disturbance observer leaves alone (`puma_env.episodes.observer`).
 
-        Over the approach segment, the nominal voltage that holds the path's first pose at rest. The law's
-        output goes through the same delay and limits as the PID's; with the one-sample delay, sample k
-        adds the voltage of sample k + 1 (the path is known), so that it reaches the motor on time.
+        The feedforward's; over the approach segment, the nominal voltage that holds the path's first pose at
+        rest. With the oracle, plus the voltage that cancels the true disturbance. The observer leaves alone
+        what the feedforward compensates beyond the nominal joint plants (the feedforward minus Pn⁻¹ of the
+        reference). The law's output goes through the same delay and limits as the PID's; with the one-sample
+        delay, sample k adds the voltage of sample k + 1 (the path and the oracle's disturbance are known), so
+        that it reaches the motor on time.
         """
-        steps = self.approach_steps + self.nsteps
-        if feedforward is None:
-            return np.zeros((steps, params.NJOINTS))
-        rows = feedforward
-        if self.approach_steps:
-            o = self.options
-            hold = feedforward_voltage(o, self.reference.q[:1], np.zeros((1, params.NJOINTS)), o.timestep)
-            rows = np.concatenate([np.tile(hold, (self.approach_steps, 1)), feedforward])
+        o, na = self.options, self.approach_steps
+        rows = np.zeros((na + self.nsteps, params.NJOINTS))
+        known = np.zeros_like(rows)
+        if feedforward is not None:
+            rows[na:] = feedforward
+            if na:
+                rows[:na] = feedforward_voltage(o, self.reference.q[:1], np.zeros((1, params.NJOINTS)), o.timestep)
+            if self.settings.observer is not None:
+                qd = np.concatenate([np.zeros((na, params.NJOINTS)), self.reference.qd])
+                known = rows - nominal_voltage(reference_acceleration(qd, o.timestep), qd, o.timestep)[:-1]
+        spec = parse_observer(o.observer, o.preset)
+        if spec is not None and spec.kind == "oracle":
+            rows = rows + oracle_voltage(self.joint_torque, self.disturbance_voltage, o.timestep)
         if self.settings.delay:
-            rows = np.concatenate([rows[1:], rows[-1:]])
-        return rows
+            rows, known = (np.concatenate([a[1:], a[-1:]]) for a in (rows, known))
+        return rows, known
 
     def close(self) -> None:
         """Stop the stepping threads (idempotent)."""
@@ -160,7 +172,7 @@ class ServoEpisode:
 
         s, o = self.settings, self.options
         return bound_violation(g, o.ms_bound, s.timestep, s.delay, s.derivative_filter,
-                               loop_plant(o.payload, o.mass_scale, o.friction_scale))
+                               loop_plant(o.payload, o.mass_scale, o.friction_scale), s.observer)
 
     def run(self, gains: np.ndarray, nthread: int, residuals: bool = False) -> EpisodeResult:
         """Score every gain set; those breaking the Ms bound are flagged and not simulated.
@@ -235,7 +247,7 @@ class ServoEpisode:
         voltage = np.empty((steps, params.NJOINTS))
         for k in range(steps):
             law.command(states[k: k + 1, self.qpos], states[k: k + 1, self.qvel], self.q_ref[k], self.qd_ref[k],
-                        self.feedforward[k: k + 1], out=voltage[k: k + 1])
+                        self.feedforward[k: k + 1], out=voltage[k: k + 1], known=self.known[k: k + 1])
         return states, voltage + self.disturbance_voltage[:steps]
 
 
@@ -255,4 +267,5 @@ class _Group:
         e = self.episode
         servo_steps(e.model, self.data, self.law, self.state, self.controls, start, stop, out,
                     (e.q_ref, e.qd_ref, e.joint_torque, e.disturbance_voltage,
-                     e.options.disturbance_entry == "armature_voltage", e.feedforward), e.options.integrator)
+                     e.options.disturbance_entry == "armature_voltage", e.feedforward, e.known),
+                    e.options.integrator)

@@ -49,6 +49,7 @@ import mujoco
 import numpy as np
 from numba import njit
 
+from puma_env.episodes.observer import ORDER
 from puma_env.episodes.servo import ServoLaw, read_array, sample_law, written_array
 from puma_env.episodes.setup import CONTROL_SPEC, STATE_SPEC, state_slices
 from puma_env.model import params
@@ -185,18 +186,19 @@ def link_torques(model, data, torque):
 
 @njit(nogil=True)  # not cached, as above
 def _steps(models, data, states, controls, kept, keep, first, last, qpos, qvel, q_ref, qd_ref, joint_torque,
-           disturbance_voltage, at_armature, warmstart, kp, ki, kd, integral, velocity, last_measurement, pending,
-           extra, effects, constants, per_joint, stepping):
+           disturbance_voltage, extra, known, at_armature, warmstart, kp, ki, kd, integral, velocity,
+           last_measurement, pending, observed, observed_pending, effects, constants, per_joint, observer, stepping):
     """Samples first..last-1 of every arm in `states` (k, nstate), arm i on the model at address models[i],
     advanced in place; with `keep`, the state after each step into kept (k, last - first, nstate). Each
     per-step input is (steps, 1, 6), one row for every arm, or (steps, k, 6), one per arm; `extra`, V, is
-    added to the law's output (the feedforward, and a residual action)."""
+    added to the law's output (the feedforward, and a residual action), `known`, V, is the part of the
+    feedforward the observer leaves alone."""
     joints = kp.shape[1]
     per_arm = joint_torque.shape[1] > 1
     for step in range(first, last):
         sample_law(states[:, qpos: qpos + joints], states[:, qvel: qvel + joints], q_ref[step], qd_ref[step],
-                   extra[step], kp, ki, kd, integral, velocity, last_measurement, pending, controls[:, :joints],
-                   effects, constants, per_joint)
+                   extra[step], known[step], kp, ki, kd, integral, velocity, last_measurement, pending, observed,
+                   observed_pending, controls[:, :joints], effects, constants, per_joint, observer)
         for i in range(states.shape[0]):
             r = i if per_arm else 0
             for j in range(joints):
@@ -218,16 +220,17 @@ def servo_steps(model: mujoco.MjModel | Sequence[mujoco.MjModel], data: mujoco.M
 
     `model` is the arms' model, or k models of `data`'s sizes (`MjModel.signature`), one per arm.
     `controls` (k, nu + nv) is the scratch buffer of one step's controls; `references` is (q_ref, qd_ref,
-    joint_torque, disturbance_voltage, at_armature, extra), per step: each (steps, 6), for every arm, or
-    (steps, k, 6), one row per arm (all five alike); `extra` (V) is added to the law's output (the
-    feedforward, plus a residual action). `kept` (k, stop - start, nstate), if given, receives the state
+    joint_torque, disturbance_voltage, at_armature, extra, known), per step: each (steps, 6), for every arm, or
+    (steps, k, 6), one row per arm (all six alike); `extra` (V) is added to the law's output (the
+    feedforward, plus a residual action), `known` (V) is the part of the feedforward the observer leaves alone
+    (`puma_env.episodes.observer`). `kept` (k, stop - start, nstate), if given, receives the state
     after each step. Every model must have passed `check_step_memory`.
 
     Raises:
         ValueError: an array of the wrong shape, dtype or layout, steps outside the references, or models
             of other sizes than `data`'s.
     """
-    q_ref, qd_ref, joint_torque, disturbance_voltage, at_armature, extra = references
+    q_ref, qd_ref, joint_torque, disturbance_voltage, at_armature, extra, known = references
     k, joints = len(law.kp), params.NJOINTS
     models = [model] * k if isinstance(model, mujoco.MjModel) else list(model)
     if len(models) != k or any(m.signature != data.model.signature for m in models):
@@ -246,26 +249,26 @@ def servo_steps(model: mujoco.MjModel | Sequence[mujoco.MjModel], data: mujoco.M
     rows = (steps, k, joints) if per_arm else (steps, joints)
     per_step = [read_array(name, a, rows).reshape(steps, width, joints) for name, a in
                 (("q_ref", q_ref), ("qd_ref", qd_ref), ("joint_torque", joint_torque),
-                 ("disturbance_voltage", disturbance_voltage), ("extra", extra))]
+                 ("disturbance_voltage", disturbance_voltage), ("extra", extra), ("known", known))]
     if not (isinstance(start, int | np.integer) and isinstance(stop, int | np.integer)
             and 0 <= start <= stop <= steps):
         raise ValueError(f"steps start={start!r}..stop={stop!r} must lie within the {steps} reference steps")
     # The extra rows take the place of the law's zero `extra`.
-    kp, ki, kd, *law_state, _, effects, constants, per_joint = law.compiled_arguments()
+    kp, ki, kd, *law_state, _, effects, constants, per_joint, observer = law.compiled_arguments()
     for name, array in zip(ServoLaw.STATE_FIELDS, law_state, strict=True):
-        written_array(f"the law's {name}", array, (k, joints))
+        written_array(f"the law's {name}", array, (k, joints, ORDER) if name == "observed" else (k, joints))
     kp, ki, kd = (read_array(f"the law's {name}", array, (k, joints)) for name, array in (("kp", kp), ("ki", ki),
                                                                                            ("kd", kd)))
     constants, per_joint = read_array("the law's constants", constants, (6,)), read_array(
-        "the law's per-joint constants", per_joint, (3, joints))
+        "the law's per-joint constants", per_joint, (4, joints))
+    observer = read_array("the law's observer", observer, (joints, ORDER, ORDER + 3))
     keep = kept is not None
     kept = written_array("kept", kept, (k, stop - start, nstate)) if keep else np.empty((0, 0, nstate))
     qpos, qvel = state_slices(models[0])
-    *per_step, extra = per_step
     addresses = np.array([address(m) for m in models], dtype=np.uintp)
     _steps(addresses, address(data), states, controls, kept, keep, int(start), int(stop), qpos.start, qvel.start,
-           *per_step, bool(at_armature), np.zeros(models[0].nv), kp, ki, kd, *law_state, extra, effects, constants,
-           per_joint, Stepping(models[0], data, law.settings.timestep, integrator).compiled())
+           *per_step, bool(at_armature), np.zeros(models[0].nv), kp, ki, kd, *law_state, effects, constants,
+           per_joint, observer, Stepping(models[0], data, law.settings.timestep, integrator).compiled())
 
 
 class Stepping:

@@ -48,6 +48,7 @@ import mujoco
 import numpy as np
 from scipy.linalg import expm
 
+from puma_env.episodes.observer import ORDER, ObserverFilter
 from puma_env.model import params
 from puma_env.model.mjcf import build_mjcf
 
@@ -154,15 +155,18 @@ def sweep_frequencies(timestep: float = params.TIMESTEP) -> np.ndarray:
 
 
 def closed_loop_matrix(gains: np.ndarray, plant: SampledPlant, delay: bool,
-                       derivative_filter: float | None) -> tuple[np.ndarray, np.ndarray]:
+                       derivative_filter: float | None,
+                       observer: ObserverFilter | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The coupled closed loop over one sample for a zero reference: Φ (n, d, d), and the map (n, 6, d) from its
     state to the voltages applied during the sample.
 
-    The state is (x, S, v, y_prev, pending): the plant's, the integrals of past errors, and where the law has
-    them the filtered velocities, the last measured angles and the voltages held back by the delay. One sample
-    of the law (`puma_env.episodes.servo.sample_law` without its nonlinear effects): y = q; v the true
-    velocity, or v⁺ = T_f/(T_f + h)·v + (y - y_prev)/(T_f + h); E = -kp·y + ki·S - kd·v⁺; S⁺ = S - h·y; E applied
-    during this sample, or held one sample in `pending` with the delay.
+    The state is (x, S, v, y_prev, pending, w): the plant's, the integrals of past errors, and where the law has
+    them the filtered velocities, the last measured angles, the voltages held back by the delay and the
+    disturbance observer's states. One sample of the law (`puma_env.episodes.servo.sample_law` without its
+    nonlinear effects): y = q; v the true velocity, or v⁺ = T_f/(T_f + h)·v + (y - y_prev)/(T_f + h);
+    E = -kp·y + ki·S - kd·v⁺ - d̂ with the observer's estimate d̂ = C·w + D·y; S⁺ = S - h·y; E applied during
+    this sample, or held one sample in `pending` with the delay; w⁺ = A·w + By·y + Bu·u with u the voltage
+    applied (`puma_env.episodes.observer.ObserverFilter`).
     """
     g = np.atleast_2d(gains)
     n, j, h = len(g), _JOINTS, plant.timestep
@@ -173,6 +177,8 @@ def closed_loop_matrix(gains: np.ndarray, plant: SampledPlant, delay: bool,
         blocks |= {"v": j, "y": j}
     if delay:
         blocks["p"] = j
+    if observer is not None:
+        blocks["w"] = ORDER * j
     starts = np.cumsum([0, *blocks.values()])
     at = {name: slice(starts[k], starts[k + 1]) for k, name in enumerate(blocks)}
     d = int(starts[-1])
@@ -190,6 +196,15 @@ def closed_loop_matrix(gains: np.ndarray, plant: SampledPlant, delay: bool,
         v_next[:, at["y"]] = -np.eye(j) / (tf + h)
     kp, ki, kd = (g[:, k * j: (k + 1) * j, None] for k in range(3))
     wanted = -kp * y_now[None] + ki * s_now[None] - kd * v_next[None]
+    if observer is not None:
+        estimate = observer.feedthrough[:, None] * y_now
+        w_rows = np.zeros((ORDER * j, d))
+        for joint in range(j):
+            block = slice(at["w"].start + ORDER * joint, at["w"].start + ORDER * (joint + 1))
+            estimate[joint, block] += observer.C[joint]
+            w_rows[ORDER * joint: ORDER * (joint + 1), block] = observer.A[joint]
+            w_rows[ORDER * joint: ORDER * (joint + 1)] += observer.By[joint][:, None] * y_now[joint]
+        wanted = wanted - estimate[None]
     if delay:
         applied = np.zeros((n, j, d))
         applied[:, :, at["p"]] = np.eye(j)
@@ -204,6 +219,9 @@ def closed_loop_matrix(gains: np.ndarray, plant: SampledPlant, delay: bool,
         phi[:, at["y"]] = y_now
     if delay:
         phi[:, at["p"]] = wanted
+    if observer is not None:
+        drive = observer.Bu.reshape(-1)[None, :, None] * np.repeat(applied, ORDER, axis=1)
+        phi[:, at["w"]] = w_rows[None] + drive
     return phi, applied
 
 
@@ -213,17 +231,19 @@ def _structure(timestep: float, plant: LoopPlant | SampledPlant | None) -> Sampl
 
 def closed_loop_poles(gains: np.ndarray, timestep: float = params.TIMESTEP, delay: bool = False,
                       derivative_filter: float | None = None,
-                      plant: LoopPlant | SampledPlant | None = None) -> np.ndarray:
+                      plant: LoopPlant | SampledPlant | None = None,
+        observer: ObserverFilter | None = None) -> np.ndarray:
     """Poles (n, d) of the coupled closed loop in the z-plane."""
-    phi, _ = closed_loop_matrix(gains, _structure(timestep, plant), delay, derivative_filter)
+    phi, _ = closed_loop_matrix(gains, _structure(timestep, plant), delay, derivative_filter, observer)
     return np.linalg.eigvals(phi)
 
 
 def spectral_radius(gains: np.ndarray, timestep: float = params.TIMESTEP, delay: bool = False,
                     derivative_filter: float | None = None,
-                    plant: LoopPlant | SampledPlant | None = None) -> np.ndarray:
+                    plant: LoopPlant | SampledPlant | None = None,
+        observer: ObserverFilter | None = None) -> np.ndarray:
     """(n,) the coupled closed loop's spectral radius: below 1 where the arm's loops are stable."""
-    return np.abs(closed_loop_poles(gains, timestep, delay, derivative_filter, plant)).max(axis=-1)
+    return np.abs(closed_loop_poles(gains, timestep, delay, derivative_filter, plant, observer)).max(axis=-1)
 
 
 @dataclass(frozen=True)
@@ -272,7 +292,8 @@ class Modes:
 
 
 def modes(gains: np.ndarray, timestep: float = params.TIMESTEP, delay: bool = False,
-          derivative_filter: float | None = None, plant: LoopPlant | SampledPlant | None = None) -> Modes:
+          derivative_filter: float | None = None, plant: LoopPlant | SampledPlant | None = None,
+        observer: ObserverFilter | None = None) -> Modes:
     """The coupled closed loop's `Modes`: one eigendecomposition per gain set.
 
     A voltage d added at the motors' inputs enters the plant as B·d and the motors receive E + d, so the input
@@ -280,7 +301,7 @@ def modes(gains: np.ndarray, timestep: float = params.TIMESTEP, delay: bool = Fa
     Φ = V·Λ·V⁻¹ its diagonal is 1 + Σ_i (C_u·V)_ji·(V⁻¹·B_d)_ij/(z - λ_i).
     """
     sampled = _structure(timestep, plant)
-    phi, applied = closed_loop_matrix(gains, sampled, delay, derivative_filter)
+    phi, applied = closed_loop_matrix(gains, sampled, delay, derivative_filter, observer)
     poles, vectors = np.linalg.eig(phi)
     entry = np.zeros((phi.shape[-1], _JOINTS))
     entry[: len(sampled.A)] = sampled.B
@@ -291,31 +312,35 @@ def modes(gains: np.ndarray, timestep: float = params.TIMESTEP, delay: bool = Fa
 
 def sensitivity(gains: np.ndarray, timestep: float = params.TIMESTEP, delay: bool = False,
                 derivative_filter: float | None = None,
-                plant: LoopPlant | SampledPlant | None = None) -> np.ndarray:
+                plant: LoopPlant | SampledPlant | None = None,
+        observer: ObserverFilter | None = None) -> np.ndarray:
     """S_jj = 1/(1 + L_j) (n, 6, FREQUENCIES) of each joint's loop, the other five closed, on the sweep
     (`sweep_frequencies`); the complementary sensitivity is T = 1 - S."""
-    return modes(gains, timestep, delay, derivative_filter, plant).sensitivity(sweep_frequencies(timestep),
+    return modes(gains, timestep, delay, derivative_filter, plant, observer).sensitivity(sweep_frequencies(timestep),
                                                                                timestep)
 
 
 def _margins(gains: np.ndarray, timestep: float, delay: bool, derivative_filter: float | None,
-             plant: LoopPlant | SampledPlant | None) -> tuple[np.ndarray, np.ndarray]:
+             plant: LoopPlant | SampledPlant | None,
+             observer: ObserverFilter | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Per joint (n, 6) the peak of |S_jj| over the sweep, and (n,) the closed loop's spectral radius."""
-    found = modes(gains, timestep, delay, derivative_filter, plant)
+    found = modes(gains, timestep, delay, derivative_filter, plant, observer)
     return found.peak(timestep), found.radius
 
 
 def max_sensitivity(gains: np.ndarray, timestep: float = params.TIMESTEP, delay: bool = False,
                     derivative_filter: float | None = None,
-                    plant: LoopPlant | SampledPlant | None = None) -> np.ndarray:
+                    plant: LoopPlant | SampledPlant | None = None,
+        observer: ObserverFilter | None = None) -> np.ndarray:
     """Ms (n, 6) of each joint's loop, the others closed; inf on every joint where the arm's loop is unstable."""
-    peak, radius = _margins(gains, timestep, delay, derivative_filter, plant)
+    peak, radius = _margins(gains, timestep, delay, derivative_filter, plant, observer)
     return np.where(radius[:, None] < 1.0, peak, np.inf)
 
 
 def bound_margins(gains: np.ndarray, bound: float, timestep: float = params.TIMESTEP, delay: bool = False,
                   derivative_filter: float | None = None,
-                  plant: LoopPlant | SampledPlant | None = None) -> np.ndarray:
+                  plant: LoopPlant | SampledPlant | None = None,
+        observer: ObserverFilter | None = None) -> np.ndarray:
     """Per joint (n, 6), the signed distance to the bound Ms <= bound: <= 0 where the joint satisfies it.
 
     For a stable arm 1/bound - 1/|S_jj|max (negative inside the bound: how much
@@ -326,13 +351,14 @@ def bound_margins(gains: np.ndarray, bound: float, timestep: float = params.TIME
     function for methods that keep every point they evaluate feasible
     (`tuners.least_squares`).
     """
-    peak, radius = _margins(gains, timestep, delay, derivative_filter, plant)
+    peak, radius = _margins(gains, timestep, delay, derivative_filter, plant, observer)
     return np.where(radius[:, None] < 1.0, 1.0 / bound - 1.0 / peak, 1.0 / bound + radius[:, None] - 1.0)
 
 
 def bound_violation(gains: np.ndarray, bound: float, timestep: float = params.TIMESTEP, delay: bool = False,
                     derivative_filter: float | None = None,
-                    plant: LoopPlant | SampledPlant | None = None) -> np.ndarray:
+                    plant: LoopPlant | SampledPlant | None = None,
+        observer: ObserverFilter | None = None) -> np.ndarray:
     """How far each gain set (n,) is from satisfying Ms <= bound on every joint; 0 where it does.
 
     Per joint, for a stable arm max(0, 1/bound - 1/|S_jj|max) (how much closer
@@ -344,7 +370,8 @@ def bound_violation(gains: np.ndarray, bound: float, timestep: float = params.TI
     infeasible point towards the feasible set
     (`puma_env.reproduction.tuning.ITSEObjective`).
     """
-    return np.maximum(0.0, bound_margins(gains, bound, timestep, delay, derivative_filter, plant)).sum(axis=-1)
+    margins = bound_margins(gains, bound, timestep, delay, derivative_filter, plant, observer)
+    return np.maximum(0.0, margins).sum(axis=-1)
 
 
 def with_loop(context: np.ndarray, gains: np.ndarray, joint: int) -> np.ndarray:
@@ -369,25 +396,34 @@ def plant_responses(plant: SampledPlant) -> tuple[np.ndarray, np.ndarray, np.nda
 
 
 def controller_responses(gains: np.ndarray, omega: np.ndarray, timestep: float, delay: bool,
-                         derivative_filter: float | None) -> tuple[np.ndarray, np.ndarray]:
-    """The servo law's responses (n, F, 6) from the measured angle and from the true velocity to the voltage,
-    sign included (E = -(Cq·q + Cv·q̇) for a zero reference), at z = e^(jωh): Cq = d·(kp + ki·h·z⁻¹/(1 - z⁻¹)
+                         derivative_filter: float | None,
+                         observer: ObserverFilter | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The servo law's responses (n, F, 6) from the measured angle and from the true velocity to the voltage
+    applied, sign included (E = -(Cq·q + Cv·q̇) for a zero reference), at z = e^(jωh): Cq = d·(kp + ki·h·z⁻¹/(1 - z⁻¹)
     + kd·F) and Cv = 0 with the filter F = (1 - z⁻¹)/(T_f + h - T_f·z⁻¹), else Cq = d·(kp + ki·h·z⁻¹/(1 - z⁻¹))
-    and Cv = d·kd (the paper: the true velocity); d = z⁻¹ with the delay, else 1."""
+    and Cv = d·kd (the paper: the true velocity); d = z⁻¹ with the delay, else 1. With the observer, whose
+    estimate d̂ = Fy·y + Fu·E the law subtracts, Cq becomes (Cq + d·Fy)/(1 + d·Fu) and Cv becomes Cv/(1 + d·Fu)."""
     g = np.atleast_2d(gains)
     kp, ki, kd = (g[:, None, k * _JOINTS: (k + 1) * _JOINTS] for k in range(3))
     zinv = np.exp(-1j * np.asarray(omega) * timestep)[None, :, None]
     lag = zinv if delay else np.ones_like(zinv)
     integral = timestep * zinv / (1.0 - zinv)
     if derivative_filter is None:
-        return lag * (kp + ki * integral), lag * kd
-    filtered = (1.0 - zinv) / (derivative_filter + timestep - derivative_filter * zinv)
-    return lag * (kp + ki * integral + kd * filtered), np.zeros_like(lag * kd)
+        cq, cv = lag * (kp + ki * integral), lag * kd
+    else:
+        filtered = (1.0 - zinv) / (derivative_filter + timestep - derivative_filter * zinv)
+        cq, cv = lag * (kp + ki * integral + kd * filtered), np.zeros_like(lag * kd)
+    if observer is None:
+        return cq, cv
+    from_angle, from_voltage = (r[None] for r in observer.responses(omega))
+    closing = 1.0 + lag * from_voltage
+    return (cq + lag * from_angle) / closing, cv / closing
 
 
 def effective_plants(context: np.ndarray, timestep: float = params.TIMESTEP, delay: bool = False,
                      derivative_filter: float | None = None,
-                     plant: LoopPlant | SampledPlant | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                     plant: LoopPlant | SampledPlant | None = None,
+        observer: ObserverFilter | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """What each joint's controller drives with the other five loops closed at the gains `context` (18,): the
     sweep ω (F,) and the responses (6, F) of joint j's angle and velocity to its own voltage, so that its loop
     at a time is L_j = Cq_j·P̃q_j + Cv_j·P̃v_j for any gains of its own.
@@ -397,7 +433,7 @@ def effective_plants(context: np.ndarray, timestep: float = params.TIMESTEP, del
     the plant's rows j, so P̃_j = P_jj - P_jo·(I + R_oo)⁻¹·R_oj."""
     sampled = _structure(timestep, plant)
     omega, pq, pv = plant_responses(sampled)
-    cq, cv = (c[0] for c in controller_responses(context, omega, timestep, delay, derivative_filter))
+    cq, cv = (c[0] for c in controller_responses(context, omega, timestep, delay, derivative_filter, observer))
     ratio = cq[:, :, None] * pq + cv[:, :, None] * pv                                   # (F, 6, 6)
     out_q, out_v = np.empty((_JOINTS, len(omega)), complex), np.empty((_JOINTS, len(omega)), complex)
     for j in range(_JOINTS):
@@ -414,9 +450,10 @@ class HeldLoops:
     (`effective_plants`) are computed once, here."""
 
     def __init__(self, context: np.ndarray, timestep: float = params.TIMESTEP, delay: bool = False,
-                 derivative_filter: float | None = None, plant: LoopPlant | SampledPlant | None = None):
+                 derivative_filter: float | None = None, plant: LoopPlant | SampledPlant | None = None,
+                 observer: ObserverFilter | None = None):
         self.context = np.asarray(context, dtype=float)
-        self.structure = (timestep, delay, derivative_filter, _structure(timestep, plant))
+        self.structure = (timestep, delay, derivative_filter, _structure(timestep, plant), observer)
         self.omega, self.angle, self.velocity = effective_plants(self.context, *self.structure)
 
     def max_sensitivity(self, gains: np.ndarray, bound: float) -> np.ndarray:
@@ -424,15 +461,15 @@ class HeldLoops:
         context. Where the sweep's peak is within `bound` the coupled arm's stability is checked (its spectral
         radius), an unstable one inf; where the peak exceeds the bound it is returned as it is, unstable or
         not: above the bound either way."""
-        timestep, delay, derivative_filter, sampled = self.structure
+        timestep, delay, derivative_filter, sampled, observer = self.structure
         g = np.atleast_2d(gains)
-        cq, cv = controller_responses(g, self.omega, timestep, delay, derivative_filter)
+        cq, cv = controller_responses(g, self.omega, timestep, delay, derivative_filter, observer)
         ms = np.abs(1.0 / (1.0 + cq * self.angle.T[None] + cv * self.velocity.T[None])).max(axis=1)
         for j in range(_JOINTS):
             rows = np.flatnonzero(ms[:, j] <= bound)
             if rows.size:
                 radius = spectral_radius(with_loop(self.context, g[rows], j), timestep, delay, derivative_filter,
-                                         sampled)
+                                         sampled, observer)
                 ms[rows[radius >= 1.0], j] = np.inf
         return ms
 
@@ -449,7 +486,8 @@ def scaled_loop(gains: np.ndarray, joint: int, factor: float | np.ndarray) -> np
 
 def stability_factor(gains: np.ndarray, joint: int, upward: bool, timestep: float = params.TIMESTEP,
                      delay: bool = False, derivative_filter: float | None = None,
-                     plant: LoopPlant | SampledPlant | None = None, limit: float = 1e3,
+                     plant: LoopPlant | SampledPlant | None = None,
+                     observer: ObserverFilter | None = None, limit: float = 1e3,
                      resolution: float = 1e-6) -> float | None:
     """The factor on one joint's loop gain (its kp, ki, kd together, the others held) at which the coupled arm
     goes unstable: above 1 with `upward` (the gain margin), else below 1 (the gain reduction margin of a
@@ -459,7 +497,7 @@ def stability_factor(gains: np.ndarray, joint: int, upward: bool, timestep: floa
 
     def stable(factor: float) -> bool:
         return bool(spectral_radius(scaled_loop(gains, joint, factor), timestep, delay, derivative_filter,
-                                    sampled)[0] < 1.0)
+                                    sampled, observer)[0] < 1.0)
 
     if not stable(1.0):
         return 1.0

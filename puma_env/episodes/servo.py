@@ -48,6 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from puma_env.episodes.observer import ORDER, ObserverFilter
 from puma_env.model import params
 
 COUNTS_PER_DEGREE = np.array([173.92, 239.59, 149.18, 211.21, 199.79, 106.51])
@@ -90,6 +91,8 @@ class ServoSettings:
     """Per joint, A (or None)."""
     integral_limit: float | None = None
     anti_windup: bool = False
+    observer: ObserverFilter | None = None
+    """The disturbance observer subtracted from the command (`puma_env.episodes.observer`), or None."""
 
     def __post_init__(self) -> None:
         for name in ("voltage_limit", "integral_limit"):
@@ -117,7 +120,7 @@ def _clamp(value: float, low: float, high: float) -> float:
     return value
 
 
-_QUANTIZATION, _FILTERED, _ANTI_WINDUP, _DELAY, _CURRENT_LIMIT = 1, 2, 4, 8, 16
+_QUANTIZATION, _FILTERED, _ANTI_WINDUP, _DELAY, _CURRENT_LIMIT, _OBSERVER = 1, 2, 4, 8, 16, 32
 """Bits of the compiled code's `effects` argument."""
 
 
@@ -174,29 +177,50 @@ def amplify(wanted, i, j, qvel, pending, effects, constants, per_joint):
 
 
 @njit(cache=True, nogil=True)
-def sample_law(q, qvel, q_ref, qd_ref, extra, kp, ki, kd, integral, velocity, last_measurement, pending, out,
-               effects, constants, per_joint):
+def sample_law(q, qvel, q_ref, qd_ref, extra, known, kp, ki, kd, integral, velocity, last_measurement, pending,
+               observed, observed_pending, out, effects, constants, per_joint, observer):
     """One sample of the servo law for every arm (see `ServoLaw.command`), into `out`; the state arrays
     advance in place.
 
-    q_ref, qd_ref, extra: one row for all arms or one per arm. `effects`: the bits above. `constants`: the
-    filter's hold and gain, the timestep, the voltage and integral limits (inf: none) and the wrist
-    coupling. `per_joint` (3, 6): encoder counts per radian, back-EMF V per rad/s, current band V.
-    The measurement is `measure_arm`'s, the amplifier `amplify`'s.
+    q_ref, qd_ref, extra, known: one row for all arms or one per arm; `known` is the compensation c the
+    observer leaves to the feedforward (V). `effects`: the bits above. `constants`: the filter's hold and
+    gain, the timestep, the voltage and integral limits (inf: none) and the wrist coupling. `per_joint`
+    (4, 6): encoder counts per radian, back-EMF V per rad/s, current band V, the observer's D. `observer`
+    (6, 3, 6): its A, By, Bu and C per joint (`ObserverFilter.matrices`); `observed` (n, 6, 3) its state and
+    `observed_pending` (n, 6) its input held back by the delay. The measurement is `measure_arm`'s, the
+    amplifier `amplify`'s.
     """
     timestep, integral_limit = constants[2], constants[4]
     joints = q.shape[1]
+    order = observer.shape[1]
     y = np.empty(joints)
     v = np.empty(joints)
+    w = np.empty(order)
     for i in range(q.shape[0]):
         r = i if q_ref.shape[0] > 1 else 0
         x = i if extra.shape[0] > 1 else 0
+        c = i if known.shape[0] > 1 else 0
         measure_arm(q, qvel, i, velocity, last_measurement, y, v, effects, constants, per_joint)
         for j in range(joints):
             e = q_ref[r, j] - y[j]
             rate_error = qd_ref[r, j] - v[j]
             wanted = kp[i, j] * e + ki[i, j] * integral[i, j] + rate_error * kd[i, j] + extra[x, j]
+            if effects & _OBSERVER:
+                estimate = per_joint[3, j] * y[j]
+                for m in range(order):
+                    estimate += observer[j, m, order + 2] * observed[i, j, m]
+                wanted -= estimate
             voltage, out[i, j] = amplify(wanted, i, j, qvel, pending, effects, constants, per_joint)
+            if effects & _OBSERVER:
+                drive = voltage - known[c, j]
+                if effects & _DELAY:
+                    drive, observed_pending[i, j] = observed_pending[i, j], drive
+                for m in range(order):
+                    w[m] = observer[j, m, order] * y[j] + observer[j, m, order + 1] * drive
+                    for n in range(order):
+                        w[m] += observer[j, m, n] * observed[i, j, n]
+                for m in range(order):
+                    observed[i, j, m] = w[m]
             step = timestep * e
             if effects & _ANTI_WINDUP and e * (wanted - voltage) > 0:
                 step = 0.0
@@ -219,19 +243,27 @@ class ServoLaw:
         self.velocity = np.zeros((n, params.NJOINTS))
         self.last_measurement = np.zeros((n, params.NJOINTS))
         self.pending = np.zeros((n, params.NJOINTS))
+        self.observed = np.zeros((n, params.NJOINTS, ORDER))
+        self.observed_pending = np.zeros((n, params.NJOINTS))
         self._voltage = np.empty((n, params.NJOINTS))
-        self._no_extra = np.zeros((n, params.NJOINTS))
+        self._no_extra = np.zeros((1, params.NJOINTS))
         tf = s.derivative_filter
         hold, gain = (0.0, 0.0) if tf is None else (tf / (tf + s.timestep), 1.0 / (tf + s.timestep))
         self._effects = (_QUANTIZATION * s.quantization | _FILTERED * (tf is not None) | _ANTI_WINDUP * s.anti_windup
-                         | _DELAY * s.delay | _CURRENT_LIMIT * (s.current_limit is not None))
+                         | _DELAY * s.delay | _CURRENT_LIMIT * (s.current_limit is not None)
+                         | _OBSERVER * (s.observer is not None))
         self._constants = np.array([hold, gain, s.timestep, np.inf if s.voltage_limit is None else s.voltage_limit,
                                     np.inf if s.integral_limit is None else s.integral_limit, WRIST_COUPLING])
         band = _RESISTANCE * (np.inf if s.current_limit is None else s.current_limit)
-        self._per_joint = np.stack([COUNTS_PER_RADIAN, _BACK_EMF, band])
+        observer = s.observer
+        feedthrough = np.zeros(params.NJOINTS) if observer is None else observer.feedthrough
+        self._per_joint = np.stack([COUNTS_PER_RADIAN, _BACK_EMF, band, feedthrough])
+        self._observer = (np.zeros((params.NJOINTS, ORDER, ORDER + 3)) if observer is None
+                          else np.ascontiguousarray(observer.matrices))
 
-    STATE_FIELDS = ("integral", "velocity", "last_measurement", "pending")
-    """The attributes (n, 6) that hold the law's state, in `compiled_arguments`' order."""
+    STATE_FIELDS = ("integral", "velocity", "last_measurement", "pending", "observed", "observed_pending")
+    """The attributes that hold the law's state, (n, 6) each but the observer's `observed` (n, 6, 3), in
+    `compiled_arguments`' order."""
 
     def start(self, q: np.ndarray, qvel: np.ndarray | None = None, rows: np.ndarray | slice = slice(None)) -> None:
         """Arms `rows` start at q (k, 6) moving at qvel (default at rest): the filter starts from this
@@ -240,6 +272,9 @@ class ServoLaw:
         self.velocity[rows] = 0.0 if qvel is None else qvel
         self.integral[rows] = 0.0
         self.pending[rows] = 0.0
+        self.observed_pending[rows] = 0.0
+        observer = self.settings.observer
+        self.observed[rows] = 0.0 if observer is None else observer.rest_state(self.last_measurement[rows])
 
     def select(self, rows: np.ndarray) -> ServoLaw:
         """A law over the arms `rows` only, with copies of their gains and state (see `store`)."""
@@ -257,32 +292,36 @@ class ServoLaw:
         return decoded_angles(encoder_counts(q)) if self.settings.quantization else q
 
     def command(self, q: np.ndarray, qvel: np.ndarray, q_ref: np.ndarray, qd_ref: np.ndarray,
-                extra: np.ndarray | None = None, out: np.ndarray | None = None) -> np.ndarray:
+                extra: np.ndarray | None = None, out: np.ndarray | None = None,
+                known: np.ndarray | None = None) -> np.ndarray:
         """Voltages (n, 6) to apply during this step, from the state at its start and the reference.
 
         q, qvel (n, 6): rad, rad/s; q_ref, qd_ref (6,) or (n, 6). `extra`
-        (n, 6), V, is added to the controller's output before the amplifier
-        (an agent's residual action). The voltages are written into `out`
-        (n, 6) if given, else into the law's own buffer, valid until the
-        next call; the array written is returned.
+        (n, 6) or (1, 6), V, is added to the controller's output before the amplifier
+        (the feedforward, an agent's residual action); `known` (n, 6) or (1, 6), V, is the part of it the
+        observer leaves alone (`puma_env.episodes.observer`; default none). The voltages are written into
+        `out` (n, 6) if given, else into the law's own buffer, valid until the next call; the array written
+        is returned.
         """
         n = len(self.kp)
+        rows = ((1, params.NJOINTS), (n, params.NJOINTS))
         out = self._voltage if out is None else written_array("out", out, (n, params.NJOINTS))
-        kp, ki, kd, integral, velocity, last_measurement, pending, no_extra, *rest = self.compiled_arguments()
+        kp, ki, kd, *state, no_extra, effects, constants, per_joint, observer = self.compiled_arguments()
         q, qvel = (read_array(name, a, (n, params.NJOINTS)) for name, a in (("q", q), ("qvel", qvel)))
-        q_ref, qd_ref = (read_array(name, a, ((params.NJOINTS,), (1, params.NJOINTS), (n, params.NJOINTS)))
-                         for name, a in (("q_ref", q_ref), ("qd_ref", qd_ref)))
-        extra = no_extra if extra is None else read_array("extra", extra, (n, params.NJOINTS))
-        sample_law(q, qvel, q_ref.reshape(-1, params.NJOINTS), qd_ref.reshape(-1, params.NJOINTS), extra, kp, ki, kd,
-                   integral, velocity, last_measurement, pending, out, *rest)
+        q_ref, qd_ref = (read_array(name, a, ((params.NJOINTS,), *rows)) for name, a in (("q_ref", q_ref),
+                                                                                          ("qd_ref", qd_ref)))
+        extra, known = (no_extra if a is None else read_array(name, a, rows) for name, a in (("extra", extra),
+                                                                                             ("known", known)))
+        sample_law(q, qvel, q_ref.reshape(-1, params.NJOINTS), qd_ref.reshape(-1, params.NJOINTS), extra, known,
+                   kp, ki, kd, *state, out, effects, constants, per_joint, observer)
         return out
 
     def compiled_arguments(self) -> tuple:
         """The law's gains, state (advanced in place by `sample_law`) and settings, in `sample_law`'s order
-        around its inputs: kp, ki, kd, integral, velocity, last_measurement, pending, a zero `extra`, then
-        effects, constants, per_joint."""
-        return (self.kp, self.ki, self.kd, self.integral, self.velocity, self.last_measurement, self.pending,
-                self._no_extra, self._effects, self._constants, self._per_joint)
+        around its inputs: kp, ki, kd, the `STATE_FIELDS`, a zero row of `extra`, then effects, constants,
+        per_joint and the observer's matrices."""
+        return (self.kp, self.ki, self.kd, *(getattr(self, name) for name in self.STATE_FIELDS), self._no_extra,
+                self._effects, self._constants, self._per_joint, self._observer)
 
 
 def _shape_error(name: str, array: np.ndarray, shapes: tuple) -> ValueError:

@@ -26,6 +26,7 @@ from puma_env.episodes.controllers import check_controller
 from puma_env.episodes.disturbance import DEFAULT_JOINTS, Disturbance, check_joints, joint_torques
 from puma_env.episodes.feedforward import check_feedforward, feedforward_voltage
 from puma_env.episodes.gains import untuned_gains
+from puma_env.episodes.observer import parse_observer
 from puma_env.episodes.pid import check_gains
 from puma_env.episodes.presets import DISTURBANCE_ENTRIES, PRESET_OPTIONS, check_preset
 from puma_env.episodes.trajectories import (
@@ -99,6 +100,10 @@ class EpisodeOptions(ModelOptions):
         controller: "pid" (the paper's, gains (18,)) or "computed_torque" (the
             nominal model's inverse dynamics at the measured state every sample,
             gains (12,): `puma_env.episodes.computed_torque`, docs/episodes.md).
+        observer: None, "dob" (a disturbance observer beside the PID, the preset's
+            bandwidths), "dob:WQ" (its bandwidth ωQ, rad/s, one or six) or
+            "oracle" (the true disturbance cancelled through the motor's inverse):
+            `puma_env.episodes.observer`.
 
     The servo options `control_delay`, `encoder_quantization`, `derivative_filter`, `current_limit`,
     `anti_windup`, `start_on_path`, `approach_time`, `disturbance_entry` and `ms_bound` are those of
@@ -129,6 +134,7 @@ class EpisodeOptions(ModelOptions):
     ms_bound: float | None = PRESET_DEFAULT
     feedforward: str | None = None
     controller: str = "pid"
+    observer: str | None = None
     _resolved_preset: InitVar[str | None] = None
     """The preset whose values the servo options already hold: `dataclasses.replace` passes it on."""
 
@@ -151,6 +157,9 @@ class EpisodeOptions(ModelOptions):
         if check_controller(self.controller) != "pid" and self.feedforward is not None:
             raise ValueError(f"feedforward is the PID's: controller {self.controller!r} computes its own model "
                              f"torques, so feedforward must be None, got {self.feedforward!r}")
+        if parse_observer(self.observer, self.preset) is not None and self.controller != "pid":
+            raise ValueError(f"observer is the PID's: controller {self.controller!r} runs without one, so observer "
+                             f"must be None, got {self.observer!r}")
         object.__setattr__(self, "rotation", _read_only(check_rotation(self.rotation)))
         object.__setattr__(self, "config", check_config(self.config))
         if self.current_limit is not None and np.ndim(self.current_limit):

@@ -370,7 +370,7 @@ class TrackingBatch:
         else:
             voltage, torque = servo.disturbance_voltage[steps], servo.joint_torque[steps]
         states = np.empty((idx.size, n, self.nstate))
-        rows = (servo.q_ref[steps], servo.qd_ref[steps], torque, voltage, extra)
+        rows = (servo.q_ref[steps], servo.qd_ref[steps], torque, voltage, extra, servo.known[steps])
         groups = np.array_split(np.arange(idx.size), min(self.nthread, idx.size))
 
         def step_group(g: int) -> None:
@@ -380,7 +380,8 @@ class TrackingBatch:
             # The disturbance voltage is added to the law's output in every entry (zero where it enters elsewhere).
             servo_steps([self.models[i] for i in arms], self._datas[g], law, state,
                         np.empty((part.size, 2 * params.NJOINTS)), 0, n, out := np.empty((part.size, n, self.nstate)),
-                        (*(r[:, part] for r in rows[:4]), True, rows[4][:, part]), self.options.integrator)
+                        (*(r[:, part] for r in rows[:4]), True, *(r[:, part] for r in rows[4:])),
+                        self.options.integrator)
             states[part] = out
             self.servo_law.store(arms, law)
 
