@@ -28,7 +28,7 @@ FLAGS = {"payload": "--payload", "mass_scale": "--mass-scale", "friction_scale":
 """The EpisodeOptions fields with a flag of their own."""
 PLANE_HEIGHT_DEST = "plane_height"
 """Where `--height` lands in the parsed arguments: apart from the `--height` of the video frame."""
-NOT_OPTIONS = ("trajectory", "disturbance", "preset", "feedforward", "controller", "disturbance_joints")
+NOT_OPTIONS = ("trajectory", "disturbance", "preset", "feedforward", "controller", "observer", "disturbance_joints")
 """Fields set by flags of their own elsewhere (or, for the joints D acts on, only from Python)."""
 OPTION_KEYS = tuple(f.name for f in fields(EpisodeOptions)
                     if f.init and not f.name.startswith("_") and f.name not in (*FLAGS, *NOT_OPTIONS))
@@ -106,7 +106,7 @@ def parse_option(text: str) -> tuple[str, object]:
         raise argparse.ArgumentTypeError(f"takes KEY=VALUE, got {text!r}")
     if key not in OPTION_KEYS:
         own = {**FLAGS, "trajectory": "--trajectory", "disturbance": "--disturbance", "preset": "--preset",
-               "feedforward": "--feedforward", "controller": "--controller"}.get(key)
+               "feedforward": "--feedforward", "controller": "--controller", "observer": "--observer"}.get(key)
         hint = f"use {own}" if own else f"allowed: {', '.join(OPTION_KEYS)}"
         raise argparse.ArgumentTypeError(f"unknown key {key!r}; {hint}")
     kind = _TYPES[key]

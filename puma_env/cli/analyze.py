@@ -32,7 +32,7 @@ def run(args: argparse.Namespace) -> None:
     from puma_env.rundir import write_text
 
     common.check_controller(args)
-    gains = load_gains(args.gains, args.preset, args.controller)
+    gains = load_gains(args.gains, args.preset, args.controller, args.observer)
     scenario = scenario_options(args)
     result = analyze(gains, scenario.pop("trajectory"), args.disturbance, preset=args.preset, **common.controller(args),
                      **common.feedforward(args), **scenario)

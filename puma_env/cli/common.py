@@ -1,10 +1,11 @@
-"""What several commands share besides their options: the episode options of --controller and --feedforward,
-the check of a run directory before any work, and the printed score tables."""
+"""What several commands share besides their options: the episode options of --controller, --feedforward and
+--observer, the check of a run directory before any work, and the printed score tables."""
 
 from __future__ import annotations
 
 import argparse
 
+from puma_env.episodes.observer import parse_observer
 from puma_env.rundir import run_kind
 
 
@@ -14,15 +15,24 @@ def controller(args: argparse.Namespace) -> dict:
 
 
 def check_controller(args: argparse.Namespace) -> None:
-    """`--feedforward` with `--controller`, refused before any episode runs."""
+    """`--feedforward` or `--observer` with `--controller`, refused before any episode runs."""
     if args.feedforward is not None and args.controller != "pid":
         raise ValueError(f"--feedforward {args.feedforward} adds to the PID's voltages: it does not go with "
                          f"--controller {args.controller}, which computes its own model torques")
+    if getattr(args, "observer", None) is not None and args.controller != "pid":
+        raise ValueError(f"--observer {args.observer} runs beside the PID: it does not go with "
+                         f"--controller {args.controller}")
 
 
 def feedforward(args: argparse.Namespace) -> dict:
-    """The episode option of `--feedforward`, only when given (so that runs without it keep their identity)."""
-    return {} if args.feedforward is None else {"feedforward": args.feedforward}
+    """The episode options of `--feedforward` and `--observer`, each only when given (so that runs without them
+    keep their identity); the observer's value is checked here, before any episode runs."""
+    options = {} if args.feedforward is None else {"feedforward": args.feedforward}
+    observer = getattr(args, "observer", None)
+    if observer is not None:
+        parse_observer(observer, args.preset)
+        options["observer"] = observer
+    return options
 
 
 def check_run_directory(out: str | None, kind: str, args: argparse.Namespace) -> None:

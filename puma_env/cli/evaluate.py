@@ -1,10 +1,11 @@
 """`puma560 evaluate`: the scores of a gain set on the paper's scenarios (beside the PID alone with
---feedforward), or of a trained policy beside its base PID."""
+--feedforward, beside the PID without the observer with --observer), or of a trained policy beside its base PID."""
 
 from __future__ import annotations
 
 import argparse
 import logging
+from typing import TYPE_CHECKING
 
 from puma_env.cli import common
 from puma_env.cli.options import Command, Groups
@@ -14,6 +15,9 @@ from puma_env.episodes.scenarios import SCENARIOS
 from puma_env.episodes.setup import describe_scenario, options_record
 from puma_env.episodes.trajectories import NAMED as TRAJECTORIES
 from puma_env.scenario_args import add_scenario_arguments, scenario_options
+
+if TYPE_CHECKING:
+    import numpy as np
 
 log = logging.getLogger("puma560")
 
@@ -58,21 +62,30 @@ def run(args: argparse.Namespace) -> None:
     else:
         scenarios = {f"{trajectory.name}{'+D' if d else ''}": (trajectory, d) for d in (False, True)
                      if args.disturbance in (None, d)}
+    additions = common.feedforward(args)
+    observed = args.observer is not None
     with cluster_for(args.scheduler) as cluster:
-        def scores(**options: object) -> dict:
+        def scores(gain_set: np.ndarray, **options: object) -> dict:
             return {name: Episode(trajectory=t, disturbance=d, preset=args.preset, **common.controller(args),
-                                  **scenario, **options).run(gains, cluster=cluster)
+                                  **scenario, **options).run(gain_set, cluster=cluster)
                     for name, (t, d) in scenarios.items()}
 
-        plain = scores()
-        with_ff = scores(**common.feedforward(args)) if args.feedforward else None
+        # With the observer, its own side runs with the gains tuned with it ('tuned': the observer's set).
+        base = scores(gains, **({k: v for k, v in additions.items() if k != "observer"} if observed else {}))
+        added = scores(load_gains(args.gains, args.preset, args.controller, args.observer) if observed else gains,
+                       **additions) if additions else None
     where = f", {describe_scenario(scenario)}" if scenario else ""
-    if with_ff is None:
+    if added is None:
         controller = "" if args.controller == "pid" else f", {args.controller}"
-        common.print_scores(f"gains {args.gains}, {args.preset} preset{controller}{where}:", plain)
+        common.print_scores(f"gains {args.gains}, {args.preset} preset{controller}{where}:", base)
+    elif observed:
+        with_ff = f" with the {args.feedforward} feedforward" if args.feedforward else ""
+        _print_beside(f"gains {args.gains}, {args.preset} preset{where}: the PID{with_ff}, without and with the "
+                      f"observer {args.observer} (ratio: ITSE with / ITSE without):", base, added,
+                      ("", "+DOB" if args.observer.startswith("dob") else "+orc"), "the observer")
     else:
         _print_beside(f"gains {args.gains}, {args.preset} preset{where}: the PID alone and with the {args.feedforward} "
-                      "feedforward (ratio: ITSE with / ITSE alone):", plain, with_ff)
+                      "feedforward (ratio: ITSE with / ITSE alone):", base, added, ("PID", "+FF"), "FF")
 
 
 def _warn_if_tuned_otherwise(args: argparse.Namespace, scenario: dict) -> None:
@@ -96,13 +109,17 @@ def _warn_if_tuned_otherwise(args: argparse.Namespace, scenario: dict) -> None:
                         tuned_on.get(name, "(default)"), name, here.get(name, "(default)"))
 
 
-def _print_beside(label: str, plain: dict, with_ff: dict) -> None:
+def _print_beside(label: str, plain: dict, added: dict, columns: tuple[str, str], named: str) -> None:
+    """Scores without and with an addition by scenario: `columns` name the two sides ("PID", "+FF"), `named`
+    the addition in the flags ("FF": "diverged with FF")."""
+    left, right = columns
     print(label)
-    print(f"{'scenario':14s} {'ITSE PID':>12s} {'ITSE +FF':>12s} {'ratio':>8s} {'ISEX PID':>10s} {'ISEX +FF':>10s} "
-          f"{'ISEY PID':>10s} {'ISEY +FF':>10s}")
+    print(f"{'scenario':14s} {'ITSE ' + left:>12s} {'ITSE ' + right:>12s} {'ratio':>8s} {'ISEX ' + left:>10s} "
+          f"{'ISEX ' + right:>10s} {'ISEY ' + left:>10s} {'ISEY ' + right:>10s}")
     for name, a in plain.items():
-        b = with_ff[name]
-        flag = "".join(f"  diverged{tag}" for tag, s in (("", a), (" with FF", b)) if s.diverged[0])
+        b = added[name]
+        flag = "".join(f"  {kind}{where}" for where, s in (("", a), (f" with {named}", b))
+                       for kind, hit in (("diverged", s.diverged[0]), ("violated", s.violated[0])) if hit)
         print(f"{name:14s} {a.itse[0]:12.6g} {b.itse[0]:12.6g} {b.itse[0] / a.itse[0]:8.3g} {a.isex[0]:10.5g} "
               f"{b.isex[0]:10.5g} {a.isey[0]:10.5g} {b.isey[0]:10.5g}{flag}")
 

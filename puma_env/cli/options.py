@@ -121,6 +121,10 @@ def feedforward_options() -> argparse.ArgumentParser:
     group.add_argument("--feedforward", choices=FEEDFORWARDS,
                        help="add the nominal model's inverse-dynamics voltages along the path to the PID's "
                             "(docs/episodes.md; default: the PID alone)")
+    group.add_argument("--observer", metavar="dob[:WQ]|oracle",
+                       help="a disturbance observer beside the PID: 'dob' (the preset's bandwidths), 'dob:WQ' "
+                            "(its bandwidth in rad/s, one or six comma-separated), or 'oracle' (the true "
+                            "disturbance cancelled, the bound of any estimate); docs/episodes.md")
     return parser
 
 

@@ -36,7 +36,7 @@ def run(args: argparse.Namespace) -> None:
     specs = ["untuned" if args.gains is None else args.gains] if args.compare is None else args.compare.split(",")
     if args.compare is not None and (len(specs) < 2 or "" in specs):
         raise ValueError(f"--compare needs two or more gain sets separated by commas, got {args.compare!r}")
-    gains = [load_gains(spec, args.preset) for spec in specs]
+    gains = [load_gains(spec, args.preset, observer=args.observer) for spec in specs]
     controllers = dict(zip([controller_label(spec, args.preset) for spec in specs], gains, strict=True))
     if len(controllers) < len(specs):
         raise ValueError(f"--compare names a gain set twice: {args.compare}")

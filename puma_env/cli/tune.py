@@ -61,6 +61,7 @@ def run(args: argparse.Namespace) -> None:
         print(f"Ms per joint loop (bound {r.extra['ms_bound']:g}):", np.array2string(np.array(r.extra["ms"]),
                                                                                      precision=4))
     with_ff = "" if args.feedforward is None else f", {args.feedforward} feedforward"
+    with_ff += "" if args.observer is None else f", observer {args.observer}"
     with_ff += "" if args.controller == "pid" else f", {args.controller}"
     with_ff += f", {describe_scenario(scenario)}" if scenario else ""
     common.print_scores(f"tuned gains on the paper's four scenarios ({args.preset} preset{with_ff}):", run.scenarios)

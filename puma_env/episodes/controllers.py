@@ -83,10 +83,12 @@ def check_gains(gains: np.ndarray, controller: str = "pid") -> np.ndarray:
     return g
 
 
-def load_gains(spec: str | os.PathLike, preset: str = "paper", controller: str = "pid") -> np.ndarray:
-    """The controller's gains from 'untuned', a gains.json file written by `tune`, or (PID) 'table1'."""
+def load_gains(spec: str | os.PathLike, preset: str = "paper", controller: str = "pid",
+               observer: str | None = None) -> np.ndarray:
+    """The controller's gains from 'untuned', a gains.json file written by `tune`, or (PID) 'tuned' (with the
+    episode's `observer`: `puma_env.episodes.gains.load_gains`) or 'table1'."""
     if check_controller(controller) == "pid":
-        return pid_gains.load_gains(spec, preset)
+        return pid_gains.load_gains(spec, preset, observer)
     if pid_gains.check_gains_spec(spec, "'untuned'") == "untuned":
         return untuned_gains(controller, preset)
     path = pid_gains.existing_gains_file(spec, "'untuned'")

@@ -103,20 +103,28 @@ def gain_bounds(preset: str = "paper") -> tuple[np.ndarray, np.ndarray]:
     return k0 / below, k0 * above
 
 TUNED_GAINS_DIR = Path(__file__).with_name("tuned_gains")
-"""Package data: per preset, `<preset>.json` holds its best committed tuned gains (key "gains") and their provenance."""
+"""Package data: per preset, `<preset>.json` holds its best committed tuned gains (key "gains") and their
+provenance, and `<preset>-dob.json` the gains tuned with the feedforward and the disturbance observer."""
 
 
-def tuned_gains(preset: str = "paper") -> np.ndarray:
-    """The preset's best committed tuned gains (18,), shipped with the package; their source is in the JSON file."""
+def tuned_gains_file(preset: str = "paper", observer: bool = False) -> Path:
+    """The file of the preset's shipped tuned gains: the PID's, or with `observer` those tuned with the
+    feedforward and the disturbance observer ("dob", `puma_env.episodes.observer`)."""
     check_preset(preset)
-    return check_gains(np.asarray(json.loads((TUNED_GAINS_DIR / f"{preset}.json").read_text())["gains"]))[0]
+    return TUNED_GAINS_DIR / f"{preset}{'-dob' if observer else ''}.json"
 
 
-def tuned_itse(preset: str = "paper") -> dict[str, float]:
+def tuned_gains(preset: str = "paper", observer: bool = False) -> np.ndarray:
+    """The preset's best committed tuned gains (18,), shipped with the package (with `observer`, the set tuned
+    with the disturbance observer); their source is in the JSON file."""
+    return check_gains(np.asarray(json.loads(tuned_gains_file(preset, observer).read_text())["gains"]))[0]
+
+
+def tuned_itse(preset: str = "paper", observer: bool = False) -> dict[str, float]:
     """The ITSE the preset's shipped tuned gains score on each of the paper's four scenarios (whole paths), as
-    their file records it: {"circle": ..., "circle+D": ..., "butterfly": ..., "butterfly+D": ...}."""
-    check_preset(preset)
-    return json.loads((TUNED_GAINS_DIR / f"{preset}.json").read_text())["itse"]
+    their file records it: {"circle": ..., "circle+D": ..., "butterfly": ..., "butterfly+D": ...} (the observer's
+    set with the feedforward and the observer on)."""
+    return json.loads(tuned_gains_file(preset, observer).read_text())["itse"]
 
 
 def check_gains_spec(spec: object, allowed: str) -> str | os.PathLike:
@@ -126,13 +134,14 @@ def check_gains_spec(spec: object, allowed: str) -> str | os.PathLike:
     return spec
 
 
-def load_gains(spec: str | os.PathLike, preset: str = "paper") -> np.ndarray:
-    """Gains from 'untuned' (the preset's k0), 'tuned' (`tuned_gains`), 'table1' or a gains.json file of `tune`."""
+def load_gains(spec: str | os.PathLike, preset: str = "paper", observer: str | None = None) -> np.ndarray:
+    """Gains from 'untuned' (the preset's k0), 'tuned' (`tuned_gains`: for an episode with a disturbance observer
+    `observer` "dob" or "dob:WQ", the set tuned with it), 'table1' or a gains.json file of `tune`."""
     allowed = "'untuned', 'tuned', 'table1'"
     if check_gains_spec(spec, allowed) == "untuned":
         return untuned_gains(preset)
     if spec == "tuned":
-        return tuned_gains(preset)
+        return tuned_gains(preset, observer=isinstance(observer, str) and observer.startswith("dob"))
     if spec == "table1":
         return TABLE1_GAINS.copy()
     return read_gains_file(existing_gains_file(spec, allowed), len(GAIN_NAMES), check_gains)
