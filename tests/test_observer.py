@@ -16,6 +16,7 @@ import pytest
 from scipy.linalg import expm
 
 from puma_env.episodes import robustness
+from puma_env.episodes.analysis import analyze
 from puma_env.episodes.engine import Episode, trace
 from puma_env.episodes.gains import nominal_inertia, tuned_gains
 from puma_env.episodes.linearization import simulated_plant
@@ -119,6 +120,15 @@ def test_the_loop_model_with_the_observer_is_the_simulators(preset):
     held = robustness.HeldLoops(gains, *structure, None, observer).max_sensitivity(gains[None], 1e3)
     np.testing.assert_allclose(held, model, rtol=2e-3)
     assert np.all(model > robustness.max_sensitivity(gains, *structure) - 1e-3)
+
+
+@pytest.mark.parametrize("preset", ["hardware", "paper"])
+def test_analyze_with_the_observer_matches_the_simulated_loop(preset):
+    """`analyze`'s loops with the observer: the simulator's loop within 2% and 2° of the model's."""
+    document = analyze(tuned_gains(preset, observer=True), "circle", duration=0.2, preset=preset, ms_bound=None,
+                       feedforward="inverse_dynamics", observer="dob").to_json()
+    assert document["model_mismatch"]["gain"] < 0.02
+    assert document["model_mismatch"]["phase_deg"] < 2.0
 
 
 LINEAR = {"coulomb": False, "voltage_limit": None, "current_limit": None, "encoder_quantization": False,

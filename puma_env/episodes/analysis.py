@@ -249,6 +249,10 @@ def _loop_figures(gains: np.ndarray, options: EpisodeOptions) -> tuple[list[dict
     return out, tuple(curves)
 
 
+RESOLVED_LOOP_GAIN = 1e6
+"""Above this |L| the loop's S = 1/(1 + L) is within a millionth of 0, where L = 1/S - 1 from the modal S
+carries the round-off of the plant's differences, not the loop (a loop with the disturbance observer and the
+integrator reaches |L| ~ 1e11 at 0.01 rad/s): `model_mismatch` compares the loops below it."""
 _UNSTABLE_MARGINS = {"gain_margin": None, "phase_crossover_rad_s": math.nan, "gain_reduction_margin": None,
                      "phase_margin_deg": None, "gain_crossover_rad_s": math.nan}
 """An unstable arm's loops have no margins (its table says "unstable" in the row `stable`)."""
@@ -292,8 +296,9 @@ def _margins(gains: np.ndarray, joint: int, omega: np.ndarray, loop: np.ndarray,
 
 def _mismatch(omega: np.ndarray, model: np.ndarray, simulated: np.ndarray, crossover: float) -> dict:
     """The largest relative gap in |L| and in L's phase (deg) between the simulator's loop and the model's, up
-    to the model's gain crossover (the whole sweep where there is none)."""
+    to the model's gain crossover (the whole sweep where there is none), where |L| < `RESOLVED_LOOP_GAIN`."""
     upto = omega <= crossover if np.isfinite(crossover) else np.ones(len(omega), bool)
+    upto &= np.abs(model) < RESOLVED_LOOP_GAIN
     ratio = simulated[upto] / model[upto]
     return {"model_mismatch_gain": float(np.max(np.abs(np.abs(ratio) - 1.0))),
             "model_mismatch_phase_deg": float(np.max(np.abs(np.degrees(np.angle(ratio)))))}
