@@ -7,7 +7,7 @@ from amplifier_limits import assert_limits_bind_and_hold
 from reference import dh_dynamics, paper_loop, servo_loop
 
 from puma_env.episodes.engine import Episode, EpisodeOptions
-from puma_env.episodes.gains import untuned_gains
+from puma_env.episodes.gains import tuned_gains, untuned_gains
 from puma_env.episodes.presets import AMPLIFIER_CURRENT_LIMIT
 from puma_env.episodes.setup import EpisodeSetup
 from puma_env.model import params
@@ -199,7 +199,15 @@ def test_reproduce_reports_the_pid_beside_the_feedforward_and_computed_torque(tm
     assert "## Beyond the paper: model-based control" in text and "Ms bound unchanged" in text
     rows = {(r["controller"], r["condition"]): r for r in csv.DictReader(open(out / "model_based.csv"))}
     assert (out / "runs" / "cma-computed-torque-seed0" / "gains.json").exists()
-    assert len(rows) == 7 * 4
+    assert len(rows) == 9 * 4
+    observed = tuned_gains("paper", observer=True)
+    with Episode(trajectory="butterfly", disturbance=True, feedforward=FF, observer="dob") as episode:
+        expected = episode.run(observed).itse[0]
+    assert float(rows["PID + feedforward + observer", "butterfly+D"]["itse"]) == pytest.approx(expected, rel=1e-12)
+    with Episode(trajectory="butterfly", disturbance=True, feedforward=FF, observer="oracle") as episode:
+        expected = episode.run(rep.gains["gps"][0]).itse[0]
+    assert float(rows["oracle: best tuned PID + feedforward, D cancelled", "butterfly+D"]["itse"]) == pytest.approx(
+        expected, rel=1e-12)
     with Episode(trajectory="butterfly", disturbance=True, controller="computed_torque") as episode:
         expected = episode.run(np.stack([np.r_[30.0, 50.0, 55.0, 60.0, 60.0, 60.0, np.ones(6)],
                                          rep.model_based["computed_torque_gains"]])).itse

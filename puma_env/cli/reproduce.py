@@ -45,5 +45,6 @@ def run(args: argparse.Namespace) -> None:
         reproduce(out, protocol=protocol, seeds=args.seeds, tune_on=args.tune_on, resume=args.resume,
                   overwrite=args.overwrite, quiet=args.quiet, nthread=args.nthread, videos=args.videos,
                   command=" ".join([PROG, *args.argv]), cluster=cluster, preset=args.preset,
-                  feedforward=args.feedforward, scenario=scenario_options(args))
+                  feedforward=args.feedforward, scenario=scenario_options(args),
+                  **({} if args.observer is None else {"observer": args.observer}))
     print(f"wrote {out}/REPORT.md with its tables, figures{' and videos' if args.videos else ''}")

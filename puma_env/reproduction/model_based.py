@@ -9,7 +9,10 @@ The controllers compared, under the reproduction's preset:
   CMA-ES run with the protocol's budget, seed 0, in `runs/cma-feedforward-seed0`;
 * computed torque (`puma_env.episodes.computed_torque`), untuned (ωn the PID's bandwidths, ζ = 1) and
   tuned as `puma560 tune --controller computed_torque` does: one CMA-ES run with the protocol's budget,
-  seed 0, in `runs/cma-computed-torque-seed0`.
+  seed 0, in `runs/cma-computed-torque-seed0`;
+* the PID + feedforward + disturbance observer (`puma_env.episodes.observer`; "dob" unless the reproduction
+  is given another), with the preset's gains tuned with it (`tuned_gains/<preset>-dob.json`), and the
+  oracle, the best tuned PID + feedforward with the true disturbance cancelled: the bound of any estimate.
 
 A reproduction that is itself run with the feedforward tunes every run with it: then the best run is the
 re-tuned PID + feedforward, and the one CMA-ES run (`runs/cma-no-feedforward-seed0`) is the PID tuned alone.
@@ -28,7 +31,7 @@ import numpy as np
 from puma_env.episodes.controllers import untuned_gains as untuned_controller_gains
 from puma_env.episodes.engine import Episode
 from puma_env.episodes.feedforward import FEEDFORWARDS
-from puma_env.episodes.gains import untuned_gains
+from puma_env.episodes.gains import load_gains, untuned_gains
 from puma_env.episodes.scenarios import SCENARIOS
 from puma_env.reproduction.protocol import ROBUSTNESS_VARIANTS, Reproduction
 from puma_env.reproduction.tuning import read_run, tune
@@ -40,7 +43,8 @@ FEEDFORWARD = FEEDFORWARDS[0]
 COMPUTED_TORQUE = "computed_torque"
 RETUNING_METHOD = "cma"
 CONTROLLERS = ("untuned PID", "best tuned PID", "untuned PID + feedforward", "best tuned PID + feedforward",
-               "PID re-tuned with feedforward", "untuned computed torque", "tuned computed torque")
+               "PID re-tuned with feedforward", "untuned computed torque", "tuned computed torque",
+               "PID + feedforward + observer", "oracle: best tuned PID + feedforward, D cancelled")
 """Rows of the section's tables."""
 COMPUTED_TORQUE_RUN = f"{RETUNING_METHOD}-computed-torque-seed0"
 """The computed-torque tuning run's directory under `runs/`."""
@@ -69,9 +73,9 @@ def _best_tuned(rep: Reproduction) -> np.ndarray:
 
 
 def model_based_study(out: Path, rep: Reproduction, *, resume: bool, quiet: bool, nthread: int | None,
-                      robustness: bool, cluster: Cluster | None) -> None:
-    """Tune (or load) the other feedforward setting's PID and computed torque, score every controller; results
-    into `rep.model_based`."""
+                      robustness: bool, cluster: Cluster | None, observer: str = "dob") -> None:
+    """Tune (or load) the other feedforward setting's PID and computed torque, score every controller (the
+    observer's row with `observer`, "dob" or "dob:WQ"); results into `rep.model_based`."""
     if not rep.runs:
         return
     preset, other = rep.preset, (None if rep.feedforward else FEEDFORWARD)
@@ -83,9 +87,11 @@ def model_based_study(out: Path, rep: Reproduction, *, resume: bool, quiet: bool
     alone, retuned = (best, result.x) if rep.feedforward is None else (result.x, best)
     k0 = untuned_gains(preset)
     pid, with_ff, ct = {}, _with(FEEDFORWARD), {"controller": COMPUTED_TORQUE}
+    observed, oracle = {**with_ff, "observer": observer}, {**with_ff, "observer": "oracle"}
     controllers = dict(zip(CONTROLLERS, [(k0, pid), (alone, pid), (k0, with_ff), (alone, with_ff),
                                          (retuned, with_ff), (untuned_controller_gains(COMPUTED_TORQUE, preset), ct),
-                                         (torque.x, ct)], strict=True))
+                                         (torque.x, ct), (load_gains("tuned", preset, observer=observer), observed),
+                                         (alone, oracle)], strict=True))
     conditions = {scenario: {"trajectory": t, "disturbance": d} for scenario, (t, d) in SCENARIOS.items()}
     if robustness:
         tuning = {"trajectory": rep.tune_on[0], "disturbance": rep.tune_on[1]}
@@ -93,7 +99,7 @@ def model_based_study(out: Path, rep: Reproduction, *, resume: bool, quiet: bool
                            for variant, options in ROBUSTNESS_VARIANTS.items()})
     scores: dict[str, dict[str, tuple[float, float, float]]] = {name: {} for name in CONTROLLERS}
     for condition, options in conditions.items():
-        for controller in (pid, with_ff, ct):
+        for controller in (pid, with_ff, ct, observed, oracle):
             names = [name for name, (_, these) in controllers.items() if these is controller]
             with Episode(preset=preset, **(rep.scenario | options), **controller) as episode:
                 r = episode.run(np.stack([controllers[name][0] for name in names]), nthread=nthread, cluster=cluster)
@@ -101,4 +107,4 @@ def model_based_study(out: Path, rep: Reproduction, *, resume: bool, quiet: bool
                 scores[name][condition] = (float(r.itse[i]), float(r.isex[i]), float(r.isey[i]))
     rep.model_based = {"scores": scores, "retuned_nfev": result.nfev, "retuned_fun": result.fun,
                        "computed_torque_nfev": torque.nfev, "computed_torque_fun": torque.fun,
-                       "computed_torque_gains": [float(g) for g in torque.x]}
+                       "computed_torque_gains": [float(g) for g in torque.x], "observer": observer}

@@ -513,7 +513,9 @@ def _render_model_based(t: Table | None, rep: Reproduction) -> list[str]:
              "the measured state every sample, per joint ωn and ζ; untuned: ωn the PID's bandwidths, ζ = 1; tuned: "
              f"{RETUNING_METHOD} ({rep.model_based['computed_torque_nfev']} episodes, seed 0, tuned on "
              f"{scenario_name(*rep.tune_on)}, `runs/{COMPUTED_TORQUE_RUN}`). The Ms bound is the PID's and does "
-             "not screen it.", "",
+             "not screen it. PID + feedforward + observer: the disturbance observer "
+             f"(`--observer {rep.model_based.get('observer', 'dob')}`, `docs/episodes.md`) with the preset's gains "
+             "tuned with it; the oracle cancels the true disturbance, the bound of any estimate.", "",
              *markdown_table(("controller", *SCENARIOS), cells), ""]
     variants = [c.removeprefix("robustness: ") for c in rep.model_based["scores"][CONTROLLERS[0]]
                 if c.startswith("robustness: ")]

@@ -28,6 +28,7 @@ from puma_env.episodes.engine import Episode, EpisodeOptions
 from puma_env.episodes.feedforward import check_feedforward
 from puma_env.episodes.gains import TABLE1_GAINS, untuned_gains
 from puma_env.episodes.metrics import EpisodeResult
+from puma_env.episodes.observer import parse_observer
 from puma_env.episodes.presets import check_preset
 from puma_env.episodes.scenarios import SCENARIOS
 from puma_env.reproduction.invocations import invocation_clock
@@ -76,6 +77,7 @@ def reproduce(
     preset: str = "paper",
     feedforward: str | None = None,
     scenario: dict | None = None,
+    observer: str = "dob",
 ) -> Reproduction:
     """Run the reproduction and write its report into `out` (see the module docstring).
 
@@ -92,13 +94,17 @@ def reproduce(
     `preset` ("paper" or "hardware", `puma_env.episodes.presets`) is the episode every run is tuned
     (in that preset's box, from its k0) and every gain set scored under; the report names it. `feedforward`
     ("inverse_dynamics" or None) likewise. The report's section "Beyond the paper: model-based control"
-    compares the PID with and without the feedforward (`puma_env.reproduction.model_based`). `scenario`: episode
+    compares the PID with and without the feedforward, and with the disturbance observer `observer` ("dob" or
+    "dob:WQ") beside the oracle (`puma_env.reproduction.model_based`). `scenario`: episode
     options laid over every episode, tuning and scoring alike (`{"payload": 2.5}`; any `EpisodeOptions` field but
     the path and D, which are the paper's four scenarios, and the preset, controller and feedforward); a robustness
     condition's own options win over it. The report names it.
     """
     check_preset(preset)
     check_feedforward(feedforward)
+    spec = parse_observer(observer, preset)
+    if spec is None or spec.kind != "dob":
+        raise ValueError(f"observer must be 'dob' or 'dob:WQ' (the model-based section's observer), got {observer!r}")
     scenario = dict(scenario or {})
     fixed = sorted(set(scenario) & {"trajectory", "disturbance", "preset", "controller", "feedforward"})
     if fixed:
@@ -120,7 +126,7 @@ def reproduce(
         rep = Reproduction(protocol, SCENARIOS[tune_on], preset, feedforward, scenario)
         rep = _run(out_dir, rep, resume, quiet, nthread, methods, robustness, cluster)
         model_based_study(out_dir, rep, resume=resume, quiet=quiet, nthread=nthread, robustness=robustness,
-                          cluster=cluster)
+                          cluster=cluster, observer=observer)
         if command is not None:
             rep.command = command
         rep.reproduction_time, rep.invocations = clock.total(), clock.invocations
