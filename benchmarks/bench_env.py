@@ -17,6 +17,9 @@ python benchmarks/bench_env.py --preset hardware --action-mode residual --adapte
 python benchmarks/bench_env.py --preset hardware --ppo-envs 16 64 256
                                           (PPO only, on the adapter beside DummyVecEnv at each count: where
                                           SB3's per-step work is shared by more arms)
+python benchmarks/bench_env.py --preset hardware --ppo-envs 16 --torch-threads 1 2 all --rollout-threads 1 all
+                                          (PPO at 16 arms per torch and rollout thread count: collect and train
+                                          seconds, steps/s and the end-to-end ratio adapter / DummyVecEnv)
 """
 
 from __future__ import annotations
@@ -72,6 +75,8 @@ def _vector_steps_per_second(mode: str, preset: str, action_mode: str) -> float:
 TRAIN_ENVS = (1, 8, 16)
 PPO_ROLLOUT = 2048
 """Env steps per PPO rollout in the training benchmark (n_steps = 2048 / n_envs): two rollouts and updates are timed."""
+PPO_ROLLOUTS = 2
+"""Rollouts of `--ppo-envs` (hyperparams.json's n_steps per arm each): 8,192 env steps at 16 arms."""
 SAC_STEPS = 1024
 """Env steps of SAC timed after its learning_starts (gradient steps as hyperparams.json)."""
 
@@ -115,21 +120,78 @@ def _training_steps_per_second(algo: str, kind: str, n: int, preset: str, sb3_de
     return (model.num_timesteps - warmup) / elapsed
 
 
-def _ppo_table(preset: str, counts: list[int]) -> None:
-    """PPO end to end on the adapter beside DummyVecEnv at each env count (the same rollout of PPO_ROLLOUT steps)."""
+def _threads(value: str) -> int:
+    """A torch or rollout thread count of the command line: a positive integer, or "all" (every core)."""
+    if value == "all":
+        return os.cpu_count() or 1
+    if not value.isdigit() or int(value) < 1:
+        raise argparse.ArgumentTypeError(f"a thread count must be a positive integer or 'all', got {value!r}")
+    return int(value)
+
+
+def _ppo_split(kind: str, n: int, preset: str, nthread: int | None) -> tuple[float, float, int]:
+    """(collect s, train s, env steps) of PPO_ROLLOUTS rollouts of hyperparams.json's PPO on n envs of `kind` and
+    their updates: `model.train`'s wall time is train, the rest of `model.learn`'s is collect."""
+    from puma_env.envs.policies import build_model
+    from puma_env.envs.sb3 import Puma560SB3VecEnv
+    from puma_env.envs.train import hyperparameters
+
+    hp = hyperparameters("ppo")
+    steps = hp["hyperparameters"]["n_steps"] * n * PPO_ROLLOUTS
+    venv = Puma560SB3VecEnv(n, nthread=nthread, action_mode="residual", preset=preset) \
+        if kind == "Puma560SB3VecEnv" else _venv(kind, n, preset)
+    venv.seed(0)
+    model = build_model("ppo", venv, 0, hp, residual=True)
+    trained = model.train
+    spent = [0.0]
+
+    def timed_train() -> None:
+        start = time.perf_counter()
+        trained()
+        spent[0] += time.perf_counter() - start
+
+    model.train = timed_train
+    start = time.perf_counter()
+    model.learn(steps)
+    total = time.perf_counter() - start
+    venv.close()
+    return total - spent[0], spent[0], model.num_timesteps
+
+
+def _ppo_table(preset: str, counts: list[int], torch_threads: list[int], rollout_threads: list[int],
+               repeats: int) -> None:
+    """PPO end to end on the adapter beside DummyVecEnv, per env count, torch threads and rollout threads.
+
+    Each cell pair is measured side by side (adapter, then DummyVecEnv, `repeats` times in turn) and the best
+    of the repeats of each kept: on a shared machine only the ratio of two runs taken together is meaningful.
+    DummyVecEnv's single environments always step on one thread each, so its figures repeat over rollout threads.
+    """
     import torch
 
+    print(f"PPO end to end ({preset} preset, circle, residual; {PPO_ROLLOUTS} rollouts of hyperparams.json's "
+          f"n_steps per arm and their updates; best of {repeats}, adapter and DummyVecEnv in turn):")
     torch.set_num_threads(1)
-    print(f"PPO end to end, env steps per second ({preset} preset, circle, residual; 2 rollouts of {PPO_ROLLOUT} "
-          "steps and their updates):")
-    _training_steps_per_second("ppo", "Puma560SB3VecEnv", counts[0], preset)  # untimed: compiles the servo loop
-    print("| envs | Puma560SB3VecEnv | DummyVecEnv | adapter / DummyVecEnv |")
-    print("|---|---|---|---|")
+    _ppo_split("Puma560SB3VecEnv", counts[0], preset, 1)  # untimed: compiles the servo loop
+    print("| envs | torch threads | rollout threads | adapter collect s | adapter train s | adapter steps/s "
+          "| DummyVecEnv collect s | DummyVecEnv train s | DummyVecEnv steps/s | adapter / DummyVecEnv |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for n in counts:
-        rates = {kind: _training_steps_per_second("ppo", kind, n, preset) for kind in ("Puma560SB3VecEnv",
-                                                                                     "DummyVecEnv")}
-        print(f"| {n} | {rates['Puma560SB3VecEnv']:,.0f} | {rates['DummyVecEnv']:,.0f} | "
-              f"{rates['Puma560SB3VecEnv'] / rates['DummyVecEnv']:.2f}x |", flush=True)
+        for t in dict.fromkeys(torch_threads):
+            torch.set_num_threads(t)
+            for r in dict.fromkeys(rollout_threads):
+                best: dict[str, tuple[float, float, int]] = {}
+                for _ in range(repeats):
+                    for kind, nthread in (("Puma560SB3VecEnv", r), ("DummyVecEnv", None)):
+                        split = _ppo_split(kind, n, preset, nthread)
+                        if kind not in best or sum(split[:2]) < sum(best[kind][:2]):
+                            best[kind] = split
+                cells = []
+                for kind in ("Puma560SB3VecEnv", "DummyVecEnv"):
+                    collect, train, steps = best[kind]
+                    cells += [f"{collect:.2f}", f"{train:.2f}", f"{steps / (collect + train):,.0f}"]
+                adapter, dummy = (sum(best[k][:2]) for k in ("Puma560SB3VecEnv", "DummyVecEnv"))
+                print(f"| {n} | {t} | {r} | {' | '.join(cells)} | {dummy / adapter:.2f}x |", flush=True)
+    torch.set_num_threads(1)
 
 
 def _training_table(preset: str, adapter_only: bool) -> None:
@@ -164,11 +226,18 @@ def main() -> None:
                         help="the action mode of the env figures (training is always residual)")
     parser.add_argument("--ppo-envs", type=int, nargs="+", metavar="N",
                         help="only PPO's end-to-end rate at these env counts, adapter beside DummyVecEnv")
+    parser.add_argument("--torch-threads", type=_threads, nargs="+", default=[1, 2, os.cpu_count() or 1],
+                        metavar="T", help="with --ppo-envs: torch's intra-op threads, integers or 'all' "
+                        "(default: 1 2 all)")
+    parser.add_argument("--rollout-threads", type=_threads, nargs="+", default=[1, os.cpu_count() or 1],
+                        metavar="R", help="with --ppo-envs: the adapter's simulation threads (nthread), integers "
+                        "or 'all' (default: 1 all)")
+    parser.add_argument("--repeats", type=int, default=REPEATS, help="with --ppo-envs: runs of each cell pair")
     parser.add_argument("--adapter-only", action="store_true",
                         help="train on Puma560SB3VecEnv only, PPO, SAC and TD3 at hyperparams.json's num_envs")
     args = parser.parse_args()
     if args.ppo_envs:
-        _ppo_table(args.preset, args.ppo_envs)
+        _ppo_table(args.preset, args.ppo_envs, args.torch_threads, args.rollout_threads, args.repeats)
         return
     print(f"{os.cpu_count()} cores; {args.preset} preset; one env step = 10 ms of simulated time (10 physics steps); "
           f"best of {REPEATS}")

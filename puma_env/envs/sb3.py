@@ -45,7 +45,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, VecEnvStepReturn
 
-from puma_env.episodes.tracking import OBS_SIZE, TrackingBatch
+from puma_env.episodes.tracking import TrackingBatch
 
 _FLOAT_INFOS = ("itse", "isex", "isey", "time")
 _PER_ARM_ATTRIBUTES = ("np_random",)
@@ -69,7 +69,7 @@ class Puma560SB3VecEnv(VecEnv):
         self.batch = TrackingBatch(num_envs, nthread=nthread, **env_options)
         self.env_options = dict(env_options)
         self.render_mode = None
-        super().__init__(self.batch.num, spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float64),
+        super().__init__(self.batch.num, spaces.Box(-np.inf, np.inf, (self.batch.observation_size,), np.float64),
                          spaces.Box(-1.0, 1.0, (self.batch.action_size,), np.float32))
         self._rngs = [seeding.np_random()[0] for _ in range(self.num_envs)]
         self._actions: np.ndarray | None = None
@@ -100,11 +100,10 @@ class Puma560SB3VecEnv(VecEnv):
         dones = diverged | finished
         obs = b.observations()
         infos = self._infos(np.ones(self.num_envs, bool))
+        for info, cut in zip(infos, (finished & ~diverged).tolist(), strict=True):
+            info["TimeLimit.truncated"] = cut
         for i in np.flatnonzero(dones):
-            infos[i]["TimeLimit.truncated"] = bool(finished[i] and not diverged[i])
             infos[i]["terminal_observation"] = obs[i]
-        for i in np.flatnonzero(~dones):
-            infos[i]["TimeLimit.truncated"] = False
         if dones.any():
             b.restart(dones, [self._rngs[i] for i in np.flatnonzero(dones)])
             restarted = self._infos(dones)
@@ -114,16 +113,16 @@ class Puma560SB3VecEnv(VecEnv):
         return obs, reward.astype(np.float32), dones, infos
 
     def _infos(self, which: np.ndarray) -> list[dict[str, Any]]:
-        """One info dict per arm in `which`, as `Puma560Track-v0` reports it (floats, arrays, a bool)."""
+        """One info dict per arm in `which`, as `Puma560Track-v0` reports it (floats, arrays, a bool).
+
+        Built column by column (`tolist` gives the same Python floats and bools as `float` and `bool` of each
+        element), not key by key per arm: it runs at every step.
+        """
         infos = self.batch.infos()
-        out = []
-        for i in np.flatnonzero(which):
-            info = {key: value[i] for key, value in infos.items()}
-            for key in (*_FLOAT_INFOS, *self.batch.variation):
-                info[key] = float(info[key])
-            info["diverged"] = bool(info["diverged"])
-            out.append(info)
-        return out
+        rows = np.flatnonzero(which)
+        scalars = {*_FLOAT_INFOS, *self.batch.variation, "diverged"}
+        columns = [infos[key][rows].tolist() if key in scalars else list(infos[key][rows]) for key in infos]
+        return [dict(zip(infos, values, strict=True)) for values in zip(*columns, strict=True)]
 
     def close(self) -> None:
         self.batch.close()

@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from puma_env.envs.render import check_camera, check_frame_size, has_display
-from puma_env.episodes.tracking import DIVERGENCE_PENALTY, OBS_SIZE, TrackingBatch
+from puma_env.episodes.tracking import DIVERGENCE_PENALTY, TrackingBatch
 from puma_env.model.checks import real_array
 
 HUMAN_MODES = ["human"] if has_display() else []
@@ -170,7 +170,7 @@ class Puma560TrackEnv(gym.Env):
         self.metadata = {**self.metadata, "render_fps": round(1 / self.batch.control_dt)}
         self.render_mode = render_mode
         self.action_space = spaces.Box(-1.0, 1.0, (self.batch.action_size,), np.float32)
-        self.observation_space = spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float64)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (self.batch.observation_size,), np.float64)
         self._renderer = None
         self._viewer = None
         self._size = (width, height)

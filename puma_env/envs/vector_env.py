@@ -9,7 +9,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from puma_env.episodes.tracking import OBS_SIZE, TrackingBatch
+from puma_env.episodes.tracking import TrackingBatch
 
 
 class Puma560TrackVectorEnv(VectorEnv):
@@ -37,9 +37,9 @@ class Puma560TrackVectorEnv(VectorEnv):
         self.num_envs = self.batch.num
         self.render_mode = None
         self.single_action_space = spaces.Box(-1.0, 1.0, (self.batch.action_size,), np.float32)
-        self.single_observation_space = spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float64)
+        self.single_observation_space = spaces.Box(-np.inf, np.inf, (self.batch.observation_size,), np.float64)
         self.action_space = spaces.Box(-1.0, 1.0, (self.num_envs, self.batch.action_size), np.float32)
-        self.observation_space = spaces.Box(-np.inf, np.inf, (self.num_envs, OBS_SIZE), np.float64)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (self.num_envs, self.batch.observation_size), np.float64)
         self._rngs = [seeding.np_random()[0] for _ in range(self.num_envs)]
         self._autoreset = np.zeros(self.num_envs, bool)
 

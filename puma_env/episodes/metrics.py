@@ -83,6 +83,8 @@ class MetricsAccumulator:
         self.nsteps = 0
         self.last_time = np.full(n, -np.inf)
         self.residuals = np.zeros((n, residual_steps, 6)) if residual_steps else None
+        self.last_tool = np.full((n, 3), np.nan)
+        """(n, 3) m: the tool position at each episode's last sample added (the step-wise views report it)."""
 
     def add(self, time: np.ndarray, q: np.ndarray, qvel: np.ndarray, t: np.ndarray,
             q_ref: np.ndarray, p_ref: np.ndarray, rows: np.ndarray | slice = slice(None)) -> None:
@@ -100,7 +102,9 @@ class MetricsAccumulator:
             if self.residuals is not None:
                 self.residuals[rows, self.nsteps : self.nsteps + len(t)] = e * t[:, None]
             self.ise[rows] += self.h * e2.sum(axis=(1, 2))
-            d = p_ref[None] - tool_position(q)
+            tool = tool_position(q)
+            self.last_tool[rows] = tool[:, -1]
+            d = p_ref[None] - tool
             self.isex[rows] += (d[..., 0] ** 2).sum(axis=1)
             self.isey[rows] += (d[..., 1] ** 2).sum(axis=1)
             late = t >= self.settle_time

@@ -70,7 +70,7 @@ DIVERGENCE_PENALTY = 1e4
 terminates); far below minus any ITSE of a stable episode in this benchmark."""
 OBS_SIZE = 6 * params.NJOINTS + 1
 
-_PROGRESS = ("state", "step_index", "integral", "_last_action", "metrics", "servo_law", "variation")
+_PROGRESS = ("state", "step_index", "integral", "_last_action", "metrics", "servo_law", "variation", "_stack")
 """What an episode in progress is, beyond what the constructor builds: kept by pickling and copying."""
 
 
@@ -89,6 +89,9 @@ class TrackingOptions:
         observation: one of `OBSERVATIONS`, or None (default): "measured" where the servo law holds a
             measurement (`measures_arm`: the hardware preset), else "true". "measured" elsewhere is refused:
             the paper's PID has no sensor model, so there is nothing else to observe.
+        history: how many of the last observations the environment returns, stacked oldest first (a policy's
+            memory of the past K control steps); 1 (default) is the observation of the moment alone. At an
+            episode's start every slot holds its first observation.
     """
 
     action_mode: str = "gains"
@@ -98,8 +101,10 @@ class TrackingOptions:
     initial_noise: float = 0.0
     randomize: Mapping[str, tuple[float, float]] | None = None
     observation: str | None = None
+    history: int = 1
 
     def __post_init__(self) -> None:
+        check_history(self.history)
         check_real("control_dt", self.control_dt, "a positive multiple of the timestep, s")
         check_real("voltage_scale", self.voltage_scale, "a positive number of volts")
         check_real("initial_noise", self.initial_noise, "a non-negative angle in rad")
@@ -113,6 +118,13 @@ class TrackingOptions:
             raise ValueError(f"voltage_scale must be a positive number of volts, got {self.voltage_scale!r}")
         if not (np.isfinite(self.initial_noise) and self.initial_noise >= 0):
             raise ValueError(f"initial_noise must be a non-negative angle in rad, got {self.initial_noise!r}")
+
+
+def check_history(history: object) -> None:
+    """Refuse a `TrackingOptions.history` that is not a positive integer, naming it."""
+    if isinstance(history, bool) or not isinstance(history, int | np.integer) or history < 1:
+        raise ValueError(f"history must be a positive integer (the observations stacked, 1: the current one "
+                         f"alone), got {history!r}")
 
 
 def measures_arm(options: EpisodeOptions) -> bool:
@@ -163,6 +175,7 @@ class TrackingBatch:
         self.initial_noise = float(t.initial_noise)
         self.randomization = None if t.randomize is None else Randomization.of(t.randomize)
         self.observation = default_observation(o) if t.observation is None else t.observation
+        self.history = int(t.history)
         if self.observation == "measured" and not measures_arm(o):
             raise ValueError(f"observation 'measured' needs the servo's measurement (the hardware preset, or a "
                              f"servo with derivative_filter set); preset {o.preset!r} with derivative_filter "
@@ -202,6 +215,8 @@ class TrackingBatch:
         self.integral = np.zeros((self.num, params.NJOINTS))
         self.metrics = MetricsAccumulator(self.num, o.timestep, o.settle_time, o.max_speed)
         self._qpos, self._qvel = state_slices(self.model)
+        self._stack = np.zeros((self.num, self.history, OBS_SIZE))
+        """The last `history` observations of each arm, oldest first (`observations`)."""
 
     def __getstate__(self) -> dict[str, Any]:
         return {"arguments": self._arguments, **{name: getattr(self, name) for name in _PROGRESS}}
@@ -219,6 +234,11 @@ class TrackingBatch:
     @property
     def action_size(self) -> int:
         return 3 * params.NJOINTS if self.action_mode == "gains" else params.NJOINTS
+
+    @property
+    def observation_size(self) -> int:
+        """Entries of one observation as `observations` returns it: `OBS_SIZE` per stacked step."""
+        return self.history * OBS_SIZE
 
     @property
     def nsteps(self) -> int:
@@ -282,7 +302,9 @@ class TrackingBatch:
         self.step_index[which] = 0
         self.integral[which] = 0.0
         self.metrics.restart(which)
+        self.metrics.last_tool[which] = tool_position(states[:, self._qpos])
         self.servo_law.start(states[:, self._qpos], states[:, self._qvel], rows=which)
+        self._stack[which] = self._observe(which)[:, None]
 
     def check_actions(self, actions: np.ndarray) -> np.ndarray:
         a = real_array("actions", actions)
@@ -338,6 +360,8 @@ class TrackingBatch:
             self.integral[g] += o.timestep * (ref.q[k0: k0 + m][None] - q_prev).sum(axis=1)
             self.state[g] = chunk[:, m - 1]
         self.step_index[idx] += length
+        self._stack[idx, :-1] = self._stack[idx, 1:]
+        self._stack[idx, -1] = self._observe(active)
         after = self.metrics.itse[idx].sum(axis=1)
         diverged = self.metrics.diverged[idx]
         reward[idx] = np.where(diverged, -DIVERGENCE_PENALTY, -(after - before))
@@ -391,7 +415,16 @@ class TrackingBatch:
         return states
 
     def observations(self) -> np.ndarray:
-        """(N, 37): q, q̇, q_ref, q̇_ref, e = q_ref - q, ∫e dt (rad, rad/s, rad·s), then t/duration.
+        """(N, `observation_size`): the last `history` observations of each arm (`_observe`), oldest first.
+
+        Each is taken when its step ends (or its episode starts), so a stacked window is what the arm saw at
+        those moments; with history 1 it is the observation of the moment.
+        """
+        return self._stack.reshape(self.num, self.observation_size).copy()
+
+    def _observe(self, which: np.ndarray) -> np.ndarray:
+        """(k, 37) of the arms `which` (bool mask (N,)) now: q, q̇, q_ref, q̇_ref, e = q_ref - q, ∫e dt
+        (rad, rad/s, rad·s), then t/duration.
 
         q_ref and q̇_ref are the reference at the current sample k. With `observation` "true", q and q̇
         are the state at k and ∫e the rectangle rule of the true error over samples 0..k-1. With
@@ -399,12 +432,12 @@ class TrackingBatch:
         the encoder counts at its last sample k-1 (at a reset, the reading of the start), q̇ its filtered
         difference, ∫e its integrator (with its anti-windup and clamp).
         """
-        k = np.minimum(self.step_index, self.nsteps)
+        k = np.minimum(self.step_index[which], self.nsteps)
         if self.observation == "measured":
             law = self.servo_law
-            q, qd, integral = law.last_measurement, law.velocity, law.integral
+            q, qd, integral = law.last_measurement[which], law.velocity[which], law.integral[which]
         else:
-            q, qd, integral = self.state[:, self._qpos], self.state[:, self._qvel], self.integral
+            q, qd, integral = self.state[which][:, self._qpos], self.state[which][:, self._qvel], self.integral[which]
         q_ref, qd_ref = self.setup.reference.q[k], self.setup.reference.qd[k]
         phase = (k / self.nsteps)[:, None]
         return np.concatenate([q, qd, q_ref, qd_ref, q_ref - q, integral, phase], axis=1)
@@ -418,7 +451,7 @@ class TrackingBatch:
             "isex": m.isex.copy(),
             "isey": m.isey.copy(),
             "time": k * self.options.timestep,
-            "tool_position": tool_position(self.state[:, self._qpos]),
+            "tool_position": m.last_tool.copy(),
             "reference_position": self.setup.reference.position[k],
             "diverged": m.diverged.copy(),
             **{name: values.copy() for name, values in self.variation.items()},
