@@ -28,7 +28,8 @@ def add(command: Command, groups: Groups) -> None:
                  "extra; settings: puma_env/envs/hyperparams.json)", g.scenario, g.preset, g.feedforward,
                  seed_options(default=None), g.compute)
     tr.add_argument("--algo", default="ppo", choices=ALGOS,
-                    help="the Stable-Baselines3 algorithm (default: ppo; sac and td3 are off-policy)")
+                    help="the Stable-Baselines3 algorithm (default: ppo; sac and td3 are off-policy; recurrent-ppo is "
+                         "sb3-contrib's RecurrentPPO, an LSTM policy with memory)")
     tr.add_argument("--action-mode", default="residual", choices=ACTION_MODES,
                     help="residual (default): voltages added to the PID at --base-gains; gains: gain scheduling; "
                          "voltage: no PID")
@@ -41,6 +42,12 @@ def add(command: Command, groups: Groups) -> None:
     tr.add_argument("--observation", choices=OBSERVATIONS, help="what the policy sees: 'measured' (the servo's "
                     "encoder angle, filtered derivative and integrator; the hardware preset's default) or 'true' "
                     "(the simulated state; the paper preset's default and only choice)")
+    tr.add_argument("--history", type=positive_int, default=1, metavar="K",
+                    help="the policy sees the last K observations stacked, oldest first (default: 1, the current "
+                         "one alone); recorded with the policy, which is scored with it")
+    tr.add_argument("--torch-threads", type=positive_int, metavar="T",
+                    help="torch's intra-op threads (default: hyperparams.json's torch_threads; a resumed run keeps "
+                         "its own); recorded in policy.json and evaluation.json")
     tr.add_argument("--randomize", type=randomize, metavar="RANGES",
                     help="domain randomization, drawn at every reset of a training arm (never in scoring): "
                          f"'model-error' ({ranges(MODEL_ERROR)}) or NAME=LOW:HIGH[,...] with NAME one of "
@@ -66,7 +73,8 @@ def run(args: argparse.Namespace) -> None:
     summary = train(args.algo, args.action_mode, args.timesteps, trajectory=scenario.pop("trajectory"),
                     disturbance=args.disturbance, seed=args.seed, out=args.out, base_gains=args.base_gains,
                     resume=args.resume, overwrite=args.overwrite, eval_freq=args.eval_freq, nthread=args.nthread,
-                    quiet=args.quiet, preset=args.preset, **options, **common.feedforward(args), **scenario)
+                    torch_threads=args.torch_threads, history=args.history, quiet=args.quiet, preset=args.preset,
+                    **options, **common.feedforward(args), **scenario)
     common.print_policy_scores(summary["scores"])
     print(f"wrote {args.out}/policy.npz, obs_rms.npz, policy.json, base_gains.json, progress.csv and "
           f"evaluation.json")

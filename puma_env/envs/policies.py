@@ -2,8 +2,8 @@
 policy (`puma_env.envs.saved_policy`): the model of an algorithm on an environment, the zero-residual start,
 the reward scaling, and the deterministic episode every score comes from.
 
-SB3 is the optional `rl` extra: it is imported inside the functions that need it, so this module imports
-without it.
+SB3 (and sb3-contrib, for recurrent-ppo) is the optional `rl` extra: it is imported inside the functions that need
+it, so this module imports without it.
 """
 
 from __future__ import annotations
@@ -14,7 +14,9 @@ from typing import Any
 
 import numpy as np
 
-ALGOS = ("ppo", "sac", "td3")
+ALGOS = ("ppo", "sac", "td3", "recurrent-ppo")
+RECURRENT = ("recurrent-ppo",)
+"""The algorithms whose policy has memory (sb3-contrib's RecurrentPPO: an LSTM before the actor and the critic)."""
 POLICY_FORMAT = 2
 """Version of the policy directory's layout (policy.json "format"). Format 2 adds the env steps of the save
 inside `policy.npz` and `obs_rms.npz` (`policy_files.STEP_ARRAY`); format 1 directories still load."""
@@ -32,6 +34,16 @@ def sb3() -> Any:
     return stable_baselines3
 
 
+def sb3_contrib() -> Any:
+    """The sb3_contrib module (RecurrentPPO), or a RuntimeError that says how to install the 'rl' extra."""
+    try:
+        import sb3_contrib
+    except ImportError as err:
+        raise RuntimeError("recurrent-ppo needs sb3-contrib, in the 'rl' extra: pip install torch==2.13.0, then "
+                           "pip install -e '.[rl]'") from err
+    return sb3_contrib
+
+
 def zero_residual(model: Any) -> None:
     """Zero the weights and bias of the layer that outputs the action's mean (Silver et al. 2018, residual RL).
 
@@ -43,14 +55,14 @@ def zero_residual(model: Any) -> None:
     import torch
 
     algo = type(model).__name__
-    if algo == "PPO":
+    if algo in ("PPO", "RecurrentPPO"):
         layer = model.policy.action_net
     elif algo == "SAC":
         layer = model.actor.mu
     elif algo == "TD3":
         layer = [m for m in model.actor.mu if isinstance(m, torch.nn.Linear)][-1]
     else:
-        raise ValueError(f"zero_residual knows PPO, SAC and TD3, got {algo}")
+        raise ValueError(f"zero_residual knows PPO, RecurrentPPO, SAC and TD3, got {algo}")
     with torch.no_grad():
         layer.weight.zero_()
         layer.bias.zero_()
@@ -67,8 +79,11 @@ def build_model(algo: str, venv: Any, seed: int, hp: dict[str, Any], residual: b
     if algo == "td3":
         size = venv.action_space.shape[0]
         kwargs["action_noise"] = NormalActionNoise(np.zeros(size), np.full(size, hp["action_noise_std"]))
-    algo_class = {"ppo": sb3_module.PPO, "sac": sb3_module.SAC, "td3": sb3_module.TD3}[algo]
-    model = algo_class("MlpPolicy", venv, seed=seed, verbose=0, policy_kwargs=copy.deepcopy(hp["policy_kwargs"]),
+    if algo == "recurrent-ppo":
+        algo_class, policy = sb3_contrib().RecurrentPPO, "MlpLstmPolicy"
+    else:
+        algo_class, policy = {"ppo": sb3_module.PPO, "sac": sb3_module.SAC, "td3": sb3_module.TD3}[algo], "MlpPolicy"
+    model = algo_class(policy, venv, seed=seed, verbose=0, policy_kwargs=copy.deepcopy(hp["policy_kwargs"]),
                        device="cpu", **kwargs)
     if algo == "td3" and not (model.gradient_steps > 0 and model.gradient_steps % model.policy_delay == 0):
         raise ValueError(f"td3: gradient_steps must be a positive multiple of policy_delay ({model.policy_delay}), "
@@ -94,17 +109,21 @@ def scaled_reward(venv: Any, scale: float) -> Any:
     return ScaledReward(venv)
 
 
-def rollout(model: Any, venv: Any, normalize: Any = None) -> dict[str, Any]:
+def rollout(model: Any, venv: Any, normalize: Any = None, recurrent: bool = False) -> dict[str, Any]:
     """One deterministic episode of `model` on the one-arm `venv` (seeded 0): its ITSE, ISEX, ISEY and diverged.
 
     A diverged episode scores inf, as in the engine (`puma_env.episodes.metrics`), not the finite sums it had
-    accrued when its state blew up.
+    accrued when its state blew up. A `recurrent` model's state (`RECURRENT`) is carried from step to step, from
+    zero at the episode's start, through SB3's `predict(obs, state, episode_start)`.
     """
     venv.seed(0)
     obs = venv.reset()
+    memory = {"state": None, "episode_start": np.ones(1, bool)} if recurrent else {}
     while True:
-        action, _ = model.predict(obs if normalize is None else normalize(obs), deterministic=True)
+        action, state = model.predict(obs if normalize is None else normalize(obs), deterministic=True, **memory)
         obs, _, done, infos = venv.step(action)
+        if recurrent:
+            memory = {"state": state, "episode_start": done}
         if done[0]:
             info = infos[0]
             diverged = bool(info["diverged"])

@@ -53,10 +53,15 @@ saved before the option existed were trained on the true state, whatever the pre
 REPLAY_BUFFER_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
 
 
+UNRECORDED_HISTORY = 1
+"""The stacked observations (`TrackingOptions.history`) of a policy.json whose env_options name none: policies
+saved before the option existed saw the current observation alone."""
+
+
 def recorded_env_options(env_options: dict[str, Any]) -> dict[str, Any]:
-    """policy.json's env_options as the environment needs them: with the observation the policy saw,
-    `UNRECORDED_OBSERVATION` where the file names none."""
-    return {"observation": UNRECORDED_OBSERVATION, **env_options}
+    """policy.json's env_options as the environment needs them: with the observation the policy saw and how many
+    were stacked, `UNRECORDED_OBSERVATION` and `UNRECORDED_HISTORY` where the file names none."""
+    return {"observation": UNRECORDED_OBSERVATION, "history": UNRECORDED_HISTORY, **env_options}
 
 
 def save_state_dict(path: str | Path, state: dict[str, Any], num_timesteps: int) -> None:

@@ -29,7 +29,15 @@ from typing import Any
 import numpy as np
 
 from puma_env.envs import policy_files
-from puma_env.envs.policies import ALGOS, READABLE_FORMATS, ZeroAction, baseline_label, build_model, rollout
+from puma_env.envs.policies import (
+    ALGOS,
+    READABLE_FORMATS,
+    RECURRENT,
+    ZeroAction,
+    baseline_label,
+    build_model,
+    rollout,
+)
 from puma_env.episodes.gains import read_gains_file, read_json_file
 from puma_env.episodes.pid import GAIN_NAMES, check_gains
 from puma_env.episodes.tracking import ACTION_MODES
@@ -146,25 +154,27 @@ class SavedPolicy:
         return np.clip((obs - r["mean"]) / np.sqrt(r["var"] + r["epsilon"]), -r["clip"], r["clip"])
 
     def predict(self, obs: np.ndarray) -> np.ndarray:
-        """The deterministic actions for raw observations (n, 37)."""
+        """The deterministic actions for raw observations (n, observation size: 37 per stacked step); a recurrent
+        policy acts from a zero state, as at an episode's start (`score` carries its state over the episode)."""
         return self.model.predict(self.normalize(obs), deterministic=True)[0]
 
     def score(self, **overrides: Any) -> dict[str, Any]:
         """One deterministic episode (seed 0) of the nominal environment with the options overridden (trajectory,
         disturbance, payload, randomize, initial_noise, ...); a diverged episode scores inf."""
-        return self._rollout(self.model, self.normalize, overrides)
+        return self._rollout(self.model, self.normalize, overrides, recurrent=self.algo in RECURRENT)
 
     def base_score(self, **overrides: Any) -> dict[str, Any]:
         """Action 0 on the same episode as `score`'s: the base PID in "residual" mode, k0 in "gains", 0 V (no PID,
         the feedforward alone if the options have one) in "voltage"."""
         return self._rollout(ZeroAction(self.model.action_space.shape[0]), None, overrides)
 
-    def _rollout(self, model: Any, normalize: Any, overrides: dict[str, Any]) -> dict[str, Any]:
+    def _rollout(self, model: Any, normalize: Any, overrides: dict[str, Any],
+                 recurrent: bool = False) -> dict[str, Any]:
         from puma_env.envs.sb3 import Puma560SB3VecEnv
 
         venv = Puma560SB3VecEnv(1, nthread=1, **self._options(overrides))
         try:
-            return rollout(model, venv, normalize)
+            return rollout(model, venv, normalize, recurrent)
         finally:
             venv.close()
 

@@ -46,6 +46,7 @@ from puma_env.envs import policy_files
 from puma_env.envs.policies import (
     ALGOS,
     POLICY_FORMAT,
+    RECURRENT,
     ZeroAction,
     baseline_label,
     build_model,
@@ -56,7 +57,7 @@ from puma_env.envs.policies import (
 from puma_env.episodes.engine import Episode
 from puma_env.episodes.gains import load_gains
 from puma_env.episodes.setup import options_record
-from puma_env.episodes.tracking import default_observation, tracking_options
+from puma_env.episodes.tracking import check_history, default_observation, tracking_options
 from puma_env.episodes.trajectories import PathFile
 from puma_env.rundir import run_directory, write_csv, write_text
 
@@ -67,13 +68,15 @@ CHECKPOINT = "checkpoint"
 
 
 def hyperparameters(algo: str) -> dict[str, Any]:
-    """The settings of `algo` from `hyperparams.json`: its entry, with the common `env` and `eval_freq` merged in."""
+    """The settings of `algo` from `hyperparams.json`: its entry, with the common `env`, `eval_freq` and
+    `torch_threads` merged in."""
     if algo not in ALGOS:
         raise ValueError(f"algo must be one of {', '.join(ALGOS)}, got {algo!r}")
     spec = json.loads(HYPERPARAMS_FILE.read_text())
     entry = spec[algo]
     return {"version": spec["version"], "env": {**spec["common"]["env"], **entry.get("env", {})},
-            "eval_freq": spec["common"]["eval_freq"], "hyperparameters": dict(entry["hyperparameters"]),
+            "eval_freq": spec["common"]["eval_freq"], "torch_threads": spec["common"]["torch_threads"],
+            "hyperparameters": dict(entry["hyperparameters"]),
             "policy_kwargs": dict(entry["policy_kwargs"]), "action_noise_std": entry.get("action_noise_std")}
 
 
@@ -123,7 +126,7 @@ class PolicyRun:
 
     def evaluate(self) -> dict[str, Any]:
         """One deterministic episode on a fresh arm, observations normalized with the current statistics."""
-        return rollout(self.model, self.eval_env, self.normalize)
+        return rollout(self.model, self.eval_env, self.normalize, recurrent=self.settings["algo"] in RECURRENT)
 
     # -- files -----------------------------------------------------------------------------------
 
@@ -360,22 +363,33 @@ def train(
     overwrite: bool = False,
     eval_freq: int | None = None,
     nthread: int | None = None,
+    torch_threads: int | None = None,
+    history: int = 1,
     quiet: bool = False,
     **env_options: Any,
 ) -> dict:
     """Train (or continue) a run in `out` and write its files; return `evaluation.json`'s contents.
 
     Args:
-        algo: "ppo", "sac" or "td3".
+        algo: "ppo", "sac", "td3" or "recurrent-ppo" (sb3-contrib's RecurrentPPO: an LSTM policy).
         action_mode: "residual" (voltages added to the PID at `base_gains`), "gains" or "voltage".
         timesteps: env steps of the whole run (a resumed run trains the rest).
         base_gains: the residual's PID: "tuned" (the preset's best committed gains), "untuned", "table1"
             or a gains.json.
         seed: the run's seed (default 0); a resumed run keeps its own and refuses another.
         eval_freq: env steps between evaluations (default: hyperparams.json).
+        nthread: simulation threads of the training arms (default: all cores, at most one per arm).
+        torch_threads: torch's intra-op threads (default: hyperparams.json's `torch_threads`; a resumed run keeps
+            its own unless given), recorded in policy.json and evaluation.json.
+        history: the observations the policy sees, stacked: the last `history` ones (1: the current one alone),
+            `TrackingOptions.history`; recorded in policy.json's env_options, so a saved policy is scored with it.
         env_options: further options of the environment (`gym.make("Puma560Track-v0", **options)`).
     """
     hp = hyperparameters(algo)
+    check_history(history)
+    if torch_threads is not None and (isinstance(torch_threads, bool) or not isinstance(torch_threads, int)
+                                      or torch_threads < 1):
+        raise ValueError(f"torch_threads must be a positive integer, got {torch_threads!r}")
     if int(timesteps) != timesteps or timesteps < 1:
         raise ValueError(f"timesteps must be a positive integer, got {timesteps!r}")
     eval_freq = hp["eval_freq"] if eval_freq is None else int(eval_freq)
@@ -385,25 +399,28 @@ def train(
     import torch
 
     env_options = {"preset": preset, "trajectory": trajectory, "disturbance": disturbance,
-                   "action_mode": action_mode, **env_options}
-    torch.set_num_threads(1)
+                   "action_mode": action_mode, "history": int(history), **env_options}
     out = Path(out)
     # Everything that can refuse the run, before the run directory is touched.
     saved = _saved_settings(out, algo, env_options, seed) if resume else None
     if saved is not None:
+        threads = saved.get("torch_threads", hp["torch_threads"])
         hp, gains, gains_spec = saved["hyperparams"], np.asarray(saved["base_gains"]), saved["base_gains_source"]
         seed = saved["seed"]
         env_options.setdefault("observation", saved["env_options"]["observation"])
     else:
+        threads = hp["torch_threads"]
         gains, gains_spec = base_reference(action_mode, base_gains, preset)
         seed = 0 if seed is None else seed
+    torch_threads = threads if torch_threads is None else torch_threads
+    torch.set_num_threads(torch_threads)
     if action_mode != "gains":
         env_options.setdefault("voltage_scale", hp["env"]["voltage_scale"])
     _, episode_options = tracking_options(**env_options)
     env_options.setdefault("observation", default_observation(episode_options))
     with Episode(episode_options) as episode:
         base = episode.run(gains)
-    settings = _settings(algo, seed, timesteps, env_options, gains, gains_spec, base, hp)
+    settings = _settings(algo, seed, timesteps, env_options, gains, gains_spec, base, hp, torch_threads)
     run = PolicyRun(settings, out, nthread=nthread)
     try:
         with run_directory(out, resume=resume, overwrite=overwrite):
@@ -449,7 +466,7 @@ def _saved_settings(out: Path, algo: str, env_options: dict[str, Any], seed: int
 
 
 def _settings(algo: str, seed: int, timesteps: int, env_options: dict[str, Any], gains: np.ndarray, gains_spec: str,
-              base: Any, hp: dict[str, Any]) -> dict[str, Any]:
+              base: Any, hp: dict[str, Any], torch_threads: int) -> dict[str, Any]:
     """policy.json's contents: everything that rebuilds the run's model and environments."""
     base_itse = float(base.itse[0])
     reward_scale = hp["env"]["reward_scale"]
@@ -460,7 +477,7 @@ def _settings(algo: str, seed: int, timesteps: int, env_options: dict[str, Any],
     settings = {"format": POLICY_FORMAT, "algo": algo, "seed": seed, "timesteps": int(timesteps),
                 "env_options": env_options, "base_gains": gains.tolist(), "base_gains_source": gains_spec,
                 "base_itse": base_itse, "reward_scale": float(reward_scale), "hyperparams": hp,
-                "versions": _versions()}
+                "torch_threads": int(torch_threads), "versions": _versions()}
     try:
         json.dumps(settings, default=_jsonable)
     except TypeError as err:
@@ -487,11 +504,17 @@ def _summary(settings: dict[str, Any], score: dict[str, Any], baseline: dict[str
     label = baseline_label(mode, settings["base_gains_source"], options.get("feedforward"))
     scores = {f"{settings['algo']} policy ({mode})": score, label: baseline}
     return {"algo": settings["algo"], "action_mode": mode, "timesteps": steps, "seed": settings["seed"],
-            "wall_time": wall_time, "env_options": settings["env_options"], "scores": scores}
+            "wall_time": wall_time, "torch_threads": settings["torch_threads"], "env_options": settings["env_options"],
+            "scores": scores}
 
 
 def _versions() -> dict[str, str]:
     import stable_baselines3
     import torch
 
-    return {"stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__}
+    versions = {"stable_baselines3": stable_baselines3.__version__, "torch": torch.__version__}
+    try:
+        import sb3_contrib
+    except ImportError:
+        return versions
+    return {**versions, "sb3_contrib": sb3_contrib.__version__}

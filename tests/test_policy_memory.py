@@ -1,0 +1,202 @@
+"""Policies with memory: stacked observations (`history`) and the recurrent PPO, saved without pickle, scored
+alike by SB3 and by the plain NumPy forward pass (`puma_env.envs.numpy_policy`)."""
+
+import importlib.util
+import json
+import subprocess
+import sys
+import zipfile
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import puma_env  # noqa: F401  (registers Puma560Track-v0)
+from puma_env.episodes.tracking import OBS_SIZE
+
+needs_sb3 = pytest.mark.skipif(importlib.util.find_spec("stable_baselines3") is None
+                               or importlib.util.find_spec("sb3_contrib") is None,
+                               reason="the 'rl' extra is not installed (pip install torch==2.13.0, then "
+                                      "pip install -e '.[rl]')")
+SHORT = {"duration": 0.3}
+"""30 control steps per episode: one PPO rollout (16 arms x 256 steps) crosses many episode starts."""
+NO_SB3 = ("import json, sys\n"
+          "sys.modules.update({name: None for name in ('torch', 'stable_baselines3', 'sb3_contrib')})\n"
+          "from puma_env.envs.numpy_policy import NumpyPolicy\n"
+          "print(json.dumps(NumpyPolicy(sys.argv[1]).score()))\n")
+"""A NumPy-only score in a process where importing torch, SB3 or sb3-contrib fails."""
+
+
+@pytest.fixture(autouse=True)
+def _one_torch_thread():
+    torch = pytest.importorskip("torch") if importlib.util.find_spec("torch") else None
+    if torch is None:
+        yield
+        return
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+def _actions(n, size, steps, seed=0):
+    return np.random.default_rng(seed).uniform(-0.5, 0.5, (steps, n, size)).astype(np.float32)
+
+
+def test_a_stacked_observation_is_the_window_of_the_single_observations_filled_at_each_start():
+    """Reference: the same arms with history 1, their observations windowed by hand."""
+    k, n, steps = 4, 3, 40  # 40 steps cross the 30-step episodes' end: the autoreset refills the window
+    plain = gym.make_vec("Puma560Track-v0", num_envs=n, vectorization_mode="vector_entry_point",
+                         action_mode="residual", **SHORT)
+    stacked = gym.make_vec("Puma560Track-v0", num_envs=n, vectorization_mode="vector_entry_point",
+                           action_mode="residual", history=k, **SHORT)
+    assert stacked.single_observation_space.shape == (k * OBS_SIZE,)
+    seen, _ = plain.reset(seed=0)
+    got, _ = stacked.reset(seed=0)
+    window = [seen] * k
+    np.testing.assert_array_equal(got, np.concatenate(window, axis=1))
+    ends = 0
+    for a in _actions(n, 6, steps):
+        seen, reward, *_ = plain.step(a)
+        got, reward_k, *_ = stacked.step(a)
+        restarted = np.flatnonzero(np.isclose(seen[:, -1], 0.0))  # the phase t/duration is 0 at a start
+        window = [*window[1:], seen]
+        for i in restarted:
+            for slot in window:
+                slot[i] = seen[i]
+        ends += restarted.size
+        np.testing.assert_array_equal(got, np.concatenate(window, axis=1))
+        np.testing.assert_array_equal(reward_k, reward)
+    assert ends == n, "every arm restarted once within the steps"
+    plain.close()
+    stacked.close()
+
+
+@needs_sb3
+def test_the_sb3_adapter_stacks_alike_and_its_terminal_observation_is_the_last_window():
+    from puma_env.envs.sb3 import Puma560SB3VecEnv
+
+    k, n = 3, 2
+    plain = Puma560SB3VecEnv(n, nthread=1, action_mode="residual", **SHORT)
+    stacked = Puma560SB3VecEnv(n, nthread=1, action_mode="residual", history=k, **SHORT)
+    window = [plain.reset()] * k
+    np.testing.assert_array_equal(stacked.reset(), np.concatenate(window, axis=1))
+    ends = 0
+    for a in _actions(n, 6, 35):
+        seen, _, done, infos = plain.step(a)
+        got, _, done_k, infos_k = stacked.step(a)
+        np.testing.assert_array_equal(done_k, done)
+        ends += done.sum()
+        ended = [info.get("terminal_observation", s) for info, s in zip(infos, seen, strict=True)]
+        last = [*window[1:], np.stack(ended)]
+        for i in np.flatnonzero(done):
+            np.testing.assert_array_equal(infos_k[i]["terminal_observation"], np.concatenate(last, axis=1)[i])
+        window = [np.where(done[:, None], seen, w) for w in last[:-1]] + [seen]
+        np.testing.assert_array_equal(got, np.concatenate(window, axis=1))
+    assert ends == n, "the 30th step ended both episodes"
+    plain.close()
+    stacked.close()
+
+
+@pytest.mark.parametrize("bad", [0, -2, 2.5, True, "4", None])
+def test_a_history_that_is_not_a_positive_integer_is_refused_naming_it(bad):
+    with pytest.raises(ValueError, match=rf"history must be a positive integer .*got {bad!r}"):
+        gym.make("Puma560Track-v0", history=bad)
+
+
+def test_train_refuses_a_bad_history_before_touching_the_run_directory(tmp_path):
+    from puma_env.envs.train import train
+
+    with pytest.raises(ValueError, match=r"history must be a positive integer .*got 0"):
+        train("ppo", out=tmp_path / "run", history=0)
+    assert not (tmp_path / "run").exists()
+    done = subprocess.run([sys.executable, "-m", "puma_env.cli", "train", "--history", "0", "--out",
+                           str(tmp_path / "cli")], capture_output=True, text=True)
+    assert done.returncode != 0 and "--history" in done.stderr and "must be a positive integer, got 0" in done.stderr
+    assert not (tmp_path / "cli").exists()
+
+
+def _saved_without_pickle(out):
+    for name in ("policy.npz", "obs_rms.npz"):
+        assert zipfile.is_zipfile(out / name)
+        with np.load(out / name, allow_pickle=False) as f:  # raises if an object array (a pickle) is inside
+            assert f.files
+
+
+def _numpy_score_without_sb3(out):
+    done = subprocess.run([sys.executable, "-c", NO_SB3, str(out)], capture_output=True, text=True, check=True)
+    return json.loads(done.stdout)
+
+
+def _evaluate_command(out):
+    shown = subprocess.run([sys.executable, "-m", "puma_env.cli", "evaluate", "--policy", str(out)],
+                           capture_output=True, text=True, check=True)
+    return shown.stdout
+
+
+@needs_sb3
+def test_a_history_4_policy_saves_loads_and_scores_the_same_in_numpy_without_sb3_as_in_evaluate(tmp_path):
+    from puma_env.envs.numpy_policy import NumpyPolicy
+    from puma_env.envs.saved_policy import load_policy
+    from puma_env.envs.train import train
+
+    out = tmp_path / "h4"
+    summary = train("ppo", "residual", 4096, out=out, eval_freq=4096, quiet=True, history=4, seed=1, **SHORT)
+    _saved_without_pickle(out)
+    settings = json.loads((out / "policy.json").read_text())
+    assert settings["env_options"]["history"] == 4 and summary["env_options"]["history"] == 4
+    assert settings["torch_threads"] == summary["torch_threads"] == 1
+    policy = load_policy(out)
+    assert policy.obs_rms["mean"].shape == (4 * OBS_SIZE,)
+    trained = summary["scores"]["ppo policy (residual)"]
+    assert policy.score()["itse"] == trained["itse"]
+    assert trained["itse"] != summary["scores"]["base PID (tuned)"]["itse"], "one update moved the policy"
+    # The forward pass itself: NumPy's actions are SB3's, to float32 rounding, on observations about the data's.
+    rms = policy.obs_rms
+    obs = np.random.default_rng(0).normal(size=(64, 4 * OBS_SIZE)) * np.sqrt(rms["var"]) + rms["mean"]
+    mine = NumpyPolicy(out).act(obs)[0]
+    np.testing.assert_allclose(mine, policy.predict(obs), rtol=0, atol=1e-6)
+    assert np.abs(mine).max() > 1e-4, "actions away from zero, so the comparison checks the weights"
+    numpy_score = _numpy_score_without_sb3(out)
+    assert numpy_score["itse"] == pytest.approx(trained["itse"], rel=1e-9)
+    assert f"{numpy_score['itse']:.6g}" in _evaluate_command(out)
+
+
+@needs_sb3
+def test_a_recurrent_ppo_policy_carries_its_lstm_state_saves_without_pickle_resumes_and_scores_the_same_in_numpy(
+        tmp_path):
+    from puma_env.envs.numpy_policy import NumpyPolicy
+    from puma_env.envs.policy_files import latest_checkpoint
+    from puma_env.envs.saved_policy import load_policy
+    from puma_env.envs.train import train
+
+    out = tmp_path / "lstm"
+    train("recurrent-ppo", "residual", 4096, out=out, eval_freq=4096, quiet=True, **SHORT)
+    _saved_without_pickle(out)
+    with np.load(out / "policy.npz", allow_pickle=False) as f:
+        assert {"lstm_actor.weight_ih_l0", "lstm_actor.weight_hh_l0", "lstm_critic.weight_hh_l0"} <= set(f.files)
+    summary = train("recurrent-ppo", "residual", 8192, out=out, eval_freq=4096, quiet=True, resume=True, **SHORT)
+    assert latest_checkpoint(out / "checkpoint")[1] == 8192
+    trained = summary["scores"]["recurrent-ppo policy (residual)"]
+    policy = load_policy(out)
+    assert policy.score()["itse"] == trained["itse"]
+
+    # Step by step: SB3's recurrent predict with its state carried, and reset by an episode start, against NumPy's.
+    mine = NumpyPolicy(out)
+    rms = policy.obs_rms
+    obs = np.random.default_rng(1).normal(size=(12, 2, OBS_SIZE)) * np.sqrt(rms["var"]) + rms["mean"]
+    starts = np.zeros((12, 2), bool)
+    starts[0] = True
+    starts[7, 1] = True
+    theirs_state, my_state, stateless = None, None, []
+    for o, start in zip(obs, starts, strict=True):
+        theirs, theirs_state = policy.model.predict(policy.normalize(o), state=theirs_state, episode_start=start,
+                                                    deterministic=True)
+        action, my_state = mine.act(o, my_state, start)
+        np.testing.assert_allclose(action, theirs, rtol=0, atol=1e-6)
+        stateless.append(mine.act(o, None, np.ones(2, bool))[0])
+    assert np.abs(np.array(stateless[1:]) - action).max() > 0, "the state changes the actions"
+
+    numpy_score = _numpy_score_without_sb3(out)
+    assert numpy_score["itse"] == pytest.approx(trained["itse"], rel=1e-9)
+    assert f"{numpy_score['itse']:.6g}" in _evaluate_command(out)
