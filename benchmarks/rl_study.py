@@ -10,7 +10,12 @@ directory of `puma560 train` with its checkpoint), `--jobs` at a time, each on o
   others);
 * per preset, the best of them (lowest median final ITSE) again as a residual over the base PID plus the
   inverse-dynamics feedforward, trained under model error (`KINDS["residual+ff"]`: payload, link masses,
-  friction and the disturbance drawn at every reset), unless `--no-feedforward-residual`;
+  friction and the disturbance drawn at every reset), unless `--no-feedforward-residual`. This model-error
+  setting can instead run the algorithms `--ff-algos` (recurrent-ppo among them: a policy with memory), each
+  with every stacked observation count of `--history` (1: the observation of the moment), and take further
+  env options (`--env-option KEY=VALUE`, e.g. an episode option of the controller under the residual), which
+  reach its training, its baseline and its scoring alike; each combination is a run kind of its own
+  (`_variant`: e.g. "residual+ff+h4+observer=dob");
 * per preset, the best algorithm again in "gains" and "voltage" modes, unless `--no-modes`;
 * per preset, the per-joint tuner on the same scenario (for the cost comparison).
 
@@ -33,6 +38,8 @@ resumes from its last evaluation's checkpoint.
     python benchmarks/rl_study.py --out docs/results/rl --jobs 2        # the study
     python benchmarks/rl_study.py --out /tmp/pilot --presets hardware --algos ppo --seeds 1 \\
         --budget ppo=40960 --no-modes                                    # a pilot
+    python benchmarks/rl_study.py --out /tmp/memory --presets hardware --algos ppo --no-modes \\
+        --ff-algos ppo recurrent-ppo --history 1 4 16                    # residuals with memory under model error
 """
 
 from __future__ import annotations
@@ -40,6 +47,7 @@ from __future__ import annotations
 import argparse
 import csv
 import datetime
+import itertools
 import json
 import logging
 import shlex
@@ -66,9 +74,12 @@ log = logging.getLogger("rl_study")
 
 SCENARIO = {"trajectory": "butterfly", "disturbance": True}
 """The main scenario: every run trains and is evaluated on it."""
-TIMESTEPS = {"ppo": 300_000, "sac": 60_000, "td3": 60_000}
+TIMESTEPS = {"ppo": 300_000, "sac": 60_000, "td3": 60_000, "recurrent-ppo": 300_000}
 """Default env steps per run (the committed paper rows' budgets): 477 butterfly episodes for PPO, 95 for SAC and
-TD3, whose 4 gradient steps per step of 16 arms make them 5-10x slower per env step (`--budget` sets others)."""
+TD3, whose 4 gradient steps per step of 16 arms make them 5-10x slower per env step (`--budget` sets others);
+recurrent-ppo as PPO, whose settings it shares."""
+STUDY_ALGOS = ("ppo", "sac", "td3")
+"""The algorithms of the residual runs unless `--algos` names others: those without memory."""
 SEEDS = 3
 TARGET_GAIN = 0.3
 """The study's target: a residual's median ITSE at least 30% below its base's (the tuned PID, or the tuned PID +
@@ -88,6 +99,47 @@ BASE_OF = {"residual": "tuned PID", "residual+ff": "tuned PID + feedforward", "g
            "voltage": "tuned PID"}
 """The baseline each kind of run is measured against: the controller it starts from (gains and voltage runs: the
 tuned PID they would replace)."""
+
+
+def _variant(mode: str) -> tuple[str, int, dict[str, object]]:
+    """(kind, stacked observations, env options) of a run's mode: a kind of `KINDS` or "gains" / "voltage",
+    then "+h<K>" for `history` K > 1 and "+KEY=VALUE" per env option (the value as JSON, else a string), in the
+    order `_mode_of` writes them."""
+    kind = next((k for k in sorted(KINDS, key=len, reverse=True) if mode == k or mode.startswith(k + "+")), mode)
+    history, options = 1, {}
+    for token in filter(None, mode[len(kind):].split("+")):
+        key, sep, value = token.partition("=")
+        if sep:
+            options[key] = _option_value(value)
+        else:
+            history = int(token.removeprefix("h"))
+    return kind, history, options
+
+
+def _mode_of(kind: str, history: int, options: dict[str, object]) -> str:
+    """The mode naming a kind of run with `history` stacked observations and further env options (`_variant`)."""
+    return kind + (f"+h{history}" if history > 1 else "") + "".join(f"+{k}={_text(v)}"
+                                                                       for k, v in sorted(options.items()))
+
+
+def _text(value: object) -> str:
+    """An env option's value as `_option_value` reads it back: a string as it is, anything else as JSON."""
+    return value if isinstance(value, str) else json.dumps(value)
+
+
+def _option_value(text: str) -> object:
+    """An env option's value from the command line: a JSON number, boolean or null as such, else the string."""
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def _base_of(mode: str) -> str:
+    """The baseline of a mode: its kind's (`BASE_OF`), with its env options (e.g. "tuned PID + feedforward +
+    observer=dob")."""
+    kind, _, options = _variant(mode)
+    return BASE_OF[kind] + "".join(f" + {k}={_text(v)}" for k, v in sorted(options.items()))
 SCENARIOS = {
     "butterfly+D (training)": {},
     "circle+D": {"trajectory": "circle"},
@@ -122,7 +174,8 @@ def study_base(out: Path, preset: str) -> Path:
 
 
 def _slug(mode: str) -> str:
-    return mode.replace("+", "-")
+    """A mode as part of a directory name: "+", "=" and ":" become "-"."""
+    return mode.replace("+", "-").replace("=", "-").replace(":", "-")
 
 
 def _run_dir(runs: Path, preset: str, algo: str, mode: str, seed: int) -> Path:
@@ -131,12 +184,11 @@ def _run_dir(runs: Path, preset: str, algo: str, mode: str, seed: int) -> Path:
 
 def _train_one(where: Path, base: Path, preset: str, algo: str, mode: str, seed: int, timesteps: int) -> str:
     """One run, in a worker process of its own: one simulation thread, one torch thread, no progress bar."""
-    import torch
-
-    torch.set_num_threads(1)
-    action_mode = "residual" if mode in KINDS else mode
+    kind, history, options = _variant(mode)
+    action_mode = "residual" if kind in KINDS else kind
     summary = train(algo, action_mode, timesteps, preset=preset, base_gains=str(base), seed=seed, out=where,
-                    resume=True, quiet=True, nthread=1, **SCENARIO, **KINDS.get(mode, {}))
+                    resume=True, quiet=True, nthread=1, torch_threads=1, history=history, **SCENARIO,
+                    **KINDS.get(kind, {}), **options)
     return f"{where.name}: eval ITSE {next(iter(summary['scores'].values()))['itse']:.4g} after {timesteps:,} steps"
 
 
@@ -169,6 +221,22 @@ def _budgets(pairs: list[str]) -> dict[str, int]:
     return budget
 
 
+def _history(text: str) -> int:
+    """A `--history` count: a positive integer."""
+    if not text.isdigit() or int(text) < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer (observations stacked), got {text!r}")
+    return int(text)
+
+
+def _env_option(text: str) -> tuple[str, object]:
+    """A `--env-option KEY=VALUE` pair; "+" in either would break the run's mode (`_variant`)."""
+    key, sep, value = text.partition("=")
+    if not sep or not key.isidentifier() or not value or "+" in value:
+        raise argparse.ArgumentTypeError(f"must be KEY=VALUE with KEY an option name and a VALUE without '+', "
+                                         f"got {text!r}")
+    return key, _option_value(value)
+
+
 def _final(run: Path) -> dict[str, float]:
     rows = read_progress(run / "progress.csv")
     last = rows[-1]
@@ -187,11 +255,19 @@ BASELINES = {"untuned PID": ("untuned", None), "tuned PID": ("base", None),
 study's residual base (`study_base`)."""
 
 
-def _baselines(preset: str, base: Path) -> dict[str, float]:
+def _baselines(preset: str, base: Path, modes: list[str]) -> dict[str, float]:
+    """`BASELINES` on the main scenario, then the base of each mode with env options (`_base_of`)."""
     scores = {}
     for label, (spec, feedforward) in BASELINES.items():
         with Episode(preset=preset, feedforward=feedforward, **SCENARIO) as episode:
             scores[label] = float(episode.run(load_gains(str(base) if spec == "base" else spec, preset)).itse[0])
+    for mode in modes:
+        kind, _, options = _variant(mode)
+        label = _base_of(mode)
+        if label not in scores:
+            spec, feedforward = BASELINES[BASE_OF[kind]]
+            with Episode(preset=preset, feedforward=feedforward, **SCENARIO, **options) as episode:
+                scores[label] = float(episode.run(load_gains(str(base), preset)).itse[0])
     return scores
 
 
@@ -204,11 +280,12 @@ def _learning_curves(out: Path, preset: str, groups: dict[str, list[Path]], base
     whole, near = fig.subplots(1, 2)
     for label, runs in groups.items():
         steps, values = _curves(runs)
-        for ax, scale in ((whole, 1.0), (near, baselines[BASE_OF[_mode(label)]])):
+        for ax, scale in ((whole, 1.0), (near, baselines[_base_of(_mode(label))])):
             line, = ax.plot(steps, np.median(values, axis=0) / scale, label=f"{label} (median of {len(runs)})")
             ax.fill_between(steps, values.min(axis=0) / scale, values.max(axis=0) / scale, color=line.get_color(),
                             alpha=0.2)
-    for (label, itse), style in zip(baselines.items(), (":", "--", "-."), strict=True):
+    for (label, itse), style in zip(baselines.items(), itertools.cycle((":", "--", "-.", (0, (3, 1, 1, 1)))),
+                                    strict=False):
         whole.axhline(itse, color="k", linestyle=style, label=f"{label} ({itse:.4g})")
     near.axhline(1.0, color="k", linestyle="--", label="the run's base (residual+ff: tuned PID + feedforward; the "
                  "others: tuned PID)")
@@ -259,15 +336,19 @@ def _robustness(groups: dict[str, list[Path]]) -> dict[str, dict[str, list[float
     """{scenario: {run label (policy ITSE per seed) or "tuned PID" / "tuned PID + feedforward": [ITSE]}}, every
     score a step-wise episode of `SCENARIOS`' options, randomization off.
 
-    The two baselines are action 0 of a policy over the plain base PID, with and without the feedforward, so
-    that they run on the same episodes as the policies.
+    The baselines are action 0 of a policy over the plain base PID, with and without the feedforward (and with
+    the feedforward and the env options of each mode that has some), so that they run on the same episodes as
+    the policies.
     """
     policies = {label: [load_policy(r) for r in runs] for label, runs in groups.items()}
     reference = next(loaded[0] for label, loaded in policies.items() if _mode(label) == "residual")
+    extra = {_base_of(_mode(label)): _variant(_mode(label))[2] for label in groups if _variant(_mode(label))[2]}
     table: dict[str, dict[str, list[float]]] = {}
     for name, overrides in SCENARIOS.items():
         row = {"tuned PID": [reference.base_score(**overrides)["itse"]],
-               "tuned PID + feedforward": [reference.base_score(**overrides, feedforward=FEEDFORWARD)["itse"]]}
+               "tuned PID + feedforward": [reference.base_score(**overrides, feedforward=FEEDFORWARD)["itse"]],
+               **{base: [reference.base_score(**overrides, feedforward=FEEDFORWARD, **options)["itse"]]
+                  for base, options in extra.items()}}
         for label, loaded in policies.items():
             row[label] = [policy.score(**overrides)["itse"] for policy in loaded]
         table[name] = row
@@ -284,12 +365,13 @@ def _robustness_lines(table: dict[str, dict[str, list[float]]]) -> list[str]:
 
 
 def _best_of_kinds(finals_of: dict[str, list[dict[str, float]]]) -> dict[str, str]:
-    """{residual kind: the label of its run with the lowest median final ITSE}, for the kinds that ran."""
+    """{residual mode (a kind of `KINDS`, or a variant of one): the label of its run with the lowest median final
+    ITSE}, for the modes that ran."""
     best = {}
-    for kind in KINDS:
-        labels = [label for label in finals_of if _mode(label) == kind]
-        if labels:
-            best[kind] = min(labels, key=lambda label: np.median([f["itse"] for f in finals_of[label]]))
+    modes = dict.fromkeys(_mode(label) for label in finals_of if _variant(_mode(label))[0] in KINDS)
+    for mode in modes:
+        labels = [label for label in finals_of if _mode(label) == mode]
+        best[mode] = min(labels, key=lambda label: np.median([f["itse"] for f in finals_of[label]]))
     return best
 
 
@@ -297,18 +379,18 @@ def _target_lines(finals_of: dict[str, list[dict[str, float]]], baselines: dict[
                   table: dict[str, dict[str, list[float]]]) -> list[str]:
     """The study's targets for the residual kinds (median over seeds), met or missed and by how much."""
     lines = []
-    for kind, best in _best_of_kinds(finals_of).items():
+    for mode, best in _best_of_kinds(finals_of).items():
+        kind = _variant(mode)[0]
         itse = float(np.median([f["itse"] for f in finals_of[best]]))
-        base = BASE_OF[kind]
+        base = _base_of(mode)
         goal = (1.0 - TARGET_GAIN) * baselines[base]
         verdict = "met" if itse <= goal else f"missed: {100 * (itse / goal - 1):.1f}% above the target"
         line = (f"* {best}: median ITSE {itse:.4g} on butterfly+D, {100 * (itse / baselines[base] - 1):+.1f}% "
                 f"against the {base} ({baselines[base]:.4g}); target {goal:.4g} (30% below): {verdict}.")
         if kind == "residual+ff":
-            worse = [name for name, row in table.items()
-                     if np.median(row[best]) >= np.median(row["tuned PID + feedforward"])]
-            line += (" Lower than the tuned PID + feedforward on every robustness scenario." if not worse else
-                     f" Not lower than the tuned PID + feedforward on: {', '.join(worse)}.")
+            worse = [name for name, row in table.items() if np.median(row[best]) >= np.median(row[base])]
+            line += (f" Lower than the {base} on every robustness scenario." if not worse else
+                     f" Not lower than the {base} on: {', '.join(worse)}.")
         lines.append(line)
     return lines
 
@@ -323,7 +405,11 @@ def _measured(args: argparse.Namespace, preset: str, algos: list[str]) -> list[s
             *([f"* residual+ff: the {FEEDFORWARD} feedforward of the nominal model under the residual, trained under "
                f"`--randomize model-error` ({', '.join(f'{k} {lo:g}-{hi:g}' for k, (lo, hi) in MODEL_ERROR.items())}"
                f"), {KINDS['residual+ff']['voltage_scale']:g} V per unit of action (`KINDS` in "
-               "benchmarks/rl_study.py)"] if args.feedforward_residual else []), ""]
+               "benchmarks/rl_study.py); algorithms: "
+               f"{', '.join(args.ff_algos) if args.ff_algos else 'the best of the residual runs'}; stacked "
+               f"observations: {', '.join(map(str, args.history))}; env options: "
+               f"{', '.join(f'{k}={_text(v)}' for k, v in sorted(args.env_options.items())) or 'none'}"]
+              if args.feedforward_residual else []), ""]
 
 
 def _provenance(args: argparse.Namespace) -> list[str]:
@@ -353,11 +439,11 @@ def _section(args: argparse.Namespace, preset: str,
     out = Path(args.out)
     rows: dict[str, list] = {name: [] for name in WRITTEN_CSV}
     base = study_base(out, preset)
-    baselines = _baselines(preset, base)
     groups: dict[str, list[Path]] = {}
     for (p, algo, mode, _seed), run in where.items():
         if p == preset:
             groups.setdefault(f"{algo} {mode}", []).append(run)
+    baselines = _baselines(preset, base, [_mode(label) for label in groups])
     finals_of = {label: [_final(r) for r in runs] for label, runs in groups.items()}
     figure = _learning_curves(out, preset, groups, baselines)
     table = _robustness(groups)
@@ -374,7 +460,7 @@ def _section(args: argparse.Namespace, preset: str,
         itse = float(np.median([f["itse"] for f in fs]))
         wall = float(np.median([f["wall_time"] for f in fs]))
         rate = float(np.median([f["steps_per_second"] for f in fs]))
-        base_label = BASE_OF[_mode(label)]
+        base_label = _base_of(_mode(label))
         change = 100.0 * (itse / baselines[base_label] - 1.0)
         lines.append(f"| {label} | {' | '.join(cells)} | {wall:.0f} | {rate:,.0f} | {change:+.1f}% ({base_label}) |")
         rows["final.csv"] += [[preset, label, i, f["itse"], f["isex"], f["isey"], f["wall_time"], f["env_steps"]]
@@ -389,9 +475,9 @@ def _section(args: argparse.Namespace, preset: str,
         for label in groups:
             rows["robustness.csv"] += [[preset, label, name, i, itse, row["tuned PID"][0],
                                         row["tuned PID + feedforward"][0]] for i, itse in enumerate(row[label])]
-    for kind, best in _best_of_kinds(finals_of).items():
+    for mode, best in _best_of_kinds(finals_of).items():
         best_run = min(groups[best], key=lambda r: _final(r)["itse"])
-        target = out / "policies" / f"{preset}-{best.split()[0]}-{_slug(kind)}"
+        target = out / "policies" / f"{preset}-{best.split()[0]}-{_slug(mode)}"
         target.mkdir(parents=True, exist_ok=True)
         for name in POLICY_FILES:
             shutil.copy2(best_run / name, target / name)
@@ -408,7 +494,7 @@ def _section(args: argparse.Namespace, preset: str,
               f"below the same ITSE (inf: not within its {TUNER_EPISODES} episodes).", "",
               "| run | final ITSE | RL episodes | per-joint tuner episodes |", "|---|---|---|---|"]
     for label, itse in medians.items():
-        if itse >= baselines[BASE_OF[_mode(label)]]:
+        if itse >= baselines[_base_of(_mode(label))]:
             lines.append(f"| {label} | {itse:.4g} | no gain over its base | {tuner[label]:.0f} |")
             rows["cost.csv"].append([preset, label, itse, float("nan"), tuner[label]])
             continue
@@ -462,6 +548,14 @@ def _kept_rows(path: Path, presets: list[str]) -> list[list[str]]:
         return [row for row in list(csv.reader(fh))[1:] if row[0] not in presets]
 
 
+def _model_error_specs(args: argparse.Namespace, best: dict[str, str]) -> list[tuple[str, str, str, int]]:
+    """The model-error setting's runs (preset, algo, mode, seed): `--ff-algos` (default: each preset's best
+    residual algorithm) x `--history` x seeds, each mode with the `--env-option`s (`_mode_of`)."""
+    modes = [_mode_of("residual+ff", history, args.env_options) for history in args.history]
+    return [(preset, algo, mode, seed) for preset in args.presets for algo in (args.ff_algos or [best[preset]])
+            for mode in modes for seed in range(args.seeds)]
+
+
 def study(args: argparse.Namespace) -> Path:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -471,9 +565,7 @@ def study(args: argparse.Namespace) -> Path:
     finals = {spec: _final(run) for spec, run in where.items()}
     best = {preset: min(args.algos, key=lambda a, p=preset: np.median(
         [finals[(p, a, "residual", s)]["itse"] for s in range(args.seeds)])) for preset in args.presets}
-    later = []
-    if args.feedforward_residual:
-        later += [(preset, best[preset], "residual+ff", seed) for preset in args.presets for seed in range(args.seeds)]
+    later = _model_error_specs(args, best) if args.feedforward_residual else []
     where.update(_train_all(later, args))
     if args.modes:
         modes = [(preset, best[preset], mode, seed) for preset in args.presets for mode in ("gains", "voltage")
@@ -525,7 +617,8 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", default="docs/results/rl")
     parser.add_argument("--presets", nargs="+", default=list(PRESETS), choices=PRESETS)
-    parser.add_argument("--algos", nargs="+", default=list(ALGOS), choices=ALGOS)
+    parser.add_argument("--algos", nargs="+", default=list(STUDY_ALGOS), choices=ALGOS,
+                        help=f"the residual runs' algorithms (default: {' '.join(STUDY_ALGOS)})")
     parser.add_argument("--seeds", type=int, default=SEEDS)
     parser.add_argument("--budget", nargs="+", default=[], metavar="ALGO=STEPS",
                         help="env steps of each run of ALGO (default: TIMESTEPS)")
@@ -536,6 +629,14 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--feedforward-residual", action=argparse.BooleanOptionalAction, default=True,
                         help="also the best algorithm's residual over the tuned PID + feedforward, trained under "
                              "model error")
+    parser.add_argument("--ff-algos", nargs="+", choices=ALGOS, metavar="ALGO",
+                        help="the model-error setting's algorithms, recurrent-ppo among them (default: the best of "
+                             "the residual runs)")
+    parser.add_argument("--history", nargs="+", type=_history, default=[1], metavar="K",
+                        help="the model-error setting's stacked observations: a run kind per K (default: 1)")
+    parser.add_argument("--env-option", action="append", type=_env_option, default=[], metavar="KEY=VALUE",
+                        help="an env option of the model-error setting's runs, their baseline and their scoring "
+                             "(e.g. observer=dob); VALUE as JSON, else a string; repeatable")
     parser.add_argument("--modes", action=argparse.BooleanOptionalAction, default=True,
                         help="also run the best algorithm in gains and voltage modes")
     parser.add_argument("--reason", help="why this study runs its presets again, for the report's opening (a study "
@@ -545,6 +646,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     args.argv = argv
     args.budget = _budgets(args.budget)
+    args.env_options = dict(args.env_option)
     if args.runs is None:
         args.runs = Path(args.out) / "runs"
     logging.basicConfig(level=logging.WARNING if args.quiet else logging.INFO, format="%(message)s")

@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 import zipfile
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -200,3 +201,54 @@ def test_a_recurrent_ppo_policy_carries_its_lstm_state_saves_without_pickle_resu
     numpy_score = _numpy_score_without_sb3(out)
     assert numpy_score["itse"] == pytest.approx(trained["itse"], rel=1e-9)
     assert f"{numpy_score['itse']:.6g}" in _evaluate_command(out)
+
+
+def _study():
+    spec = importlib.util.spec_from_file_location("rl_study", Path(__file__).parents[1] / "benchmarks/rl_study.py")
+    study = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(study)
+    return study
+
+
+def test_the_study_runs_its_model_error_setting_per_algorithm_and_history_with_the_env_options_passed_through():
+    import argparse
+
+    study = _study()
+    parser_args = ["--presets", "hardware", "--seeds", "2", "--ff-algos", "ppo", "recurrent-ppo", "--history", "1",
+                   "4", "--env-option", "observer=dob:30", "--env-option", "initial_noise=0.01"]
+    captured = {}
+
+    def run(args):
+        captured["args"] = args
+        return Path("REPORT.md")
+
+    real = study.study
+    study.study = run
+    try:
+        study.main([*parser_args, "--quiet"])
+    finally:
+        study.study = real
+    args = captured["args"]
+    assert args.env_options == {"observer": "dob:30", "initial_noise": 0.01}
+    specs = study._model_error_specs(args, {"hardware": "sac"})
+    modes = ["residual+ff+initial_noise=0.01+observer=dob:30", "residual+ff+h4+initial_noise=0.01+observer=dob:30"]
+    assert specs == [("hardware", algo, mode, seed) for algo in ("ppo", "recurrent-ppo") for mode in modes
+                     for seed in (0, 1)]
+    assert study._variant(modes[1]) == ("residual+ff", 4, {"initial_noise": 0.01, "observer": "dob:30"})
+    assert study._variant("residual+ff") == ("residual+ff", 1, {})
+    assert study._variant("gains") == ("gains", 1, {})
+    assert study._base_of(modes[0]) == "tuned PID + feedforward + initial_noise=0.01 + observer=dob:30"
+    assert study._slug(modes[1]) == "residual-ff-h4-initial_noise-0.01-observer-dob-30"
+    assert study._model_error_specs(argparse.Namespace(presets=["paper"], ff_algos=None, history=[1], env_options={},
+                                                       seeds=1), {"paper": "td3"}) == [("paper", "td3",
+                                                                                        "residual+ff", 0)]
+
+
+@pytest.mark.parametrize(("flag", "value", "message"), [("--history", "0", "must be a positive integer"),
+                                                        ("--env-option", "observer", "must be KEY=VALUE"),
+                                                        ("--env-option", "a=1+2", "without '+'")])
+def test_the_study_refuses_a_bad_history_or_env_option_naming_it(flag, value, message, capsys):
+    with pytest.raises(SystemExit):
+        _study().main([flag, value])
+    err = capsys.readouterr().err
+    assert message in err and repr(value) in err
