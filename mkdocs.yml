@@ -99,5 +99,6 @@ nav:
       - "Reproduction, paper preset": results/REPORT.md
       - "Reproduction, hardware preset": results/hardware/REPORT.md
       - Learned controllers: results/rl/REPORT.md
+      - Training speed: results/rl/SPEED.md
       - The hardware preset, measured: hardware.md
       - Tuners, measured: tuners.md
