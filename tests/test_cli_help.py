@@ -29,6 +29,10 @@ NEWLY_DOCUMENTED = {"tune": "--method", "render": "--fps", "train": "--algo", "r
 """#43: the options that had no help."""
 STEPPING_KEYS = ("timestep, inductance,", "timestep, substeps, integrator, actearly, inductance,")
 """#41: the plant's stepping options among the `--option` keys (every command with the scenario flags)."""
+TRAIN_ALGOS = ("--algo {ppo,sac,td3}", "--algo {ppo,sac,td3,recurrent-ppo}")
+"""#44: train's recurrent-ppo."""
+TRAIN_FLAGS = (("--history", "--torch-threads"), "--randomize RANGES")
+"""#44: train's new options, listed before this one."""
 
 
 def _flat(text: str) -> str:
@@ -52,6 +56,17 @@ def _with_help(text: str, command: argparse.ArgumentParser, flag: str) -> str:
     return usage + sep + options.replace(shown, f"{shown} {action.help}", 1)
 
 
+def _with_options(text: str, command: argparse.ArgumentParser, flags: tuple[str, ...], before: str) -> str:
+    """The baseline's text with the options `flags` added, in the usage and with their help, before `before`."""
+    actions = [next(a for a in command._actions if flag in a.option_strings) for flag in flags]
+    text = text.replace(f"[{before}]", " ".join(f"[{a.option_strings[0]} {a.metavar}]" for a in actions)
+                        + f" [{before}]", 1)
+    usage, sep, options = text.partition(" options: ")
+    assert f"{before} " in options, f"{before} is not listed in the baseline's options"
+    listed = " ".join(f"{a.option_strings[0]} {a.metavar} {_flat(a.help)}" for a in actions)
+    return usage + sep + options.replace(f"{before} ", f"{listed} {before} ", 1)
+
+
 def expected_help(path: str, baseline: str, parser: argparse.ArgumentParser) -> str:
     """cec84dc's help of the command at `path` ("" for the program) with the allowed changes made."""
     text = _flat(baseline)
@@ -63,6 +78,8 @@ def expected_help(path: str, baseline: str, parser: argparse.ArgumentParser) -> 
     text = text.replace(*STEPPING_KEYS)
     if path == "analyze":
         text = text.replace(*PLOTS_HELP)
+    if path == "train":
+        text = _with_options(text.replace(*TRAIN_ALGOS), _command(parser, path), *TRAIN_FLAGS)
     if path in NEWLY_DOCUMENTED:
         text = _with_help(text, _command(parser, path), NEWLY_DOCUMENTED[path])
     return text
