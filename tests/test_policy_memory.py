@@ -252,3 +252,23 @@ def test_the_study_refuses_a_bad_history_or_env_option_naming_it(flag, value, me
         _study().main([flag, value])
     err = capsys.readouterr().err
     assert message in err and repr(value) in err
+
+
+@needs_sb3
+@pytest.mark.parametrize("name", ["paper-td3-residual", "hardware-ppo-residual"])
+def test_the_committed_policies_act_in_numpy_as_in_sb3_and_score_alike_on_the_true_state(name):
+    """The actions agree to float32 rounding; the paper preset's episode (true state) scores alike to rounding.
+    Under the hardware preset the encoder's grid can turn a rounding difference into a count, so only the
+    actions are compared there (see `numpy_policy`)."""
+    from puma_env.envs.numpy_policy import NumpyPolicy
+    from puma_env.envs.saved_policy import load_policy
+
+    directory = Path(__file__).parents[1] / "docs" / "results" / "rl" / "policies" / name
+    theirs, mine = load_policy(directory), NumpyPolicy(directory)
+    rms = theirs.obs_rms
+    obs = np.random.default_rng(2).normal(size=(256, OBS_SIZE)) * np.sqrt(rms["var"]) + rms["mean"]
+    expected = theirs.predict(obs)
+    assert np.abs(expected).max() > 0.01
+    np.testing.assert_allclose(mine.act(obs)[0], expected, rtol=0, atol=2e-6)
+    if theirs.env_options["preset"] == "paper":
+        assert mine.score()["itse"] == pytest.approx(theirs.score()["itse"], rel=1e-6)

@@ -19,9 +19,14 @@ networks by their equations, in float32 as torch computes them:
 
 Observations are normalized with `obs_rms.npz` as VecNormalize does in
 evaluation, and the stacked window of `history` observations is the
-environment's own (`TrackingOptions.history`), so the same episode here
-and under `evaluate --policy` scores the same (to float32 rounding: the
-sums run in another order than torch's).
+environment's own (`TrackingOptions.history`). The actions equal torch's
+to float32 rounding (about 1e-7: the sums run in another order), so an
+episode on the true state (`observation="true"`, the paper preset) scores
+as under `evaluate --policy` to about 1e-9. With measured observations (the
+hardware preset) the encoder's grid can turn such a rounding difference
+into a count of difference, after which the two episodes part: the
+committed hardware PPO policy scores within 2% of its `evaluate --policy`
+ITSE here, not to rounding.
 """
 
 from __future__ import annotations
@@ -62,10 +67,25 @@ class NumpyPolicy:
 
     Args:
         directory: a policy directory of `puma560 train`.
+
+    Raises:
+        ValueError: a file is missing or is not what `puma560 train` writes (a missing key or array, a network
+            whose input is not the observation's size); the message names the directory.
     """
 
     def __init__(self, directory: str | Path):
         self.directory = d = Path(directory)
+        try:
+            self._load(d)
+        except (OSError, KeyError, TypeError, ValueError) as err:
+            reason = f"no key or array {err.args[0]!r}" if isinstance(err, KeyError) else str(err)
+            raise ValueError(f"not a policy directory NumpyPolicy can run: {reason} ({d})") from None
+        size = (self.lstm["weight_ih"] if self.lstm is not None else (self.hidden or [self.out])[0][0]).shape[1]
+        if self.obs_rms["mean"].shape != (size,):
+            raise ValueError(f"obs_rms.npz's mean has shape {self.obs_rms['mean'].shape}, the network takes "
+                             f"{size} observations ({d})")
+
+    def _load(self, d: Path) -> None:
         settings = read_json_file(d / "policy.json", "policy.json")
         self.algo = settings["algo"]
         self.env_options = policy_files.recorded_env_options(settings["env_options"])
@@ -86,8 +106,7 @@ class NumpyPolicy:
             *self.hidden, self.out = _layers(weights, "actor.mu")
             self.activation, self.squash = _relu, True
         else:
-            raise ValueError(f"policy.json's algo must be one of ppo, recurrent-ppo, sac, td3, got {self.algo!r} "
-                             f"({d / 'policy.json'})")
+            raise ValueError(f"policy.json's algo must be one of ppo, recurrent-ppo, sac, td3, got {self.algo!r}")
         self.lstm = None
         if self.algo == "recurrent-ppo":
             self.lstm = {k: weights[f"{LSTM_PREFIX}.{k}_l0"] for k in ("weight_ih", "weight_hh", "bias_ih", "bias_hh")}
