@@ -183,11 +183,12 @@ def _run_dir(runs: Path, preset: str, algo: str, mode: str, seed: int) -> Path:
 
 
 def _train_one(where: Path, base: Path, preset: str, algo: str, mode: str, seed: int, timesteps: int) -> str:
-    """One run, in a worker process of its own: one simulation thread, one torch thread, no progress bar."""
+    """One run, in a worker process of its own: one simulation thread, hyperparams.json's torch threads (recorded
+    in the run's policy.json), no progress bar."""
     kind, history, options = _variant(mode)
     action_mode = "residual" if kind in KINDS else kind
     summary = train(algo, action_mode, timesteps, preset=preset, base_gains=str(base), seed=seed, out=where,
-                    resume=True, quiet=True, nthread=1, torch_threads=1, history=history, **SCENARIO,
+                    resume=True, quiet=True, nthread=1, history=history, **SCENARIO,
                     **KINDS.get(kind, {}), **options)
     return f"{where.name}: eval ITSE {next(iter(summary['scores'].values()))['itse']:.4g} after {timesteps:,} steps"
 

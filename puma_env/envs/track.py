@@ -46,7 +46,9 @@ class Puma560TrackEnv(gym.Env):
 
     ## Observation space
 
-    `Box(-inf, inf, (37,), float64)`:
+    `Box(-inf, inf, (37·history,), float64)`: the 37 entries below, or with
+    the option `history` K > 1 the last K of them side by side, oldest first
+    (all K the first observation at a reset):
 
     | index | observation | unit |
     |---|---|---|
@@ -118,7 +120,8 @@ class Puma560TrackEnv(gym.Env):
     `randomize=None`: domain randomization of payload, link masses, friction and
     the disturbance's amplitude and phase, drawn per reset from `np_random` and
     reported in `info`, `puma_env.episodes.randomization`; `observation=None`:
-    the preset's, see the observation space)
+    the preset's, see the observation space; `history=1`: the observations
+    stacked)
     and of the engine's `puma_env.EpisodeOptions` (`trajectory="circle"`,
     `disturbance=False`, `duration`, `rotation`, `config`, `initial_q`,
     `disturbance_joints`, `voltage_limit`, `integral_limit`, and the model's
