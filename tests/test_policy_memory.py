@@ -105,11 +105,13 @@ def test_a_history_that_is_not_a_positive_integer_is_refused_naming_it(bad):
         gym.make("Puma560Track-v0", history=bad)
 
 
-def test_train_refuses_a_bad_history_before_touching_the_run_directory(tmp_path):
+def test_train_refuses_a_bad_history_or_torch_threads_before_touching_the_run_directory(tmp_path):
     from puma_env.envs.train import train
 
     with pytest.raises(ValueError, match=r"history must be a positive integer .*got 0"):
         train("ppo", out=tmp_path / "run", history=0)
+    with pytest.raises(ValueError, match=r"torch_threads must be a positive integer, got 1\.5"):
+        train("ppo", out=tmp_path / "run", torch_threads=1.5)
     assert not (tmp_path / "run").exists()
     done = subprocess.run([sys.executable, "-m", "puma_env.cli", "train", "--history", "0", "--out",
                            str(tmp_path / "cli")], capture_output=True, text=True)
@@ -142,11 +144,12 @@ def test_a_history_4_policy_saves_loads_and_scores_the_same_in_numpy_without_sb3
     from puma_env.envs.train import train
 
     out = tmp_path / "h4"
-    summary = train("ppo", "residual", 4096, out=out, eval_freq=4096, quiet=True, history=4, seed=1, **SHORT)
+    summary = train("ppo", "residual", 4096, out=out, eval_freq=4096, quiet=True, history=4, seed=1, torch_threads=2,
+                    **SHORT)
     _saved_without_pickle(out)
     settings = json.loads((out / "policy.json").read_text())
     assert settings["env_options"]["history"] == 4 and summary["env_options"]["history"] == 4
-    assert settings["torch_threads"] == summary["torch_threads"] == 1
+    assert settings["torch_threads"] == summary["torch_threads"] == 2, "the run's threads, not the default's"
     policy = load_policy(out)
     assert policy.obs_rms["mean"].shape == (4 * OBS_SIZE,)
     trained = summary["scores"]["ppo policy (residual)"]
