@@ -164,7 +164,8 @@ def _ppo_table(preset: str, counts: list[int], torch_threads: list[int], rollout
 
     Each cell pair is measured side by side (adapter, then DummyVecEnv, `repeats` times in turn) and the best
     of the repeats of each kept: on a shared machine only the ratio of two runs taken together is meaningful.
-    DummyVecEnv's single environments always step on one thread each, so its figures repeat over rollout threads.
+    DummyVecEnv's single environments always step on one thread each: its figures do not depend on the rollout
+    threads, and are measured again beside each adapter row.
     """
     import torch
 
@@ -236,6 +237,8 @@ def main() -> None:
     parser.add_argument("--adapter-only", action="store_true",
                         help="train on Puma560SB3VecEnv only, PPO, SAC and TD3 at hyperparams.json's num_envs")
     args = parser.parse_args()
+    if args.repeats < 1:
+        parser.error(f"--repeats must be a positive integer, got {args.repeats}")
     if args.ppo_envs:
         _ppo_table(args.preset, args.ppo_envs, args.torch_threads, args.rollout_threads, args.repeats)
         return
