@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium import spaces
 
 from puma_env.envs.render import check_camera, check_frame_size, has_display
-from puma_env.episodes.tracking import DIVERGENCE_PENALTY, OBS_SIZE, TrackingBatch
+from puma_env.episodes.tracking import DIVERGENCE_PENALTY, TrackingBatch
 from puma_env.model.checks import real_array
 
 HUMAN_MODES = ["human"] if has_display() else []
@@ -46,7 +46,9 @@ class Puma560TrackEnv(gym.Env):
 
     ## Observation space
 
-    `Box(-inf, inf, (37,), float64)`:
+    `Box(-inf, inf, (37·history,), float64)`: the 37 entries below, or with
+    the option `history` K > 1 the last K of them side by side, oldest first
+    (all K the first observation at a reset):
 
     | index | observation | unit |
     |---|---|---|
@@ -118,7 +120,8 @@ class Puma560TrackEnv(gym.Env):
     `randomize=None`: domain randomization of payload, link masses, friction and
     the disturbance's amplitude and phase, drawn per reset from `np_random` and
     reported in `info`, `puma_env.episodes.randomization`; `observation=None`:
-    the preset's, see the observation space)
+    the preset's, see the observation space; `history=1`: the observations
+    stacked)
     and of the engine's `puma_env.EpisodeOptions` (`trajectory="circle"`,
     `disturbance=False`, `duration`, `rotation`, `config`, `initial_q`,
     `disturbance_joints`, `voltage_limit`, `integral_limit`, and the model's
@@ -170,7 +173,7 @@ class Puma560TrackEnv(gym.Env):
         self.metadata = {**self.metadata, "render_fps": round(1 / self.batch.control_dt)}
         self.render_mode = render_mode
         self.action_space = spaces.Box(-1.0, 1.0, (self.batch.action_size,), np.float32)
-        self.observation_space = spaces.Box(-np.inf, np.inf, (OBS_SIZE,), np.float64)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (self.batch.observation_size,), np.float64)
         self._renderer = None
         self._viewer = None
         self._size = (width, height)
