@@ -132,7 +132,7 @@ for payload in (0.0, 2.5):
                               Step("puma560 tune --method least-squares --preset hardware --payload 2.5 "
                                    "--trajectory ellipse.csv --max-evals 150 --out runs/ellipse", output=False),
                               Step("puma560 evaluate --gains runs/ellipse/gains.json --preset hardware "
-                                   "--payload 2.5 --trajectory ellipse.csv"))),
+                                   "--payload 2.5 --trajectory ellipse.csv")), fast=False),  # 150 hardware episodes
     Recorded("train-ppo", console("puma560 train --algo ppo --preset hardware --trajectory circle --timesteps 4096 "
                                   "--eval-freq 2048 --seed 0 --out runs/ppo")),
     Recorded("evaluate-policy", console(f"puma560 evaluate --policy {POLICY}",

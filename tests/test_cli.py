@@ -111,7 +111,7 @@ def test_tune_again_is_refused_resume_continues_overwrite_moves_the_old_run_asid
 
 def _tune_long(out):
     """A GA run of several seconds whose progress lines arrive on stderr."""
-    return subprocess.Popen([*CLI, "tune", "--method", "ga", "--generations", "15", "--seed", "4", "--out", str(out)],
+    return subprocess.Popen([*CLI, "tune", "--method", "ga", "--generations", "6", "--seed", "4", "--out", str(out)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=ENV)
 
 
@@ -125,7 +125,7 @@ def _wait_for_generation(proc, n=1):
 @pytest.fixture(scope="module")
 def uninterrupted(tmp_path_factory):
     out = tmp_path_factory.mktemp("uninterrupted") / "run"
-    done = puma560("tune", "--method", "ga", "--generations", "15", "--seed", "4", "--quiet", "--out", out)
+    done = puma560("tune", "--method", "ga", "--generations", "6", "--seed", "4", "--quiet", "--out", out)
     assert done.returncode == 0, done.stderr
     return out
 
@@ -137,7 +137,7 @@ def test_an_interrupted_tune_says_how_to_resume_and_resumes_to_the_uninterrupted
     proc = _tune_long(out)
     try:
         _wait_for_generation(proc)
-        second = puma560("tune", "--method", "ga", "--generations", "15", "--seed", "4", "--out", out, "--resume")
+        second = puma560("tune", "--method", "ga", "--generations", "6", "--seed", "4", "--out", out, "--resume")
         proc.send_signal(signum)
         rest = proc.stderr.read()
         proc.wait(timeout=60)

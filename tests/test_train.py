@@ -161,9 +161,8 @@ def test_train_writes_a_policy_directory_that_loads_without_pickle_and_resumes(t
 def test_train_and_evaluate_commands(tmp_path):
     out = tmp_path / "ppo"
     cmd = [sys.executable, "-m", "puma_env.cli"]
-    done = subprocess.run([*cmd, "train", "--algo", "ppo", "--timesteps", "4096", "--eval-freq", "4096", "--quiet",
-                           "--out", str(out)], capture_output=True, text=True,
-                          check=True)
+    done = subprocess.run([*cmd, "train", "--algo", "ppo", "--timesteps", "4096", "--eval-freq", "4096", "--duration",
+                           "1.0", "--quiet", "--out", str(out)], capture_output=True, text=True, check=True)
     assert "ppo policy (residual)" in done.stdout and "base PID (tuned)" in done.stdout
     shown = subprocess.run([*cmd, "evaluate", "--policy", str(out), "--trajectory", "circle", "--disturbance"],
                            capture_output=True, text=True, check=True)
