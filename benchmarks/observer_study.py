@@ -25,9 +25,11 @@ from pathlib import Path
 import numpy as np
 from rl_study import SCENARIO, SCENARIOS
 
+from puma_env.episodes.disturbance import CHIRP_SWEEP
 from puma_env.episodes.engine import Episode
 from puma_env.episodes.feasibility import loop_model
 from puma_env.episodes.gains import tuned_gains
+from puma_env.episodes.observer import DESIGN_BANDWIDTHS, ORDER
 from puma_env.episodes.presets import PRESETS
 from puma_env.rundir import write_csv, write_text
 
@@ -85,6 +87,14 @@ def report(preset: str, table: dict) -> str:
     for name, row in table.items():
         lines.append(f"| {name} | " + " | ".join(f"{row[c][0]:.4g}" for c in CONTROLLERS)
                      + f" | {row['tuned PID'][1]:.3f} | {row['PID + FF + DOB'][1]:.3f} |")
+    top = 2 * np.pi * CHIRP_SWEEP[1]
+    bandwidth = DESIGN_BANDWIDTHS[preset][0]
+    leftover = abs(1.0 - 1.0 / (1.0 + 1j * top / bandwidth) ** ORDER)
+    if "step + chirp disturbance" in worse:
+        lines += ["", f"Where the observer loses: the step + chirp sweeps up to {CHIRP_SWEEP[1]:g} Hz "
+                      f"({top:.0f} rad/s), where what the observer leaves of a disturbance, |1 - Q|, is "
+                      f"{leftover:.2f} at ωQ = {bandwidth:g} rad/s: it no longer cancels there, while its gains "
+                      "gave up PID gain to keep the Ms bound with the observer in the loop."]
     lines += ["", "Targets:", "",
               f"- PID + FF + DOB <= 0.25x PID + FF on butterfly+D: {dob / ff:.3f}x, "
               f"{'met' if dob <= 0.25 * ff else 'missed'}; within 2x of the oracle (stretch): {dob / oracle:.2f}x, "

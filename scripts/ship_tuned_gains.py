@@ -29,8 +29,9 @@ def main() -> None:
     observer = run["scenario"].get("observer")
     additions = {} if observer is None else {"feedforward": run["feedforward"], "observer": observer}
     scores = evaluate_scenarios(run["gains"], preset=preset, **additions)
+    over = {key: run["scenario"][key] for key in ("scenarios", "robust") if key in run["scenario"]}
     shipped = {"gains": run["gains"], "preset": preset, "method": run["method"], "tuned_on": run["trajectory"],
-               **additions, "source": args.source,
+               **over, **additions, "source": args.source,
                "itse": {name: float(score.itse[0]) for name, score in scores.items()}}
     path = tuned_gains_file(preset, observer is not None)
     path.write_text(json.dumps(shipped, indent=2) + "\n")

@@ -34,14 +34,18 @@ def paper_disturbance(t: np.ndarray) -> np.ndarray:
     return 7.5 * np.sin(4.3575 * t) + 3.5 * np.sin(9.825 * t) + 3.5 * np.sin(2.7075 * t) - 4.5
 
 
+CHIRP_SWEEP = (0.5, 8.0, 6.0)
+"""The step + chirp disturbance's sweep: from 0.5 Hz to 8 Hz over 6 s."""
+
+
 def load_step_and_chirp(t: np.ndarray) -> np.ndarray:
-    """N·m: a 6 N·m load step at t = 1 s plus a 3 N·m chirp sweeping 0.5 -> 8 Hz over 6 s.
+    """N·m: a 6 N·m load step at t = 1 s plus a 3 N·m chirp sweeping 0.5 -> 8 Hz over 6 s (`CHIRP_SWEEP`).
 
     Unlike the paper's D(t) (three fixed sines around a -4.5 N·m offset) it
     hits the loops with a sudden load and a sweep through their bandwidth.
     """
     t = np.asarray(t, dtype=float)
-    f0, f1, span = 0.5, 8.0, 6.0
+    f0, f1, span = CHIRP_SWEEP
     phase = 2 * np.pi * (f0 * t + (f1 - f0) * t**2 / (2 * span))
     return 6.0 * (t >= 1.0) + 3.0 * np.sin(phase)
 
