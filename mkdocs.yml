@@ -99,6 +99,8 @@ nav:
       - "Reproduction, paper preset": results/REPORT.md
       - "Reproduction, hardware preset": results/hardware/REPORT.md
       - Learned controllers: results/rl/REPORT.md
+      - "The disturbance observer, hardware preset": results/observer/OBSERVER_hardware.md
+      - "The disturbance observer, paper preset": results/observer/OBSERVER_paper.md
       - Training speed: results/rl/SPEED.md
       - The hardware preset, measured: hardware.md
       - Tuners, measured: tuners.md
