@@ -33,6 +33,8 @@ TRAIN_ALGOS = ("--algo {ppo,sac,td3}", "--algo {ppo,sac,td3,recurrent-ppo}")
 """#44: train's recurrent-ppo."""
 TRAIN_FLAGS = (("--history", "--torch-threads"), "--randomize RANGES")
 """#44: train's new options, listed before this one."""
+OBSERVER_AFTER = "--feedforward {inverse_dynamics}"
+"""#44: `--observer` follows `--feedforward` on every command that has it."""
 
 
 def _flat(text: str) -> str:
@@ -67,6 +69,16 @@ def _with_options(text: str, command: argparse.ArgumentParser, flags: tuple[str,
     return usage + sep + options.replace(f"{before} ", f"{listed} {before} ", 1)
 
 
+def _with_observer(text: str, command: argparse.ArgumentParser) -> str:
+    """The baseline's text with `--observer` after `--feedforward`, in the usage and with its help."""
+    feedforward, observer = (next(a for a in command._actions if flag in a.option_strings)
+                             for flag in ("--feedforward", "--observer"))
+    shown = f"--observer {observer.metavar}"
+    text = text.replace(f"[{OBSERVER_AFTER}]", f"[{OBSERVER_AFTER}] [{shown}]", 1)
+    listed = f"{OBSERVER_AFTER} {_flat(feedforward.help)}"
+    return text.replace(listed, f"{listed} {shown} {_flat(observer.help)}", 1)
+
+
 def expected_help(path: str, baseline: str, parser: argparse.ArgumentParser) -> str:
     """cec84dc's help of the command at `path` ("" for the program) with the allowed changes made."""
     text = _flat(baseline)
@@ -82,6 +94,8 @@ def expected_help(path: str, baseline: str, parser: argparse.ArgumentParser) -> 
         text = _with_options(text.replace(*TRAIN_ALGOS), _command(parser, path), *TRAIN_FLAGS)
     if path in NEWLY_DOCUMENTED:
         text = _with_help(text, _command(parser, path), NEWLY_DOCUMENTED[path])
+    if path and f"[{OBSERVER_AFTER}]" in text:
+        text = _with_observer(text, _command(parser, path))
     return text
 
 
