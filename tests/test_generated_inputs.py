@@ -343,7 +343,7 @@ def _option_values(name: str) -> st.SearchStrategy[tuple[object, bool | None]]:
             lambda v: (v, (v is None or isinstance(v, str)) and v in allowed))
     return {"initial_q": _initial_q, "rotation": _rotation, "config": _config, "disturbance_joints": _joints,
             "disturbance": _disturbance, "timestep": _timestep, "substeps": _substeps, "integrator": _integrator,
-            "actearly": _actearly}[name]()
+            "actearly": _actearly, "observer": _observer}[name]()
 
 
 def _substeps() -> st.SearchStrategy[tuple[object, bool]]:
@@ -356,6 +356,27 @@ def _integrator() -> st.SearchStrategy[tuple[object, bool]]:
     """Every integrator goes with the default actearly (off); "RK4-forward" needs it off."""
     values = st.one_of(st.sampled_from([*INTEGRATORS, "euler", "RK45"]), JUNK)
     return values.map(lambda v: (v, isinstance(v, str) and v in INTEGRATORS))
+
+
+def _good_observer(value: object) -> bool:
+    """None, "dob", "oracle", or "dob:" and one or six finite bandwidths >= 0, comma-separated."""
+    if value is None or value in ("dob", "oracle"):
+        return True
+    if not isinstance(value, str) or not value.startswith("dob:"):
+        return False
+    try:
+        bandwidths = [float(part) for part in value[4:].split(",")]
+    except ValueError:
+        return False
+    return len(bandwidths) in (1, 6) and all(np.isfinite(b) and b >= 0 for b in bandwidths)
+
+
+def _observer() -> st.SearchStrategy[tuple[object, bool]]:
+    named = ["dob", "oracle", "dob:80", "dob:0", "dob:10,20,30,40,50,60", "dob:", "dob:-1", "dob:nan", "dob:inf",
+             "dob:1,2", "dob:x", "DOB", "oracle:1"]
+    bandwidths = st.floats(-10.0, 500.0).map(lambda w: f"dob:{w}")
+    values = st.one_of(st.none(), st.sampled_from(named), bandwidths, JUNK)
+    return values.map(lambda v: (v, _good_observer(v)))
 
 
 def _actearly() -> st.SearchStrategy[tuple[object, bool]]:
