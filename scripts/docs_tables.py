@@ -123,11 +123,18 @@ def _run(run: str) -> str:
     return run.split()[0].upper()
 
 
+def observer_hardware() -> dict[str, float]:
+    """butterfly+D under the hardware preset from the observer study: ITSE per controller."""
+    return {r["controller"]: float(r["itse"]) for r in _rows(RESULTS / "observer" / "observer_hardware.csv")
+            if r["scenario"] == "butterfly+D (training)"}
+
+
 def headline_results(link: Callable[[str], str]) -> str:
     """The studies' headline numbers as a Markdown table; `link(path)` turns a path under docs/ into a link of
     the page that shows the table."""
     paper, hardware = table2_best("paper"), table2_best("hardware")
     rl, rl_ff, rlp = rl_hardware(), rl_hardware("payload 2.5 kg, link masses x1.2"), rl_paper()
+    dob = observer_hardware()
     lines = ["| study | scenario | baseline ITSE | best ITSE | report |", "|---|---|---|---|---|",
              f"| the paper's protocol, paper preset | circle | untuned {_g(paper[0])} | {_g(paper[1])} "
              f"({', '.join(paper[2])}; median of seeds) | [paper preset]({link('results/REPORT.md')}) |",
@@ -142,7 +149,11 @@ def headline_results(link: Callable[[str], str]) -> str:
              f"[learned controllers]({link('results/rl/REPORT.md')}) |",
              f"| residual RL over the tuned PID, paper preset | butterfly+D | tuned PID {_g(rlp['pid'])} | "
              f"{_g(rlp['best'])} ({_run(rlp['best_run'])}, median of seeds, {_change(rlp['best'], rlp['pid'])}); "
-             f"PID + feedforward {_g(rlp['pid_ff'])} | [learned controllers]({link('results/rl/REPORT.md')}) |"]
+             f"PID + feedforward {_g(rlp['pid_ff'])} | [learned controllers]({link('results/rl/REPORT.md')}) |",
+             f"| disturbance observer beside the PID + feedforward, hardware preset | butterfly+D | PID + feedforward "
+             f"{_g(dob['PID + FF'])} | {_g(dob['PID + FF + DOB'])} (PID + FF + DOB, "
+             f"{_change(dob['PID + FF + DOB'], dob['PID + FF'])}); oracle {_g(dob['oracle'])} | "
+             f"[the disturbance observer]({link('results/observer/OBSERVER_hardware.md')}) |"]
     return "\n".join(lines)
 
 
