@@ -36,8 +36,10 @@ def run(args: argparse.Namespace) -> None:
     scenario = scenario_options(args)
     result = analyze(gains, scenario.pop("trajectory"), args.disturbance, preset=args.preset, **common.controller(args),
                      **common.feedforward(args), **scenario)
+    additions = "".join(f", {name} {value}" for name, value in common.feedforward(args).items())
     print(f"gains {args.gains} on {result.scenario['trajectory']}{'+D' if args.disturbance else ''}, "
-          f"{args.preset} preset{', ' + describe_scenario(scenario) if scenario else ''}: ITSE {result.itse:.6g}")
+          f"{args.preset} preset{additions}{', ' + describe_scenario(scenario) if scenario else ''}: "
+          f"ITSE {result.itse:.6g}")
     print(result.table())
     if args.json:
         write_text(args.json, json.dumps(result.to_json(), indent=2) + "\n")
