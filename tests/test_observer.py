@@ -13,11 +13,12 @@
 
 import numpy as np
 import pytest
+from fast_mode import fast_mode_grows
 from scipy.linalg import expm
 
 from puma_env.episodes import robustness
 from puma_env.episodes.analysis import analyze
-from puma_env.episodes.engine import Episode, trace
+from puma_env.episodes.engine import Episode
 from puma_env.episodes.gains import nominal_inertia, tuned_gains
 from puma_env.episodes.linearization import simulated_plant
 from puma_env.episodes.observer import observer_filter, parse_observer
@@ -96,9 +97,8 @@ def test_a_vanishing_bandwidth_is_the_episode_without_the_observer(preset):
     assert tiny == pytest.approx(without, rel=1e-9)
 
 
-def _observed(preset, wq=80.0):
-    o = ModelOptions()
-    return observer_filter(np.full(6, wq), o.timestep)
+OBSERVED = observer_filter(np.full(6, 80.0), H)
+"""The observer at ωQ = 80 rad/s on every joint, the loop-model tests' own."""
 
 
 def _structure(preset):
@@ -112,7 +112,7 @@ def test_the_loop_model_with_the_observer_is_the_simulators(preset):
     1e-3; and the modal Ms (the closed loop's eigenvalues) equals the sweep of each held loop's frequency
     response (the observer in the controller's transfer function), two computations of one loop."""
     gains = tuned_gains(preset)
-    observer = _observed(preset)
+    observer = OBSERVED
     structure = _structure(preset)
     model = robustness.max_sensitivity(gains, *structure, robustness.sampled_plant(H), observer)
     simulated = robustness.max_sensitivity(gains, *structure, simulated_plant(ModelOptions()), observer)
@@ -131,33 +131,17 @@ def test_analyze_with_the_observer_matches_the_simulated_loop(preset):
     assert document["model_mismatch"]["phase_deg"] < 2.0
 
 
-LINEAR = {"coulomb": False, "voltage_limit": None, "current_limit": None, "encoder_quantization": False,
-          "ms_bound": None}
-
-
-def _growing(preset, gains, joint, observer, duration=1.5):
-    """Whether the joint's fast mode grows (as in tests/test_plant.py): the second difference of its tracking
-    error carries more energy over a later eighth of the episode than over the second."""
-    with Episode(trajectory="circle", preset=preset, duration=duration, observer=observer, **LINEAR) as episode:
-        traced = trace(episode, gains)
-    fast = np.diff(traced.q_ref[:, joint] - traced.q[:, joint], 2)
-    if not np.all(np.isfinite(fast)):
-        return True
-    eighth = len(fast) // 8
-    energy = np.array([np.sum(fast[k * eighth: (k + 1) * eighth] ** 2) for k in range(8)])
-    return bool(np.any(energy[2:] > energy[1]))
-
-
 @pytest.mark.parametrize(("preset", "joint"), [("hardware", 3), ("paper", 4)])
 def test_with_the_observer_the_episode_turns_unstable_where_the_model_says(preset, joint):
     """Joints 4 and 5, which the circle does not move: raising the joint's gains, the episode with the observer
     decays at 0.98 times the model's gain margin and grows at 1.02 times it."""
     gains = tuned_gains(preset)
-    margin = robustness.stability_factor(gains, joint, True, *_structure(preset), None, _observed(preset))
+    margin = robustness.stability_factor(gains, joint, True, *_structure(preset), None, OBSERVED)
     assert margin is not None
     observer = "dob:80"
-    assert not _growing(preset, robustness.scaled_loop(gains, joint, 0.98 * margin)[0], joint, observer)
-    assert _growing(preset, robustness.scaled_loop(gains, joint, 1.02 * margin)[0], joint, observer)
+    for factor, grows in ((0.98, False), (1.02, True)):
+        scaled = robustness.scaled_loop(gains, joint, factor * margin)[0]
+        assert fast_mode_grows(preset, scaled, joint, 1.5, observer=observer) is grows
 
 
 @pytest.mark.parametrize("preset", ["hardware", "paper"])

@@ -12,18 +12,15 @@
 
 import numpy as np
 import pytest
+from fast_mode import LINEAR, fast_mode_grows
 
 from puma_env.episodes import robustness
 from puma_env.episodes.analysis import analyze
-from puma_env.episodes.engine import Episode, trace
+from puma_env.episodes.engine import Episode
 from puma_env.episodes.gains import tuned_gains
 from puma_env.episodes.linearization import simulated_plant
 from puma_env.episodes.presets import PRESET_OPTIONS
 from puma_env.model.options import LEGACY_STEPPING, ModelOptions
-
-LINEAR = {"coulomb": False, "voltage_limit": None, "current_limit": None, "encoder_quantization": False,
-          "ms_bound": None}
-"""The switches that make the simulated arm linear about the path."""
 
 
 def _structure(preset):
@@ -52,22 +49,6 @@ def test_analyzes_model_mismatch_is_below_2_percent_and_2_degrees(preset):
     assert document["model_mismatch"]["phase_deg"] < 2.0
 
 
-def _growing(preset, gains, joint, duration=2.0):
-    """Whether the joint's fast mode grows somewhere in the episode: the second difference of its tracking error
-    (a high-pass that the slow path and its tracking do not reach) carries more energy over some later eighth
-    of the episode than over the second (the first holds the start's transient). A stable mode decays through
-    every eighth; where the path's motion moves the boundary, an unstable one grows at least where it is
-    beyond it."""
-    with Episode(trajectory="circle", preset=preset, duration=duration, **LINEAR) as episode:
-        traced = trace(episode, gains)
-    fast = np.diff(traced.q_ref[:, joint] - traced.q[:, joint], 2)
-    if not np.all(np.isfinite(fast)):
-        return True
-    eighth = len(fast) // 8
-    energy = np.array([np.sum(fast[k * eighth: (k + 1) * eighth] ** 2) for k in range(8)])
-    return bool(np.any(energy[2:] > energy[1]))
-
-
 def _margin(preset, gains, joint, pose=None):
     plant = None if pose is None else robustness.loop_plant(pose=tuple(pose))
     return robustness.stability_factor(gains, joint, True, *_structure(preset), plant)
@@ -90,8 +71,8 @@ def test_the_episode_turns_unstable_where_the_loop_model_says(preset, joint):
     margins = _path_margins(preset, gains, joint)
     if joint >= 3:
         np.testing.assert_allclose(margins, _margin(preset, gains, joint), rtol=1e-3)
-    assert not _growing(preset, robustness.scaled_loop(gains, joint, 0.98 * margins.min())[0], joint)
-    assert _growing(preset, robustness.scaled_loop(gains, joint, 1.02 * margins.max())[0], joint)
+    assert not fast_mode_grows(preset, robustness.scaled_loop(gains, joint, 0.98 * margins.min())[0], joint, 2.0)
+    assert fast_mode_grows(preset, robustness.scaled_loop(gains, joint, 1.02 * margins.max())[0], joint, 2.0)
 
 
 def test_one_rk4_forward_step_is_the_converged_physics():

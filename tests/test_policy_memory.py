@@ -11,6 +11,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from torch_threads import one_torch_thread  # noqa: F401  (autouse: one torch thread per test)
 
 import puma_env  # noqa: F401  (registers Puma560Track-v0)
 from puma_env.episodes.tracking import OBS_SIZE
@@ -26,18 +27,6 @@ NO_SB3 = ("import json, sys\n"
           "from puma_env.envs.numpy_policy import NumpyPolicy\n"
           "print(json.dumps(NumpyPolicy(sys.argv[1]).score()))\n")
 """A NumPy-only score in a process where importing torch, SB3 or sb3-contrib fails."""
-
-
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    torch = pytest.importorskip("torch") if importlib.util.find_spec("torch") else None
-    if torch is None:
-        yield
-        return
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
 
 
 def _actions(n, size, steps, seed=0):

@@ -13,22 +13,11 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from torch_threads import one_torch_thread  # noqa: F401  (autouse: one torch thread per test)
 
 needs_sb3 = pytest.mark.skipif(importlib.util.find_spec("stable_baselines3") is None,
                                reason="the 'rl' extra is not installed (pip install torch==2.13.0, then "
                                       "pip install -e '.[rl]')")
-
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    """The machine's cores are for the simulation; one torch thread keeps small networks fast and runs alike."""
-    torch = pytest.importorskip("torch") if importlib.util.find_spec("torch") else None
-    if torch is None:
-        yield
-        return
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
 
 
 SHORT = {"duration": 0.3}

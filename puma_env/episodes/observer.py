@@ -201,11 +201,11 @@ def nominal_voltage(q_ddot: np.ndarray, qd: np.ndarray, timestep: float) -> np.n
     return armature_voltage(nominal_inertia() * q_ddot + params.VISCOUS * qd, qd, timestep)
 
 
-def oracle_voltage(joint_torque: np.ndarray, armature_voltage: np.ndarray, timestep: float) -> np.ndarray:
+def oracle_voltage(joint_torque: np.ndarray, voltage: np.ndarray, timestep: float) -> np.ndarray:
     """The voltages (n, 6), V, that cancel the disturbance per sample: the joint torques (n, 6), N·m, through the
-    motor's inverse, -(R·I + L·İ) with I = τ/(N·Km) (İ by central differences), and a disturbance that enters
-    at the armature as a voltage (n, 6), V, by its opposite."""
-    current = np.asarray(joint_torque) / _TORQUE_PER_AMP
-    slope = (np.gradient(current, timestep, axis=0, edge_order=2) if len(current) > 2
-             else np.zeros_like(current))
-    return -(_RESISTANCE * current + _INDUCTANCE * slope) - np.asarray(armature_voltage)
+    motor's inverse at rest (the feedforward's `armature_voltage` without back-EMF: R·I + L·İ, I = τ/(N·Km)),
+    negated, and a disturbance that enters at the armature as a voltage (n, 6), V, by its opposite."""
+    from puma_env.episodes.feedforward import armature_voltage
+
+    torque = np.asarray(joint_torque)
+    return -armature_voltage(torque, np.zeros_like(torque), timestep) - np.asarray(voltage)
