@@ -12,10 +12,11 @@ directory of `puma560 train` with its checkpoint), `--jobs` at a time, each on o
   inverse-dynamics feedforward, trained under model error (`KINDS["residual+ff"]`: payload, link masses,
   friction and the disturbance drawn at every reset), unless `--no-feedforward-residual`. This model-error
   setting can instead run the algorithms `--ff-algos` (recurrent-ppo among them: a policy with memory), each
-  with every stacked observation count of `--history` (1: the observation of the moment), and take further
-  env options (`--env-option KEY=VALUE`, e.g. an episode option of the controller under the residual), which
-  reach its training, its baseline and its scoring alike; each combination is a run kind of its own
-  (`_variant`: e.g. "residual+ff+h4+observer=dob");
+  with every stacked observation count of `--history` (1: the observation of the moment), over every
+  controller of `--observers` (none: PID + feedforward; dob: PID + feedforward + disturbance observer, whose
+  base is `<out>/base_gains_<preset>-dob.json`, a copy of the preset's gains tuned with the observer), and take
+  further env options (`--env-option KEY=VALUE`), which reach its training, its baseline and its scoring alike;
+  each combination is a run kind of its own (`_variant`: e.g. "residual+ff+h4+observer=dob");
 * per preset, the best algorithm again in "gains" and "voltage" modes, unless `--no-modes`;
 * per preset, the per-joint tuner on the same scenario (for the cost comparison).
 
@@ -24,10 +25,11 @@ measurements under the hardware preset). Then `<out>/REPORT.md`, one section per
 curves (`figures/learning_curves_<preset>.png`: median eval ITSE against env steps, the min-max band over
 seeds, each run also relative to its own base; every evaluation point in `curves.csv`), the final table
 (`final.csv`), the robustness table (`robustness.csv`: every run's policies on butterfly+D and on each of
-`SCENARIOS`, beside the tuned PID and the tuned PID + feedforward on the same episodes), the study's targets
-(`TARGET_GAIN`), and the cost (`cost.csv`: episodes of experience against the per-joint tuner's episodes to reach
-the same ITSE). Each kind's best policy (the best seed of its best algorithm) is copied with its base gains to
-`<out>/policies/<preset>-<algo>-<kind>/`.
+`SCENARIOS`, beside the tuned PID, the tuned PID + feedforward and each run's own base on the same episodes; the
+Markdown table adds the oracle, the same PID + feedforward with D(t) cancelled exactly), the study's targets
+(`TARGET_GAIN`, `OBSERVER_TARGET`), and the cost (`cost.csv`: episodes of experience against the per-joint
+tuner's episodes to reach the same ITSE). Each kind's best policy (the best seed of its best algorithm) is copied
+with its base gains to `<out>/policies/<preset>-<algo>-<kind>/`.
 
 A study of some presets (`--presets`) rewrites only their sections of the report and their rows of the CSV
 files: the other presets' stay as they were, each section naming the command and commit that made it.
@@ -39,7 +41,7 @@ resumes from its last evaluation's checkpoint.
     python benchmarks/rl_study.py --out /tmp/pilot --presets hardware --algos ppo --seeds 1 \\
         --budget ppo=40960 --no-modes                                    # a pilot
     python benchmarks/rl_study.py --out /tmp/memory --presets hardware --algos ppo --no-modes \\
-        --ff-algos ppo recurrent-ppo --history 1 4 16                    # residuals with memory under model error
+        --ff-algos ppo recurrent-ppo --history 1 4 16 --observers none dob  # residuals with memory under model error
 """
 
 from __future__ import annotations
@@ -59,12 +61,13 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from puma_env.envs.policies import ALGOS
+from puma_env.envs.policies import ALGOS, RECURRENT
 from puma_env.envs.saved_policy import POLICY_FILES, load_policy
 from puma_env.envs.train import control_steps, read_progress, train
 from puma_env.episodes.disturbance import load_step_and_chirp
 from puma_env.episodes.engine import Episode
-from puma_env.episodes.gains import TUNED_GAINS_DIR, load_gains
+from puma_env.episodes.gains import load_gains, tuned_gains_file
+from puma_env.episodes.observer import parse_observer
 from puma_env.episodes.presets import PRESETS
 from puma_env.episodes.randomization import MODEL_ERROR
 from puma_env.reproduction.tuning import tune
@@ -84,6 +87,14 @@ SEEDS = 3
 TARGET_GAIN = 0.3
 """The study's target: a residual's median ITSE at least 30% below its base's (the tuned PID, or the tuned PID +
 feedforward under which it was trained)."""
+OBSERVER_TARGET = 0.8
+"""The study's target for a residual over the tuned PID + feedforward + disturbance observer: a median ITSE at most
+0.8x that base's on butterfly+D, and below it on at least `OBSERVER_TARGET_SCENARIOS` of the robustness scenarios.
+The observer already rejects most of D(t), which is what the 30% of `TARGET_GAIN` asked a residual to learn."""
+OBSERVER_TARGET_SCENARIOS = 8
+ORACLE = "oracle: tuned PID + feedforward, D cancelled"
+"""The robustness table's bound: the tuned PID + feedforward with the true D(t) cancelled through the motor's
+inverse (`observer="oracle"`), what no estimator of D can beat."""
 TUNER_EPISODES = 3000
 """The per-joint tuner's budget on the main scenario (it reaches 1.01x its best within it on the circle)."""
 FEEDFORWARD = "inverse_dynamics"
@@ -158,18 +169,23 @@ several times worse than at either change alone."""
 WRITTEN_CSV = {
     "final.csv": ["preset", "run", "seed", "itse", "isex", "isey", "wall_time", "env_steps"],
     "curves.csv": ["preset", "run", "seed", "env_steps", "wall_time", "eval_itse", "eval_isex", "eval_isey"],
-    "robustness.csv": ["preset", "run", "scenario", "seed", "policy_itse", "tuned_pid_itse", "tuned_pid_ff_itse"],
+    "robustness.csv": ["preset", "run", "scenario", "seed", "policy_itse", "tuned_pid_itse", "tuned_pid_ff_itse",
+                       "base_itse"],
     "cost.csv": ["preset", "run", "final_itse", "rl_episodes", "tuner_episodes"],
 }
-"""The study's tables, each with a first column of presets: a study of some presets keeps the others' rows."""
+"""The study's tables, each with a first column of presets: a study of some presets keeps the others' rows
+(`_kept_rows`). robustness.csv's base_itse is the run's own base on the same episode."""
 
 
-def study_base(out: Path, preset: str) -> Path:
-    """The study's residual base for `preset`: `<out>/base_gains_<preset>.json`, copied from the preset's
-    shipped tuned gains (`tuned_gains/<preset>.json`, gains and provenance) the first time it is asked for."""
-    base = out / f"base_gains_{preset}.json"
+def study_base(out: Path, preset: str, mode: str = "residual") -> Path:
+    """The study's residual base for `preset` and a run's `mode`: `<out>/base_gains_<preset>.json`, or
+    `<out>/base_gains_<preset>-dob.json` for a mode with a disturbance observer, copied from the preset's shipped
+    tuned gains (`tuned_gains_file`: gains and provenance) the first time it is asked for."""
+    observer = parse_observer(_variant(mode)[2].get("observer"), preset)
+    dob = observer is not None and observer.kind == "dob"
+    base = out / f"base_gains_{preset}{'-dob' if dob else ''}.json"
     if not base.exists():
-        write_text(base, (TUNED_GAINS_DIR / f"{preset}.json").read_text())
+        write_text(base, tuned_gains_file(preset, dob).read_text())
     return base
 
 
@@ -203,7 +219,7 @@ def _train_all(specs: list[tuple[str, str, str, int]], args: argparse.Namespace,
     where = {spec: _run_dir(args.runs, *spec) for spec in specs}
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=args.jobs, mp_context=context) as pool:
-        futures = [pool.submit(_train_one, where[spec], study_base(Path(args.out), spec[0]), *spec,
+        futures = [pool.submit(_train_one, where[spec], study_base(Path(args.out), spec[0], spec[2]), *spec,
                                round(share * args.budget[spec[1]])) for spec in specs]
         for future in as_completed(futures):
             log.info("%s", future.result())
@@ -230,12 +246,27 @@ def _history(text: str) -> int:
 
 
 def _env_option(text: str) -> tuple[str, object]:
-    """A `--env-option KEY=VALUE` pair; "+" in either would break the run's mode (`_variant`)."""
+    """A `--env-option KEY=VALUE` pair; "+" in either would break the run's mode (`_variant`); the observer is
+    `--observers`'."""
     key, sep, value = text.partition("=")
     if not sep or not key.isidentifier() or not value or "+" in value:
         raise argparse.ArgumentTypeError(f"must be KEY=VALUE with KEY an option name and a VALUE without '+', "
                                          f"got {text!r}")
+    if key == "observer":
+        raise argparse.ArgumentTypeError(f"the observer is set by --observers, got {text!r}")
     return key, _option_value(value)
+
+
+def _observer(text: str) -> str:
+    """An `--observers` value: "none" or an observer `parse_observer` reads ("dob", "dob:WQ"; not the oracle,
+    which the robustness table shows as a bound)."""
+    try:
+        spec = None if text == "none" else parse_observer(text, "hardware")
+    except ValueError:
+        spec = False
+    if spec is False or (spec is not None and spec.kind != "dob"):
+        raise argparse.ArgumentTypeError(f"must be 'none', 'dob' or 'dob:WQ' (rad/s), got {text!r}")
+    return text
 
 
 def _final(run: Path) -> dict[str, float]:
@@ -256,20 +287,28 @@ BASELINES = {"untuned PID": ("untuned", None), "tuned PID": ("base", None),
 study's residual base (`study_base`)."""
 
 
-def _baselines(preset: str, base: Path, modes: list[str]) -> dict[str, float]:
-    """`BASELINES` on the main scenario, then the base of each mode with env options (`_base_of`)."""
+def _baselines(preset: str, out: Path, modes: list[str]) -> dict[str, float]:
+    """`BASELINES` on the main scenario, then the base of each mode with env options (`_base_of`), each on its
+    mode's base gains (`study_base`)."""
     scores = {}
     for label, (spec, feedforward) in BASELINES.items():
+        gains = str(study_base(out, preset)) if spec == "base" else spec
         with Episode(preset=preset, feedforward=feedforward, **SCENARIO) as episode:
-            scores[label] = float(episode.run(load_gains(str(base) if spec == "base" else spec, preset)).itse[0])
+            scores[label] = float(episode.run(load_gains(gains, preset)).itse[0])
     for mode in modes:
         kind, _, options = _variant(mode)
         label = _base_of(mode)
         if label not in scores:
-            spec, feedforward = BASELINES[BASE_OF[kind]]
+            _, feedforward = BASELINES[BASE_OF[kind]]
             with Episode(preset=preset, feedforward=feedforward, **SCENARIO, **options) as episode:
-                scores[label] = float(episode.run(load_gains(str(base), preset)).itse[0])
+                scores[label] = float(episode.run(load_gains(str(study_base(out, preset, mode)), preset)).itse[0])
     return scores
+
+
+def _goal(mode: str) -> float:
+    """A mode's target as a share of its base's ITSE: `OBSERVER_TARGET` over an observer, else `TARGET_GAIN`
+    below it."""
+    return OBSERVER_TARGET if "observer" in _variant(mode)[2] else 1.0 - TARGET_GAIN
 
 
 def _mode(label: str) -> str:
@@ -288,10 +327,11 @@ def _learning_curves(out: Path, preset: str, groups: dict[str, list[Path]], base
     for (label, itse), style in zip(baselines.items(), itertools.cycle((":", "--", "-.", (0, (3, 1, 1, 1)))),
                                     strict=False):
         whole.axhline(itse, color="k", linestyle=style, label=f"{label} ({itse:.4g})")
-    near.axhline(1.0, color="k", linestyle="--", label="the run's base (residual+ff: tuned PID + feedforward; the "
-                 "others: tuned PID)")
-    near.axhline(1.0 - TARGET_GAIN, color="tab:red", linestyle=(0, (1, 3)),
-                 label=f"target: {100 * TARGET_GAIN:.0f}% below the base")
+    near.axhline(1.0, color="k", linestyle="--", label="the run's base (residual+ff: tuned PID + feedforward, with "
+                 "the observer where the run names it; the others: tuned PID)")
+    for goal in sorted({_goal(_mode(label)) for label in groups}):
+        near.axhline(goal, color="tab:red", linestyle=(0, (1, 3)) if goal < 0.75 else (0, (5, 3)),
+                     label=f"target: {goal:g}x the base" + (" (over the observer)" if goal == OBSERVER_TARGET else ""))
     near.set_ylim(0.0, 1.5)
     whole.set_yscale("log")
     whole.set_ylabel("eval ITSE (butterfly+D)")
@@ -337,19 +377,22 @@ def _robustness(groups: dict[str, list[Path]]) -> dict[str, dict[str, list[float
     """{scenario: {run label (policy ITSE per seed) or "tuned PID" / "tuned PID + feedforward": [ITSE]}}, every
     score a step-wise episode of `SCENARIOS`' options, randomization off.
 
-    The baselines are action 0 of a policy over the plain base PID, with and without the feedforward (and with
-    the feedforward and the env options of each mode that has some), so that they run on the same episodes as
+    The baselines are action 0 of a policy over the plain base PID, with and without the feedforward, and with
+    the feedforward and the true D(t) cancelled (`ORACLE`); and action 0 of a policy of each mode that has env
+    options (its own base: with an observer, the gains tuned with it), so that they run on the same episodes as
     the policies.
     """
     policies = {label: [load_policy(r) for r in runs] for label, runs in groups.items()}
     reference = next(loaded[0] for label, loaded in policies.items() if _mode(label) == "residual")
-    extra = {_base_of(_mode(label)): _variant(_mode(label))[2] for label in groups if _variant(_mode(label))[2]}
+    extra = {_base_of(_mode(label)): loaded[0] for label, loaded in policies.items() if _variant(_mode(label))[2]}
+    oracle = {ORACLE: {"feedforward": FEEDFORWARD, "observer": "oracle"}} if any(
+        _variant(_mode(label))[0] == "residual+ff" for label in groups) else {}
     table: dict[str, dict[str, list[float]]] = {}
     for name, overrides in SCENARIOS.items():
         row = {"tuned PID": [reference.base_score(**overrides)["itse"]],
                "tuned PID + feedforward": [reference.base_score(**overrides, feedforward=FEEDFORWARD)["itse"]],
-               **{base: [reference.base_score(**overrides, feedforward=FEEDFORWARD, **options)["itse"]]
-                  for base, options in extra.items()}}
+               **{label: [reference.base_score(**overrides, **options)["itse"]] for label, options in oracle.items()},
+               **{base: [policy.base_score(**overrides)["itse"]] for base, policy in extra.items()}}
         for label, loaded in policies.items():
             row[label] = [policy.score(**overrides)["itse"] for policy in loaded]
         table[name] = row
@@ -384,14 +427,18 @@ def _target_lines(finals_of: dict[str, list[dict[str, float]]], baselines: dict[
         kind = _variant(mode)[0]
         itse = float(np.median([f["itse"] for f in finals_of[best]]))
         base = _base_of(mode)
-        goal = (1.0 - TARGET_GAIN) * baselines[base]
+        goal = _goal(mode) * baselines[base]
         verdict = "met" if itse <= goal else f"missed: {100 * (itse / goal - 1):.1f}% above the target"
         line = (f"* {best}: median ITSE {itse:.4g} on butterfly+D, {100 * (itse / baselines[base] - 1):+.1f}% "
-                f"against the {base} ({baselines[base]:.4g}); target {goal:.4g} (30% below): {verdict}.")
+                f"against the {base} ({baselines[base]:.4g}); target {goal:.4g} ({_goal(mode):g}x): {verdict}.")
         if kind == "residual+ff":
             worse = [name for name, row in table.items() if np.median(row[best]) >= np.median(row[base])]
             line += (f" Lower than the {base} on every robustness scenario." if not worse else
-                     f" Not lower than the {base} on: {', '.join(worse)}.")
+                     f" Not lower than the {base} on {len(worse)} of {len(table)}: {', '.join(worse)}.")
+            if _goal(mode) == OBSERVER_TARGET:
+                lower = len(table) - len(worse)
+                line += (f" Lower on {lower} of {len(table)} scenarios (target: {OBSERVER_TARGET_SCENARIOS}): "
+                         f"{'met' if lower >= OBSERVER_TARGET_SCENARIOS else 'missed'}.")
         lines.append(line)
     return lines
 
@@ -408,7 +455,8 @@ def _measured(args: argparse.Namespace, preset: str, algos: list[str]) -> list[s
                f"), {KINDS['residual+ff']['voltage_scale']:g} V per unit of action (`KINDS` in "
                "benchmarks/rl_study.py); algorithms: "
                f"{', '.join(args.ff_algos) if args.ff_algos else 'the best of the residual runs'}; stacked "
-               f"observations: {', '.join(map(str, args.history))}; env options: "
+               f"observations: {', '.join(map(str, args.history))}; observers: {', '.join(args.observers)}; "
+               "env options: "
                f"{', '.join(f'{k}={_text(v)}' for k, v in sorted(args.env_options.items())) or 'none'}"]
               if args.feedforward_residual else []), ""]
 
@@ -439,12 +487,12 @@ def _section(args: argparse.Namespace, preset: str,
     `WRITTEN_CSV`."""
     out = Path(args.out)
     rows: dict[str, list] = {name: [] for name in WRITTEN_CSV}
-    base = study_base(out, preset)
     groups: dict[str, list[Path]] = {}
     for (p, algo, mode, _seed), run in where.items():
         if p == preset:
             groups.setdefault(f"{algo} {mode}", []).append(run)
-    baselines = _baselines(preset, base, [_mode(label) for label in groups])
+    bases = list(dict.fromkeys(study_base(out, preset, _mode(label)) for label in ["x residual", *groups]))
+    baselines = _baselines(preset, out, [_mode(label) for label in groups])
     finals_of = {label: [_final(r) for r in runs] for label, runs in groups.items()}
     figure = _learning_curves(out, preset, groups, baselines)
     table = _robustness(groups)
@@ -452,7 +500,8 @@ def _section(args: argparse.Namespace, preset: str,
     lines = [f"## {preset} preset", "", *_measured(args, preset, sorted({label.split()[0] for label in groups})),
              "Targets (median of the seeds):", "", *targets, "",
              "Baselines on butterfly+D: " + "; ".join(f"{k} {v:.4g}" for k, v in baselines.items())
-             + f" (the tuned PID is the residual's base, `{base.name}`).", "",
+             + f" (the tuned PID is the residual's base, `{bases[0].name}`"
+             + "".join(f"; with the observer, `{b.name}`" for b in bases[1:]) + ").", "",
              f"![learning curves]({figure.relative_to(out)})", "",
              "| run | ITSE | ISEX | ISEY | wall time (s) | env steps/s | vs its base |",
              "|---|---|---|---|---|---|---|"]
@@ -469,13 +518,15 @@ def _section(args: argparse.Namespace, preset: str,
         for i, run in enumerate(groups[label]):
             rows["curves.csv"] += [[preset, label, i, row["env_steps"], row["wall_time"], row["eval_itse"],
                                     row["eval_isex"], row["eval_isey"]] for row in read_progress(run / "progress.csv")]
-    lines += ["", "Robustness: median ITSE over seeds of each run's policies, beside the tuned PID and the tuned PID + "
-              "feedforward on the same episodes (trained on butterfly+D only; scored with randomization off):", "",
+    lines += ["", "Robustness: median ITSE over seeds of each run's policies, beside the tuned PID, the tuned PID + "
+              "feedforward, the oracle (the same with D(t) cancelled exactly) and each run's own base on the same "
+              "episodes (trained on butterfly+D only; scored with randomization off):", "",
               *_robustness_lines(table), ""]
     for name, row in table.items():
         for label in groups:
             rows["robustness.csv"] += [[preset, label, name, i, itse, row["tuned PID"][0],
-                                        row["tuned PID + feedforward"][0]] for i, itse in enumerate(row[label])]
+                                        row["tuned PID + feedforward"][0], row[_base_of(_mode(label))][0]]
+                                       for i, itse in enumerate(row[label])]
     for mode, best in _best_of_kinds(finals_of).items():
         best_run = min(groups[best], key=lambda r: _final(r)["itse"])
         target = out / "policies" / f"{preset}-{best.split()[0]}-{_slug(mode)}"
@@ -502,8 +553,10 @@ def _section(args: argparse.Namespace, preset: str,
         episodes = _episodes_to(groups[label], itse, steps_per_episode)
         lines.append(f"| {label} | {itse:.4g} | {episodes:.0f} | {tuner[label]:.0f} |")
         rows["cost.csv"].append([preset, label, itse, episodes, tuner[label]])
-    source = json.loads(base.read_text())["source"].rstrip(".")
-    lines += ["", f"The tuned PID's gains (the residual's base) come from: {source}.", ""]
+    sources = [json.loads(b.read_text())["source"].rstrip(".") for b in bases]
+    lines += ["", f"The tuned PID's gains (the residual's base) come from: {sources[0]}.", "",
+              *[line for source in sources[1:] for line in
+                (f"The gains under the observer (its runs' base) come from: {source}.", "")]]
     return lines, targets, rows
 
 
@@ -543,18 +596,27 @@ def _kept_provenance(report: Path, presets: list[str]) -> dict[str, list[str]]:
 
 
 def _kept_rows(path: Path, presets: list[str]) -> list[list[str]]:
+    """The rows of the presets not in `presets` in an existing table of `WRITTEN_CSV`; a robustness row written
+    before its base_itse column gets it from its kind's base (residual+ff: the tuned PID + feedforward)."""
     if not path.exists():
         return []
     with path.open(newline="") as fh:
-        return [row for row in list(csv.reader(fh))[1:] if row[0] not in presets]
+        header, *rows = list(csv.reader(fh))
+    kept = [row for row in rows if row[0] not in presets]
+    if path.name == "robustness.csv" and "base_itse" not in header:
+        kept = [[*row, row[6] if _variant(_mode(row[1]))[0] == "residual+ff" else row[5]] for row in kept]
+    return kept
 
 
 def _model_error_specs(args: argparse.Namespace, best: dict[str, str]) -> list[tuple[str, str, str, int]]:
     """The model-error setting's runs (preset, algo, mode, seed): `--ff-algos` (default: each preset's best
-    residual algorithm) x `--history` x seeds, each mode with the `--env-option`s (`_mode_of`)."""
-    modes = [_mode_of("residual+ff", history, args.env_options) for history in args.history]
+    residual algorithm) x `--observers` x `--history` x seeds, each mode with the `--env-option`s (`_mode_of`); a
+    recurrent algorithm at history 1 only (its LSTM is its memory)."""
+    modes = [(history, _mode_of("residual+ff", history, {**args.env_options, **({} if observer == "none" else
+                                                                                {"observer": observer})}))
+             for observer in args.observers for history in args.history]
     return [(preset, algo, mode, seed) for preset in args.presets for algo in (args.ff_algos or [best[preset]])
-            for mode in modes for seed in range(args.seeds)]
+            for history, mode in modes if history == 1 or algo not in RECURRENT for seed in range(args.seeds)]
 
 
 def study(args: argparse.Namespace) -> Path:
@@ -634,10 +696,15 @@ def main(argv: list[str] | None = None) -> None:
                         help="the model-error setting's algorithms, recurrent-ppo among them (default: the best of "
                              "the residual runs)")
     parser.add_argument("--history", nargs="+", type=_history, default=[1], metavar="K",
-                        help="the model-error setting's stacked observations: a run kind per K (default: 1)")
+                        help="the model-error setting's stacked observations: a run kind per K (default: 1; a "
+                             "recurrent algorithm runs at 1 only)")
+    parser.add_argument("--observers", nargs="+", type=_observer, default=["none"], metavar="OBSERVER",
+                        help="the model-error setting's controllers under the residual: a run kind per value, "
+                             "'none' (PID + feedforward) or 'dob[:WQ]' (PID + feedforward + disturbance observer, "
+                             "over the gains tuned with it) (default: none)")
     parser.add_argument("--env-option", action="append", type=_env_option, default=[], metavar="KEY=VALUE",
                         help="an env option of the model-error setting's runs, their baseline and their scoring "
-                             "(e.g. observer=dob); VALUE as JSON, else a string; repeatable")
+                             "(e.g. initial_noise=0.01); VALUE as JSON, else a string; repeatable")
     parser.add_argument("--modes", action=argparse.BooleanOptionalAction, default=True,
                         help="also run the best algorithm in gains and voltage modes")
     parser.add_argument("--reason", help="why this study runs its presets again, for the report's opening (a study "

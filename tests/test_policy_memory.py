@@ -207,7 +207,7 @@ def test_the_study_runs_its_model_error_setting_per_algorithm_and_history_with_t
 
     study = _study()
     parser_args = ["--presets", "hardware", "--seeds", "2", "--ff-algos", "ppo", "recurrent-ppo", "--history", "1",
-                   "4", "--env-option", "observer=dob:30", "--env-option", "initial_noise=0.01"]
+                   "4", "--observers", "none", "dob:30", "--env-option", "initial_noise=0.01"]
     captured = {}
 
     def run(args):
@@ -221,24 +221,40 @@ def test_the_study_runs_its_model_error_setting_per_algorithm_and_history_with_t
     finally:
         study.study = real
     args = captured["args"]
-    assert args.env_options == {"observer": "dob:30", "initial_noise": 0.01}
+    assert args.env_options == {"initial_noise": 0.01} and args.observers == ["none", "dob:30"]
     specs = study._model_error_specs(args, {"hardware": "sac"})
-    modes = ["residual+ff+initial_noise=0.01+observer=dob:30", "residual+ff+h4+initial_noise=0.01+observer=dob:30"]
+    modes = ["residual+ff+initial_noise=0.01", "residual+ff+h4+initial_noise=0.01",
+             "residual+ff+initial_noise=0.01+observer=dob:30", "residual+ff+h4+initial_noise=0.01+observer=dob:30"]
     assert specs == [("hardware", algo, mode, seed) for algo in ("ppo", "recurrent-ppo") for mode in modes
-                     for seed in (0, 1)]
-    assert study._variant(modes[1]) == ("residual+ff", 4, {"initial_noise": 0.01, "observer": "dob:30"})
+                     if algo == "ppo" or "+h4" not in mode for seed in (0, 1)], "an LSTM runs at history 1 only"
+    assert study._variant(modes[3]) == ("residual+ff", 4, {"initial_noise": 0.01, "observer": "dob:30"})
     assert study._variant("residual+ff") == ("residual+ff", 1, {})
     assert study._variant("gains") == ("gains", 1, {})
-    assert study._base_of(modes[0]) == "tuned PID + feedforward + initial_noise=0.01 + observer=dob:30"
-    assert study._slug(modes[1]) == "residual-ff-h4-initial_noise-0.01-observer-dob-30"
+    assert study._base_of(modes[2]) == "tuned PID + feedforward + initial_noise=0.01 + observer=dob:30"
+    assert study._slug(modes[3]) == "residual-ff-h4-initial_noise-0.01-observer-dob-30"
+    assert study._goal(modes[3]) == study.OBSERVER_TARGET and study._goal(modes[1]) == 1 - study.TARGET_GAIN
     assert study._model_error_specs(argparse.Namespace(presets=["paper"], ff_algos=None, history=[1], env_options={},
-                                                       seeds=1), {"paper": "td3"}) == [("paper", "td3",
-                                                                                        "residual+ff", 0)]
+                                                       observers=["none"], seeds=1), {"paper": "td3"}) == [
+        ("paper", "td3", "residual+ff", 0)]
+
+
+def test_an_observer_run_of_the_study_starts_from_the_gains_tuned_with_the_observer(tmp_path):
+    from puma_env.episodes.gains import tuned_gains_file
+
+    study = _study()
+    plain = study.study_base(tmp_path, "hardware", "residual+ff+h4")
+    observed = study.study_base(tmp_path, "hardware", "residual+ff+h4+observer=dob")
+    assert plain.name == "base_gains_hardware.json" and observed.name == "base_gains_hardware-dob.json"
+    assert json.loads(observed.read_text()) == json.loads(tuned_gains_file("hardware", observer=True).read_text())
+    assert json.loads(plain.read_text())["gains"] != json.loads(observed.read_text())["gains"]
 
 
 @pytest.mark.parametrize(("flag", "value", "message"), [("--history", "0", "must be a positive integer"),
                                                         ("--env-option", "observer", "must be KEY=VALUE"),
-                                                        ("--env-option", "a=1+2", "without '+'")])
+                                                        ("--env-option", "a=1+2", "without '+'"),
+                                                        ("--env-option", "observer=dob", "set by --observers"),
+                                                        ("--observers", "oracle", "must be 'none', 'dob'"),
+                                                        ("--observers", "dob:-1", "must be 'none', 'dob'")])
 def test_the_study_refuses_a_bad_history_or_env_option_naming_it(flag, value, message, capsys):
     with pytest.raises(SystemExit):
         _study().main([flag, value])
