@@ -1,9 +1,9 @@
 """Regenerate every recorded output of the documentation and the README from its commands, in one run.
 
 An output too slow to compute at each `mkdocs build` (the fast ones are markdown-exec blocks in the pages) is an
-entry of RECORDED: steps, each a shell command or Python code, run in a fresh directory in which `docs/` and
-`examples/` of this repository are linked, so that the commands print the paths a reader sees. The script
-writes what the steps print to docs/outputs/NAME.json (with the commands and the commit) and renders it to
+entry of RECORDED: steps, each a shell command or Python code, run in a fresh directory in which `docs/`,
+`examples/` and `benchmarks/` of this repository are linked, so that the commands print the paths a reader sees.
+The script writes what the steps print to docs/outputs/NAME.json (with the commands and the commit) and renders it to
 docs/outputs/NAME.md, which the pages include (pymdownx.snippets); the README's generated regions, between
 `<!-- generated: NAME -->` and `<!-- end generated -->`, are rewritten from the same files and from
 scripts/docs_tables.py. tests/test_docs_outputs.py reruns the outputs marked fast, and tests/test_examples.py
@@ -36,7 +36,7 @@ import docs_tables
 ROOT = Path(__file__).resolve().parents[1]
 OUTPUTS = ROOT / "docs" / "outputs"
 README = ROOT / "README.md"
-LINKED = ("docs", "examples")
+LINKED = ("docs", "examples", "benchmarks")
 """Folders of the repository linked into each entry's run directory."""
 WALL_TIME = r"\d+(\.\d+)? s\b"
 """Wall times, which differ from run to run: masked when outputs are compared."""
@@ -52,6 +52,8 @@ class Step:
     """False for a set-up step: run, but neither it nor its output is shown."""
     output: bool = True
     """False: the command is shown, its output elided as "..."."""
+    markdown: bool = False
+    """True: the output is Markdown (tables), rendered below the command instead of shown as console text."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -140,6 +142,8 @@ for payload in (0.0, 2.5):
     Recorded("evaluate-policy-ff", console(f"puma560 evaluate --policy {POLICY}-ff",
                                            f"puma560 evaluate --policy {POLICY}-ff --payload 2.5 --mass-scale 1.2"),
              fast=False),  # half a minute each on 2 cores
+    Recorded("nonlinear-boundary", console("python benchmarks/nonlinear_boundary.py", markdown=True),
+             fast=False),  # a minute
     *(example(path.stem) for path in sorted((ROOT / "examples").glob("*.py"))),
 )
 BY_NAME = {entry.name: entry for entry in RECORDED}
@@ -210,7 +214,10 @@ def fragment(entry: Recorded, record: dict, readme: bool = False) -> str:
                 blocks.append(f"```text\n{output}\n```")
         else:
             shell.append("$ " + step.code)
-            if output:
+            if output and step.markdown:
+                close_shell()
+                blocks.append(output)
+            elif output:
                 shell.append(output if step.output else "...")
     close_shell()
     note = f"Output recorded at commit {record['commit']}"

@@ -13,11 +13,11 @@
 
 import numpy as np
 import pytest
-from fast_mode import fast_mode_grows
 from scipy.linalg import expm
 
 from puma_env.episodes import robustness
 from puma_env.episodes.analysis import analyze
+from puma_env.episodes.boundary import LINEAR, fast_mode_grows
 from puma_env.episodes.engine import Episode
 from puma_env.episodes.gains import nominal_inertia, tuned_gains
 from puma_env.episodes.linearization import simulated_plant
@@ -141,7 +141,7 @@ def test_with_the_observer_the_episode_turns_unstable_where_the_model_says(prese
     observer = "dob:80"
     for factor, grows in ((0.98, False), (1.02, True)):
         scaled = robustness.scaled_loop(gains, joint, factor * margin)[0]
-        assert fast_mode_grows(preset, scaled, joint, 1.5, observer=observer) is grows
+        assert fast_mode_grows(preset, scaled, joint, 1.5, observer=observer, **LINEAR) is grows
 
 
 @pytest.mark.parametrize("preset", ["hardware", "paper"])

@@ -12,10 +12,10 @@
 
 import numpy as np
 import pytest
-from fast_mode import LINEAR, fast_mode_grows
 
 from puma_env.episodes import robustness
 from puma_env.episodes.analysis import analyze
+from puma_env.episodes.boundary import LINEAR, episode_boundary, fast_mode_grows
 from puma_env.episodes.engine import Episode
 from puma_env.episodes.gains import tuned_gains
 from puma_env.episodes.linearization import simulated_plant
@@ -71,8 +71,9 @@ def test_the_episode_turns_unstable_where_the_loop_model_says(preset, joint):
     margins = _path_margins(preset, gains, joint)
     if joint >= 3:
         np.testing.assert_allclose(margins, _margin(preset, gains, joint), rtol=1e-3)
-    assert not fast_mode_grows(preset, robustness.scaled_loop(gains, joint, 0.98 * margins.min())[0], joint, 2.0)
-    assert fast_mode_grows(preset, robustness.scaled_loop(gains, joint, 1.02 * margins.max())[0], joint, 2.0)
+    assert not fast_mode_grows(preset, robustness.scaled_loop(gains, joint, 0.98 * margins.min())[0], joint, 2.0,
+                                **LINEAR)
+    assert fast_mode_grows(preset, robustness.scaled_loop(gains, joint, 1.02 * margins.max())[0], joint, 2.0, **LINEAR)
 
 
 def test_one_rk4_forward_step_is_the_converged_physics():
@@ -96,3 +97,17 @@ def test_the_legacy_stepping_stays_an_option_and_differs():
     with Episode(trajectory="circle", duration=0.2, **LEGACY_STEPPING) as old, Episode(trajectory="circle",
                                                                                        duration=0.2) as new:
         assert old.run(tuned_gains()).itse[0] != new.run(tuned_gains()).itse[0]
+
+
+def test_the_bisected_boundary_of_a_wrist_joint_is_the_models_margin():
+    """`episode_boundary` on the linear arm, joint 4 of the hardware preset (its loop does not move along the
+    path): the bisected factor lies within 2% of the model's margin; an empty bracket and an unknown criterion
+    are refused by name."""
+    gains = tuned_gains("hardware")
+    margin = _margin("hardware", gains, 3)
+    found = episode_boundary("hardware", gains, 3, 0.8 * margin, 1.25 * margin, 1.0, "fast-mode", 1e-2, **LINEAR)
+    assert found == pytest.approx(margin, rel=0.02)
+    with pytest.raises(ValueError, match=r"joint 4: the bracket \[0.1, 0.2\] holds no boundary"):
+        episode_boundary("hardware", gains, 3, 0.1, 0.2, 0.5, "fast-mode", **LINEAR)
+    with pytest.raises(ValueError, match="criterion must be one of fast-mode, itse, fast-energy, got 'growth'"):
+        episode_boundary("hardware", gains, 3, 0.1, 0.2, 0.5, "growth", **LINEAR)
