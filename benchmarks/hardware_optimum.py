@@ -158,9 +158,13 @@ def _feasible(factors: np.ndarray) -> np.ndarray:
 
 
 def ms_reach() -> None:
-    """The largest factor on k0 of each gain type that keeps the Ms bound, alone and with the other two free."""
+    """The largest factor on k0 of each gain type that keeps the Ms bound, alone and with the other two free, as a
+    Markdown table with the preset's face and where the largest reach lies in the log box (u: 0 at the lower
+    face, 1 at the upper)."""
     names = ("kp", "ki", "kd")
-    print("\nthe Ms bound's reach, per joint 1-6, as a factor on k0")
+    print("The Ms bound's reach, per joint 1-6, as a factor on k0:\n")
+    print("| gain | alone (the other two at k0) | with the other two free | face | largest reach in the box, u |")
+    print("|---|---|---|---|---|")
     alone_grid = np.geomspace(1.0, 100.0, 400)
     free_grid = np.geomspace(1e-2, 300.0, 45)
     ranges = {"kp": (2.0, 6.0), "ki": (20.0, 200.0), "kd": (3.0, 15.0)}
@@ -177,9 +181,10 @@ def ms_reach() -> None:
             factors[:, t] = value
             factors[:, [i for i in range(3) if i != t]] = np.stack([a, b], axis=1)
             reach = np.where(_feasible(factors).any(axis=0), value, reach)
-        print(f"{name}: alone up to {np.array2string(np.array(alone), precision=3)}; "
-              f"with the other two free up to {np.array2string(reach, precision=3)}; "
-              f"the preset's face {BOX_FACTORS[PRESET][name][1]:g}")
+        below, above = BOX_FACTORS[PRESET][name]
+        u = np.log(reach.max() * below) / np.log(above * below)
+        print(f"| {name} | {', '.join(f'{v:.2f}' for v in alone)} | {', '.join(f'{v:.2f}' for v in reach)} | "
+              f"{above:g} | {u:.3f} (joint {int(reach.argmax()) + 1}) |")
 
 
 def wide_ki(factors: list[float], budget: int) -> None:

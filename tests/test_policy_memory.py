@@ -3,6 +3,7 @@ alike by SB3 and by the plain NumPy forward pass (`puma_env.envs.numpy_policy`).
 
 import importlib.util
 import json
+import re
 import subprocess
 import sys
 import zipfile
@@ -280,3 +281,31 @@ def test_the_committed_policies_act_in_numpy_as_in_sb3_and_score_alike_on_the_tr
     np.testing.assert_allclose(mine.act(obs)[0], expected, rtol=0, atol=2e-6)
     if theirs.env_options["preset"] == "paper":
         assert mine.score()["itse"] == pytest.approx(theirs.score()["itse"], rel=1e-6)
+
+
+REPORTED_SCORE = re.compile(r"`puma560 evaluate --policy docs/results/rl/policies/(\S+)` scores it: ITSE (\S+) "
+                            r"against its base's (\S+?)\.?$")
+
+
+def _reported_scores():
+    report = (Path(__file__).parents[1] / "docs/results/rl/REPORT.md").read_text()
+    return [match.groups() for line in report.splitlines() if (match := REPORTED_SCORE.search(line))]
+
+
+def test_the_report_quotes_a_score_for_every_committed_hardware_policy():
+    quoted = {name for name, _, _ in _reported_scores()}
+    committed = {p.name for p in (Path(__file__).parents[1] / "docs/results/rl/policies").iterdir()
+                 if p.name.startswith("hardware-")}
+    assert committed and committed <= quoted, f"committed without a quoted score: {sorted(committed - quoted)}"
+
+
+@needs_sb3
+@pytest.mark.parametrize(("name", "itse", "base_itse"), _reported_scores())
+def test_a_committed_policy_scores_what_the_report_says(name, itse, base_itse):
+    """`evaluate --policy` of each committed policy of the study (its SavedPolicy.compare: the policy, then
+    its base) prints the two figures the report quotes, to the six digits it shows."""
+    from puma_env.envs.saved_policy import load_policy
+
+    scores = list(load_policy(Path(__file__).parents[1] / "docs/results/rl/policies" / name).compare().values())
+    assert f"{scores[0]['itse']:.6g}" == itse
+    assert f"{scores[1]['itse']:.6g}" == base_itse
