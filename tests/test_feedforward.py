@@ -125,7 +125,7 @@ def test_gym_env_with_feedforward_scores_the_engines_itse(preset, action_mode):
 
 def test_feedforward_alone_tracks_the_path():
     """Exact model, no disturbance, start on the path, no limits: negligible PID gains and the feedforward
-    track the circle with an ITSE 1.8e-3 of the untuned PID's alone (docs/episodes.md: why it is not zero)."""
+    track the circle with an ITSE about 1.5e-3 of the untuned PID's alone (docs/episodes.md: why it is not zero)."""
     options = {"trajectory": "circle", "start_on_path": True}
     k0 = untuned_gains()
     with Episode(**options) as pid_alone, Episode(feedforward=FF, **options) as with_ff:

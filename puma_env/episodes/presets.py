@@ -80,9 +80,10 @@ BOX_FACTORS: dict[str, dict[str, tuple[float, float]]] = {
 """Each preset's search box per gain type: (below, above) puts every gain of the type in [k0/below, above·k0].
 
 The paper's box is [k0/3, 3·k0]. The hardware preset's upper faces come from the Ms bound: over the gain
-sets whose joint loop keeps Ms <= 2, the largest kp, ki and kd of any joint are 4.4, 87.5 and 9.1·k0
-(joints 1, 1 and 3), and each face is the smallest factor of the 1-2-5 series that leaves that extent at
-least 0.02 inside it in the log box (u <= 0.98), so the bound, not a face, stops a tuner going up. The lower
+sets whose joint loops keep Ms <= 2, the largest kp, ki and kd of any joint are 4.59, 60.5 and 9.31·k0
+(joints 1, 1 and 3, on the coupled loop model), each inside its face (u = 0.983, 0.86, 0.88 in the log box),
+so the bound, not a face, stops a tuner going up; the faces were chosen on the decoupled model as the
+smallest factors of the 1-2-5 series that left its extents at u <= 0.98. The lower
 faces stay at k0/30: the feasible set reaches down to zero in ki and kd (a log box cannot contain it), and
 the per-joint and least-squares optima keep every gain at u >= 0.67. docs/hardware.md derives them."""
 
