@@ -146,6 +146,8 @@ for payload in (0.0, 2.5):
              fast=False),  # a minute
     Recorded("bench-feedforward", console("python benchmarks/bench_feedforward.py --skip-cost", markdown=True),
              fast=False),  # half a minute
+    Recorded("bench-tuners-migo", console("python benchmarks/bench_tuners.py --migo", markdown=True),
+             fast=False),  # a minute
     Recorded("hardware-ms-reach", console("python benchmarks/hardware_optimum.py --skip-acceptance --ms-reach",
                                           markdown=True), fast=False),  # 7-13 minutes
     *(example(path.stem) for path in sorted((ROOT / "examples").glob("*.py"))),
