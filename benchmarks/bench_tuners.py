@@ -222,7 +222,7 @@ def migo_design(presets: list[str]) -> None:
         scores = evaluate_scenarios(result.x, preset=preset)
         print(f"\n{preset}: MIGO design in {seconds:.1f} s, Ms bound {result.extra['ms_bound']:g}, Ms per joint "
               f"{np.array2string(np.array(result.extra['ms']), precision=4)}")
-        print(f"gains / k0: {np.array2string(result.x / untuned_gains(preset), precision=3, max_line_width=120)}")
+        print(f"gains / k0: {np.array2string(result.x / untuned_gains(preset), precision=3, max_line_width=120)}\n")
         rows = [[name, f"{s.itse[0]:.6g}", f"{shipped[name]:.6g}", f"{s.itse[0] / shipped[name]:.3f}"]
                 for name, s in scores.items()]
         print("\n".join(markdown_table(["scenario", "MIGO ITSE", "shipped tuned ITSE", "ratio"], rows)))
