@@ -66,6 +66,8 @@ class Recorded:
     """Relative tolerance for the numbers when a rerun is compared with the recorded output."""
     volatile: tuple[str, ...] = (WALL_TIME,)
     """Regular expressions of the parts that differ from run to run, masked when outputs are compared."""
+    timeout: float = 900.0
+    """s each step may take before the refresh gives up on it."""
 
 
 def console(*commands: str, **kwargs) -> tuple[Step, ...]:
@@ -149,7 +151,7 @@ for payload in (0.0, 2.5):
     Recorded("bench-tuners-migo", console("python benchmarks/bench_tuners.py --migo", markdown=True),
              fast=False),  # a minute
     Recorded("hardware-ms-reach", console("python benchmarks/hardware_optimum.py --skip-acceptance --ms-reach",
-                                          markdown=True), fast=False),  # 7-13 minutes
+                                          markdown=True), fast=False, timeout=3600.0),  # 7-20 minutes
     *(example(path.stem) for path in sorted((ROOT / "examples").glob("*.py"))),
 )
 BY_NAME = {entry.name: entry for entry in RECORDED}
@@ -178,7 +180,7 @@ def run(entry: Recorded, where: Path | None = None) -> list[str]:
         outputs = []
         for step in entry.steps:
             command = [sys.executable, "-c", step.code] if step.python else ["bash", "-c", step.code]
-            done = subprocess.run(command, cwd=cwd, env=env, capture_output=True, text=True, timeout=900)
+            done = subprocess.run(command, cwd=cwd, env=env, capture_output=True, text=True, timeout=entry.timeout)
             if done.returncode != 0:
                 raise RuntimeError(f"{entry.name}: {step.code.splitlines()[0]} exited {done.returncode}:\n"
                                    f"{done.stderr[-2000:]}")
