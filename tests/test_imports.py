@@ -31,6 +31,16 @@ def test_importing_the_package_loads_neither_the_compiled_loop_nor_the_loop_mode
     assert _loaded_after("import puma_env") == []
 
 
+def test_importing_the_package_loads_no_scipy():
+    """scipy.optimize (the tuners reach it) and scipy.linalg (the observer's sampling) cost 0.3 s each; they
+    load where a tuner or an observer runs."""
+    script = "import sys, puma_env\nprint(sorted(m for m in sys.modules if m.split('.')[0] == 'scipy'))"
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, env=env, cwd=ROOT,
+                          timeout=300, check=True)
+    assert done.stdout.splitlines()[-1] == "[]"
+
+
 @pytest.mark.parametrize("code", [
     "import puma_env; puma_env.evaluate(puma_env.untuned_gains(), 'butterfly', True, duration=0.05)",
     "import gymnasium as gym, puma_env; env = gym.make('Puma560Track-v0', duration=0.05); env.reset(seed=0); "

@@ -26,7 +26,6 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy import optimize
 
 from tuners.validation import check_integer, check_positive, check_probability
 
@@ -115,6 +114,8 @@ class DifferentialEvolution:
         check_probability("recombination", self.recombination)
 
     def run(self, problem: Problem, rng: np.random.Generator, x0: np.ndarray | None = None) -> None:
+        from scipy import optimize  # here, not at import: `import puma_env` reaches the tuners, and it costs 0.3 s
+
         d = problem.box.dim
 
         def func(X: np.ndarray) -> np.ndarray:
@@ -123,7 +124,7 @@ class DifferentialEvolution:
                 problem.exhausted()
             return finite_scores(f)
 
-        def callback(intermediate_result: optimize.OptimizeResult) -> None:
+        def callback(intermediate_result: object) -> None:
             del intermediate_result
             problem.end_iteration()
 
@@ -152,6 +153,8 @@ class DualAnnealing:
         check_integer("evals_per_iteration", self.evals_per_iteration)
 
     def run(self, problem: Problem, rng: np.random.Generator, x0: np.ndarray | None = None) -> None:
+        from scipy import optimize  # here, not at import (see DifferentialEvolution.run)
+
         d = problem.box.dim
         count = [0]
 

@@ -68,7 +68,6 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy import optimize
 
 from tuners.migo import MIGO
 from tuners.validation import check_choice, check_number, check_positive
@@ -250,6 +249,8 @@ class LeastSquares:
         """The model's minimizer within box, trust region and constraint (only `free` coordinates move)."""
         if not free.any():
             return None
+        from scipy import optimize  # here, not at import: `import puma_env` reaches the tuners, and it costs 0.3 s
+
         A, b = _least_squares_form(M)
         lower = np.maximum(-x, -radius)[free]
         upper = np.minimum(1.0 - x, radius)[free]
@@ -300,6 +301,8 @@ def _constrained_step(problem: Problem, x: np.ndarray, M: np.ndarray, free: np.n
     within box and trust region) with c(x + q) <= -`CONSTRAINT_MARGIN` itself, its Jacobian by one batch of
     forward differences (`CONSTRAINT_DELTA`) at each point SLSQP asks about. Starts from q = 0 (x is feasible);
     the caller checks the answer and backtracks it if SLSQP's tolerance left it outside."""
+    from scipy import optimize  # here, not at import (see LeastSquares._step)
+
     scale = max(M[-1, -1], np.finfo(float).tiny)
     H, g = M[:-1, :-1][np.ix_(free, free)] / scale, M[:-1, -1][free] / scale
     identity = np.eye(len(x))[free]

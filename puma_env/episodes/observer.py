@@ -42,7 +42,6 @@ import re
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm
 
 from puma_env.episodes.gains import nominal_inertia
 from puma_env.model import params
@@ -181,6 +180,8 @@ def continuous_observer(bandwidth: np.ndarray, inertia: np.ndarray) -> tuple[np.
 def observer_filter(bandwidth: np.ndarray, timestep: float = params.TIMESTEP) -> ObserverFilter:
     """The observer with ωQ `bandwidth` (6,), rad/s, on the nominal arm, sampled exactly by a zero-order hold at
     `timestep` s (y and u held over each sample)."""
+    from scipy.linalg import expm  # here, not at import: scipy.linalg costs `import puma_env` 0.3 s
+
     bandwidth = np.asarray(bandwidth, dtype=float)
     a, b, c, d = continuous_observer(bandwidth, nominal_inertia())
     matrices = np.zeros((params.NJOINTS, ORDER, ORDER + 3))
