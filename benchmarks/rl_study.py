@@ -434,7 +434,7 @@ def _target_lines(finals_of: dict[str, list[dict[str, float]]], baselines: dict[
         if kind == "residual+ff":
             worse = [name for name, row in table.items() if np.median(row[best]) >= np.median(row[base])]
             line += (f" Lower than the {base} on every robustness scenario." if not worse else
-                     f" Not lower than the {base} on {len(worse)} of {len(table)}: {', '.join(worse)}.")
+                     f" Not lower than the {base} on {len(worse)} of {len(table)}: {'; '.join(worse)}.")
             if _goal(mode) == OBSERVER_TARGET:
                 lower = len(table) - len(worse)
                 line += (f" Lower on {lower} of {len(table)} scenarios (target: {OBSERVER_TARGET_SCENARIOS}): "
