@@ -463,8 +463,10 @@ def _measured(args: argparse.Namespace, preset: str, algos: list[str]) -> list[s
 
 def _provenance(args: argparse.Namespace) -> list[str]:
     """How a preset's runs were made, for the report's Provenance appendix: the command (its `--reason` given on a
-    line of its own rather than shell-quoted inside it), the commit and why it ran."""
-    argv = ["REASON" if i and args.argv[i - 1] == "--reason" else a for i, a in enumerate(args.argv)]
+    line of its own rather than shell-quoted inside it, its `--runs` directory as RUNS: where the uncommitted
+    run directories were kept), the commit and why it ran."""
+    hidden = {"--reason": "REASON", "--runs": "RUNS"}  # the reason on a line of its own; no path of the machine
+    argv = [hidden.get(args.argv[i - 1], a) if i else a for i, a in enumerate(args.argv)]
     return [f"* Produced by: `python benchmarks/rl_study.py {shlex.join(argv)}`",
             f"* Commit: {_commit()}; {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC; {args.jobs} runs at "
             "a time, one core each",

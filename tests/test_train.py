@@ -380,10 +380,11 @@ def test_a_study_of_some_presets_keeps_the_other_presets_sections_and_rows(tmp_p
                       "### hardware preset\n\n* Commit: b\n")
     assert study._kept_sections(report, ["hardware"]) == {"paper": ["## paper preset", "", "| t |", ""]}
     assert study._kept_provenance(report, ["hardware"]) == {"paper": ["### paper preset", "", "* Commit: a", ""]}
-    args = argparse.Namespace(argv=["--presets", "hardware", "--reason", "the base's gains changed"],
-                              reason="the base's gains changed", jobs=2)
+    args = argparse.Namespace(argv=["--presets", "hardware", "--runs", "/scratch/runs", "--reason",
+                                    "the base's gains changed"], reason="the base's gains changed", jobs=2)
     produced, _, why, _ = study._provenance(args)
-    assert produced == "* Produced by: `python benchmarks/rl_study.py --presets hardware --reason REASON`"
+    assert produced == ("* Produced by: `python benchmarks/rl_study.py --presets hardware --runs RUNS --reason "
+                        "REASON`")
     assert why == "* Why it ran: the base's gains changed"
     table = tmp_path / "final.csv"
     table.write_text("preset,run\npaper,td3 residual\nhardware,ppo residual\n")
