@@ -94,6 +94,18 @@ def rl_hardware(scenario: str = "butterfly+D (training)") -> dict[str, float | s
             "best_run": best, "best": residual[best], "residual_ff": _median(runs["ppo residual+ff"], "policy_itse")}
 
 
+def rl_memory(scenario: str = "butterfly+D (training)") -> dict[str, float | str]:
+    """The hardware RL study's residuals over PID + feedforward + disturbance observer on one robustness
+    scenario: their base and the best run with memory (stacked observations or an LSTM; median over seeds)."""
+    rows = [r for r in _rows(RESULTS / "rl" / "robustness.csv") if r["preset"] == "hardware"
+            and r["scenario"] == scenario and "observer=" in r["run"]]
+    runs = {run: [r for r in rows if r["run"] == run] for run in dict.fromkeys(r["run"] for r in rows)}
+    memory = {run: _median(group, "policy_itse") for run, group in runs.items()
+              if "+h" in run or run.startswith("recurrent-ppo")}
+    best = min(memory, key=memory.get)
+    return {"base": float(runs[best][0]["base_itse"]), "best_run": best, "best": memory[best]}
+
+
 def rl_paper() -> dict[str, float | str]:
     """The paper preset's RL study on butterfly+D: the tuned PID and the best residual (run, median over seeds)."""
     rows = [r for r in _rows(RESULTS / "rl" / "final.csv") if r["preset"] == "paper"]
@@ -123,6 +135,15 @@ def _run(run: str) -> str:
     return run.split()[0].upper()
 
 
+def memory_run_name(run: str) -> str:
+    """A run with memory named for a reader: "PPO, 16 stacked observations" or "RecurrentPPO"."""
+    algo, mode = run.split(" ", 1)
+    if algo == "recurrent-ppo":
+        return "RecurrentPPO"
+    history = next(token for token in mode.split("+") if token.startswith("h") and token[1:].isdigit())
+    return f"{algo.upper()}, {history[1:]} stacked observations"
+
+
 def observer_hardware() -> dict[str, float]:
     """butterfly+D under the hardware preset from the observer study: ITSE per controller."""
     return {r["controller"]: float(r["itse"]) for r in _rows(RESULTS / "observer" / "observer_hardware.csv")
@@ -134,7 +155,7 @@ def headline_results(link: Callable[[str], str]) -> str:
     the page that shows the table."""
     paper, hardware = table2_best("paper"), table2_best("hardware")
     rl, rl_ff, rlp = rl_hardware(), rl_hardware("payload 2.5 kg, link masses x1.2"), rl_paper()
-    dob = observer_hardware()
+    dob, memory = observer_hardware(), rl_memory()
     lines = ["| study | scenario | baseline ITSE | best ITSE | report |", "|---|---|---|---|---|",
              f"| the paper's protocol, paper preset | circle | untuned {_g(paper[0])} | {_g(paper[1])} "
              f"({', '.join(paper[2])}; median of seeds) | [paper preset]({link('results/REPORT.md')}) |",
@@ -153,7 +174,12 @@ def headline_results(link: Callable[[str], str]) -> str:
              f"| disturbance observer beside the PID + feedforward, hardware preset | butterfly+D | PID + feedforward "
              f"{_g(dob['PID + FF'])} | {_g(dob['PID + FF + DOB'])} (PID + FF + DOB, "
              f"{_change(dob['PID + FF + DOB'], dob['PID + FF'])}); oracle {_g(dob['oracle'])} | "
-             f"[the disturbance observer]({link('results/observer/OBSERVER_hardware.md')}) |"]
+             f"[the disturbance observer]({link('results/observer/OBSERVER_hardware.md')}) |",
+             f"| residual RL with memory over PID + feedforward + observer, trained under model error, hardware "
+             f"preset | butterfly+D | PID + FF + DOB {_g(memory['base'])} | {_g(memory['best'])} "
+             f"({memory_run_name(str(memory['best_run']))}, median of seeds, "
+             f"{_change(memory['best'], memory['base'])}) | "
+             f"[learned controllers]({link('results/rl/REPORT.md')}) |"]
     return "\n".join(lines)
 
 
