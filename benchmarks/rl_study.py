@@ -260,11 +260,13 @@ def _env_option(text: str) -> tuple[str, object]:
 def _observer(text: str) -> str:
     """An `--observers` value: "none" or an observer `parse_observer` reads ("dob", "dob:WQ"; not the oracle,
     which the robustness table shows as a bound)."""
+    if text == "none":
+        return text
     try:
-        spec = None if text == "none" else parse_observer(text, "hardware")
+        kind = parse_observer(text, "hardware").kind
     except ValueError:
-        spec = False
-    if spec is False or (spec is not None and spec.kind != "dob"):
+        kind = None
+    if kind != "dob":
         raise argparse.ArgumentTypeError(f"must be 'none', 'dob' or 'dob:WQ' (rad/s), got {text!r}")
     return text
 
@@ -385,14 +387,14 @@ def _robustness(groups: dict[str, list[Path]]) -> dict[str, dict[str, list[float
     policies = {label: [load_policy(r) for r in runs] for label, runs in groups.items()}
     reference = next(loaded[0] for label, loaded in policies.items() if _mode(label) == "residual")
     extra = {_base_of(_mode(label)): loaded[0] for label, loaded in policies.items() if _variant(_mode(label))[2]}
-    oracle = {ORACLE: {"feedforward": FEEDFORWARD, "observer": "oracle"}} if any(
-        _variant(_mode(label))[0] == "residual+ff" for label in groups) else {}
+    with_oracle = any(_variant(_mode(label))[0] == "residual+ff" for label in groups)
     table: dict[str, dict[str, list[float]]] = {}
     for name, overrides in SCENARIOS.items():
         row = {"tuned PID": [reference.base_score(**overrides)["itse"]],
-               "tuned PID + feedforward": [reference.base_score(**overrides, feedforward=FEEDFORWARD)["itse"]],
-               **{label: [reference.base_score(**overrides, **options)["itse"]] for label, options in oracle.items()},
-               **{base: [policy.base_score(**overrides)["itse"]] for base, policy in extra.items()}}
+               "tuned PID + feedforward": [reference.base_score(**overrides, feedforward=FEEDFORWARD)["itse"]]}
+        if with_oracle:
+            row[ORACLE] = [reference.base_score(**overrides, feedforward=FEEDFORWARD, observer="oracle")["itse"]]
+        row.update({base: [policy.base_score(**overrides)["itse"]] for base, policy in extra.items()})
         for label, loaded in policies.items():
             row[label] = [policy.score(**overrides)["itse"] for policy in loaded]
         table[name] = row
@@ -493,7 +495,7 @@ def _section(args: argparse.Namespace, preset: str,
     for (p, algo, mode, _seed), run in where.items():
         if p == preset:
             groups.setdefault(f"{algo} {mode}", []).append(run)
-    bases = list(dict.fromkeys(study_base(out, preset, _mode(label)) for label in ["x residual", *groups]))
+    bases = list(dict.fromkeys([study_base(out, preset), *(study_base(out, preset, _mode(label)) for label in groups)]))
     baselines = _baselines(preset, out, [_mode(label) for label in groups])
     finals_of = {label: [_final(r) for r in runs] for label, runs in groups.items()}
     figure = _learning_curves(out, preset, groups, baselines)

@@ -35,12 +35,10 @@ GROWTH = 100.0
 exceeds 100 times the unscaled gains' counts as unstable."""
 
 
-def fast_mode_energy(preset: str, gains: np.ndarray, joint: int, duration: float, **options: Any) -> np.ndarray:
+def fast_mode_energy(episode: Episode, gains: np.ndarray, joint: int) -> np.ndarray:
     """(8,) the energy of joint `joint`'s (0-5) fast mode, the second difference of its tracking error (rad²),
-    over each eighth of a circle episode of `duration` s of the gains (18,); inf where the trace is not finite.
-    `options` are the episode's (e.g. `LINEAR`)."""
-    with Episode(trajectory="circle", preset=preset, duration=duration, **options) as episode:
-        traced = trace(episode, gains)
+    over each eighth of `episode` with the gains (18,); inf where the trace is not finite."""
+    traced = trace(episode, gains)
     fast = np.diff(traced.q_ref[:, joint] - traced.q[:, joint], 2)
     eighth = len(fast) // 8
     with np.errstate(over="ignore", invalid="ignore"):
@@ -48,13 +46,17 @@ def fast_mode_energy(preset: str, gains: np.ndarray, joint: int, duration: float
     return np.where(np.isfinite(energy), energy, np.inf)
 
 
+def _grows(energy: np.ndarray) -> bool:
+    return bool(not np.all(np.isfinite(energy)) or np.any(energy[2:] > energy[1]))
+
+
 def fast_mode_grows(preset: str, gains: np.ndarray, joint: int, duration: float, **options: Any) -> bool:
     """Whether the fast mode of joint `joint` (0-5) grows in a circle episode of `duration` s of the gains
     (18,): its energy over a later eighth of the episode exceeds its energy over the second eighth, or the
-    trace is not finite (`fast_mode_energy`). A mode that diverges within the second eighth escapes it;
-    `episode_boundary` checks the episode's own divergence as well."""
-    energy = fast_mode_energy(preset, gains, joint, duration, **options)
-    return bool(not np.all(np.isfinite(energy)) or np.any(energy[2:] > energy[1]))
+    trace is not finite (`fast_mode_energy`). `options` are the episode's (e.g. `LINEAR`). A mode that diverges
+    within the second eighth escapes it; `episode_boundary` checks the episode's own divergence as well."""
+    with Episode(trajectory="circle", preset=preset, duration=duration, **options) as episode:
+        return _grows(fast_mode_energy(episode, gains, joint))
 
 
 def episode_boundary(preset: str, gains: np.ndarray, joint: int, low: float, high: float, duration: float,
@@ -74,12 +76,10 @@ def episode_boundary(preset: str, gains: np.ndarray, joint: int, low: float, hig
     if criterion not in CRITERIA:
         raise ValueError(f"criterion must be one of {', '.join(CRITERIA)}, got {criterion!r}")
 
-    def second_half(gains: np.ndarray) -> float:
-        return float(fast_mode_energy(preset, gains, joint, duration, **options)[4:].sum())
-
     with Episode(trajectory="circle", preset=preset, duration=duration, **options) as episode:
         nominal = {"itse": float(episode.run(gains).itse[0]),
-                   "fast-energy": second_half(gains) if criterion == "fast-energy" else None}
+                   "fast-energy": float(fast_mode_energy(episode, gains, joint)[4:].sum())
+                   if criterion == "fast-energy" else None}
 
         def unstable(factor: float) -> bool:
             scaled = scaled_loop(gains, joint, factor)[0]
@@ -88,9 +88,10 @@ def episode_boundary(preset: str, gains: np.ndarray, joint: int, low: float, hig
                 return True
             if criterion == "itse":
                 return itse > GROWTH * nominal["itse"]
+            energy = fast_mode_energy(episode, scaled, joint)
             if criterion == "fast-energy":
-                return second_half(scaled) > GROWTH * nominal["fast-energy"]
-            return fast_mode_grows(preset, scaled, joint, duration, **options)
+                return float(energy[4:].sum()) > GROWTH * nominal["fast-energy"]
+            return _grows(energy)
 
         at_low, at_high = unstable(low), unstable(high)
         if at_low or not at_high:
