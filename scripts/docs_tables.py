@@ -84,14 +84,19 @@ def _median(rows: list[dict[str, str]], key: str) -> float:
 
 def rl_hardware(scenario: str = "butterfly+D (training)") -> dict[str, float | str]:
     """The hardware RL study on one of its robustness scenarios: the tuned PID, the PID + feedforward, the best
-    residual over the PID (its run and median over seeds) and the residual over PID + feedforward."""
+    residual over the PID (its run and median over seeds), the memoryless PPO residual over PID + feedforward, and
+    the best residual over PID + feedforward, with memory or without (its run and median over seeds)."""
     rows = [r for r in _rows(RESULTS / "rl" / "robustness.csv") if r["preset"] == "hardware"
             and r["scenario"] == scenario]
     runs = {run: [r for r in rows if r["run"] == run] for run in dict.fromkeys(r["run"] for r in rows)}
     residual = {run: _median(group, "policy_itse") for run, group in runs.items() if run.endswith(" residual")}
     best = min(residual, key=residual.get)
+    over_ff = {run: _median(group, "policy_itse") for run, group in runs.items()
+               if "residual+ff" in run and "observer=" not in run}
+    best_ff = min(over_ff, key=over_ff.get)
     return {"pid": float(rows[0]["tuned_pid_itse"]), "pid_ff": float(rows[0]["tuned_pid_ff_itse"]),
-            "best_run": best, "best": residual[best], "residual_ff": _median(runs["ppo residual+ff"], "policy_itse")}
+            "best_run": best, "best": residual[best], "residual_ff": over_ff["ppo residual+ff"],
+            "best_ff_run": best_ff, "best_ff": over_ff[best_ff]}
 
 
 def rl_memory(scenario: str = "butterfly+D (training)") -> dict[str, float | str]:
@@ -118,13 +123,16 @@ def rl_paper() -> dict[str, float | str]:
 
 
 def paper_pid_ff() -> float:
-    """ITSE on butterfly+D of the paper RL study's base PID with the inverse-dynamics feedforward (computed: the
-    paper preset's episode takes a fraction of a second)."""
+    """ITSE on butterfly+D of the paper RL study's base PID with the inverse-dynamics feedforward, on the plant
+    the study ran on (`LEGACY_STEPPING`, the releases before the converged physics), so that it stands beside the
+    study's own figures (computed: the paper preset's episode takes a fraction of a second)."""
     import puma_env
     from puma_env.episodes.gains import load_gains
+    from puma_env.model.options import LEGACY_STEPPING
 
     gains = load_gains(str(RESULTS / "rl" / "base_gains_paper.json"))
-    return float(puma_env.evaluate(gains, "butterfly", True, feedforward="inverse_dynamics").itse[0])
+    return float(puma_env.evaluate(gains, "butterfly", True, feedforward="inverse_dynamics",
+                                   **LEGACY_STEPPING).itse[0])
 
 
 def _change(new: float, old: float) -> str:
@@ -135,13 +143,13 @@ def _run(run: str) -> str:
     return run.split()[0].upper()
 
 
-def memory_run_name(run: str) -> str:
-    """A run with memory named for a reader: "PPO, 16 stacked observations" or "RecurrentPPO"."""
+def residual_name(run: str) -> str:
+    """A residual run named for a reader: "PPO", "PPO, 16 stacked observations" or "RecurrentPPO"."""
     algo, mode = run.split(" ", 1)
     if algo == "recurrent-ppo":
         return "RecurrentPPO"
-    history = next(token for token in mode.split("+") if token.startswith("h") and token[1:].isdigit())
-    return f"{algo.upper()}, {history[1:]} stacked observations"
+    history = [token[1:] for token in mode.split("+") if token.startswith("h") and token[1:].isdigit()]
+    return f"{algo.upper()}, {history[0]} stacked observations" if history else algo.upper()
 
 
 def observer_hardware() -> dict[str, float]:
@@ -165,10 +173,12 @@ def headline_results(link: Callable[[str], str]) -> str:
              f"{_g(rl['best'])} ({_run(rl['best_run'])}, median of seeds, {_change(rl['best'], rl['pid'])}); "
              f"PID + feedforward {_g(rl['pid_ff'])} | [learned controllers]({link('results/rl/REPORT.md')}) |",
              f"| residual RL over PID + feedforward, trained under model error, hardware preset | butterfly+D, "
-             f"payload 2.5 kg, links x1.2 | PID + feedforward {_g(rl_ff['pid_ff'])} | {_g(rl_ff['residual_ff'])} "
-             f"(PPO, median of seeds, {_change(rl_ff['residual_ff'], rl_ff['pid_ff'])}) | "
+             f"payload 2.5 kg, links x1.2 | PID + feedforward {_g(rl_ff['pid_ff'])} | {_g(rl_ff['best_ff'])} "
+             f"({residual_name(str(rl_ff['best_ff_run']))}, median of seeds, "
+             f"{_change(rl_ff['best_ff'], rl_ff['pid_ff'])}); without memory {_g(rl_ff['residual_ff'])} (PPO) | "
              f"[learned controllers]({link('results/rl/REPORT.md')}) |",
-             f"| residual RL over the tuned PID, paper preset | butterfly+D | tuned PID {_g(rlp['pid'])} | "
+             f"| residual RL over the tuned PID, paper preset, on the plant before the converged physics | "
+             f"butterfly+D | tuned PID {_g(rlp['pid'])} | "
              f"{_g(rlp['best'])} ({_run(rlp['best_run'])}, median of seeds, {_change(rlp['best'], rlp['pid'])}); "
              f"PID + feedforward {_g(rlp['pid_ff'])} | [learned controllers]({link('results/rl/REPORT.md')}) |",
              f"| disturbance observer beside the PID + feedforward, hardware preset | butterfly+D | PID + feedforward "
@@ -177,7 +187,7 @@ def headline_results(link: Callable[[str], str]) -> str:
              f"[the disturbance observer]({link('results/observer/OBSERVER_hardware.md')}) |",
              f"| residual RL with memory over PID + feedforward + observer, trained under model error, hardware "
              f"preset | butterfly+D | PID + FF + DOB {_g(memory['base'])} | {_g(memory['best'])} "
-             f"({memory_run_name(str(memory['best_run']))}, median of seeds, "
+             f"({residual_name(str(memory['best_run']))}, median of seeds, "
              f"{_change(memory['best'], memory['base'])}) | "
              f"[learned controllers]({link('results/rl/REPORT.md')}) |"]
     return "\n".join(lines)
@@ -191,7 +201,8 @@ def rl_study_table() -> str:
              f"| hardware | {_g(rl['pid'])} | {_g(rl['best'])} ({_run(rl['best_run'])}, "
              f"{_change(rl['best'], rl['pid'])}) | {_g(rl['pid_ff'])} | {_g(rl['residual_ff'])} "
              f"(PPO, {_change(rl['residual_ff'], rl['pid_ff'])}) |",
-             f"| paper | {_g(rlp['pid'])} | {_g(rlp['best'])} ({_run(rlp['best_run'])}, "
+             f"| paper (the plant before the converged physics) | {_g(rlp['pid'])} | {_g(rlp['best'])} "
+             f"({_run(rlp['best_run'])}, "
              f"{_change(rlp['best'], rlp['pid'])}) | {_g(rlp['pid_ff'])} | not run |"]
     return "\n".join(lines)
 
