@@ -161,7 +161,6 @@ README_REGIONS = {
     "quickstart-evaluate": lambda: fragment(BY_NAME["quickstart-evaluate"], load("quickstart-evaluate"), True),
     "tune-least-squares": lambda: fragment(BY_NAME["tune-least-squares"], load("tune-least-squares"), True),
     "render-butterfly": lambda: fragment(BY_NAME["render-butterfly"], load("render-butterfly"), True),
-    "analyze-hardware": lambda: fragment(BY_NAME["analyze-hardware"], load("analyze-hardware"), True),
     "env-loop": lambda: fragment(BY_NAME["env-loop"], load("env-loop"), True),
     "results": lambda: docs_tables.headline_results(lambda path: f"docs/{path}"),
 }

@@ -68,9 +68,11 @@ FULL = Protocol("full", seeds=5, ga_generations=PAPER_GENERATIONS, hybrid_genera
                 evals=PAPER_EVALS, video_size=(640, 480), video_fps=30)
 """The paper's settings: GA 500 generations of 60, hybrids 50 GA generations then SA/GPS, every other
 method the GA's 28,503 episodes; five seeds."""
-QUICK = Protocol("quick", seeds=2, ga_generations=10, hybrid_generations=5, evals=600, video_size=(480, 360),
+QUICK = Protocol("quick", seeds=2, ga_generations=10, hybrid_generations=5, evals=550, video_size=(480, 360),
                  video_fps=20)
-"""Minutes on a laptop: GA 10 generations, hybrids 5 GA generations, 600 episodes per method, two seeds."""
+"""Minutes on a laptop: GA 10 generations, hybrids 5 GA generations, 550 episodes per method, two seeds. (600
+before the converged physics, which costs about twice as much per episode: 550 keeps the README's main job within
+4 minutes on 2 cores.)"""
 
 ROBUSTNESS_VARIANTS: dict[str, dict] = {
     "nominal": {},
