@@ -21,6 +21,7 @@ from puma_env.episodes.engine import Episode
 from puma_env.episodes.gains import TABLE1_GAINS, gain_bounds, untuned_gains
 from puma_env.episodes.presets import MS_BOUND
 from puma_env.episodes.scenarios import SCENARIOS
+from puma_env.reproduction import report
 from puma_env.reproduction.invocations import INVOCATIONS_NAME
 from puma_env.reproduction.projection import batch_pattern, expected_evaluations, jobs_to_do, projected_seconds
 from puma_env.reproduction.report import claims
@@ -108,6 +109,16 @@ def test_the_paper_header_names_its_start_and_box(report_dir):
     assert "start at rest at q = 0, so the episode opens with a step" in header
     assert "every gain in [k0/3, 3·k0]" in header and "D as a joint torque on all six joints" in header
     assert "Ms <=" not in header
+    assert "* Physics: 1 RK4-forward step per 1 ms sample" in header and "the converged physics, new" in header
+
+
+def test_the_header_names_the_legacy_stepping_when_it_ran():
+    legacy = SimpleNamespace(preset="paper", scenario={"substeps": 1, "integrator": "Euler", "actearly": True})
+    line = report._physics_line(legacy)
+    assert line.startswith("* Physics: 1 Euler step per 1 ms sample, `actearly` on") and "LEGACY_STEPPING" in line
+    finer = SimpleNamespace(preset="hardware", scenario={"substeps": 4, "integrator": "Euler", "actearly": False})
+    assert "4 Euler steps per 1 ms sample, `actearly` off" in report._physics_line(finer)
+    assert "not the default" in report._physics_line(finer)
 
 
 def test_the_markdown_shows_the_csv_rows(report_dir):

@@ -24,6 +24,7 @@ from puma_env.episodes.presets import GAIN_TYPES
 from puma_env.episodes.scenarios import SCENARIOS as SCENARIOS_BY_NAME
 from puma_env.episodes.setup import DEFAULT_SETTLE_TIME, EpisodeOptions, describe_scenario, has_servo_effects
 from puma_env.model import params
+from puma_env.model.options import DEFAULT_INTEGRATOR, DEFAULT_SUBSTEPS, LEGACY_STEPPING, RUNGE_KUTTA
 from puma_env.reproduction import control_terms, paper
 from puma_env.reproduction.figures import cartesian_tracking, convergence_over_seeds, itse_bars, joint_tracking
 from puma_env.reproduction.model_based import COMPUTED_TORQUE_RUN, CONTROLLERS, FEEDFORWARD, RETUNING_METHOD
@@ -433,6 +434,26 @@ def _preset_line(rep: Reproduction) -> str:
                "(option `--feedforward`, `docs/episodes.md`)."))
 
 
+def _physics_line(rep: Reproduction) -> str:
+    """The header's line on the physics under each sample: this run's stepping, and where it stands against
+    the converged physics of this release and the single Euler step of the releases before it."""
+    options = _options(rep)
+    steps = (f"{options.substeps} {options.integrator} step{'s' if options.substeps > 1 else ''} per "
+             f"{1e3 * options.timestep:g} ms sample"
+             + ("" if options.integrator == RUNGE_KUTTA else f", `actearly` {'on' if options.actearly else 'off'}"))
+    if all(getattr(options, key) == value for key, value in LEGACY_STEPPING.items()):
+        where = ("the stepping of the releases before the converged physics (`LEGACY_STEPPING`), kept to "
+                 "reproduce their figures")
+    elif options.integrator == DEFAULT_INTEGRATOR and options.substeps == DEFAULT_SUBSTEPS:
+        where = ("the converged physics, new in this release: the releases before ran one MuJoCo Euler step per "
+                 "sample with `actearly` on, so their figures differ from these")
+    else:
+        where = (f"not the default ({DEFAULT_SUBSTEPS} {DEFAULT_INTEGRATOR} step per sample, the converged "
+                 "physics)")
+    return (f"* Physics: {steps}, the law's voltage held over the sample: {where} (`docs/explanation/model.md`, "
+            "\"One plant\"). The paper's columns are its own published numbers, unchanged.")
+
+
 def _choices(rep: Reproduction) -> str:
     """The header's paragraph on what the paper leaves open, with this preset's start and disturbance."""
     options = EpisodeOptions(preset=rep.preset)
@@ -658,6 +679,7 @@ def write_report(rep: Reproduction, out: Path, *, videos: bool = True) -> Path:
         _summary(rep, found),
         "",
         _preset_line(rep),
+        _physics_line(rep),
         *([f"* Scenario: {describe_scenario(rep.scenario)} (laid over every episode, tuning and scoring; "
              "a robustness condition's own options win)"] if rep.scenario else []),
         f"* Mode: **{p.name}**: {p.seeds} seeds; GA {p.ga_generations} generations of 60; hybrids "
