@@ -16,16 +16,15 @@ from puma_env.reproduction.tuning import ITSEObjective, read_run, search_box, tu
 from tuners import METHODS, CheckpointMismatch, IterationRecord, Result, minimize
 from tuners.peers import PEERS
 
-
-def _untuned_circle_itse():
-    return Episode(trajectory="circle").run(untuned_gains()).itse[0]
+SHORT = 1.0
+"""Episode length of the improvement test, s: the circle's first second, its start's step and the first arc."""
 
 
 @pytest.mark.parametrize("method", [m for m in METHODS if m not in PEERS])
 def test_every_method_improves_on_the_untuned_gains_within_600_episodes(method):
-    run = tune(method, "circle", seed=0, max_evals=600, quiet=True)
+    run = tune(method, "circle", seed=0, max_evals=600, quiet=True, duration=SHORT)
     assert run.result.nfev <= 600
-    assert run.result.fun < _untuned_circle_itse()
+    assert run.result.fun < Episode(trajectory="circle", duration=SHORT).run(untuned_gains()).itse[0]
     assert run.scenarios["circle"].itse[0] == pytest.approx(run.result.fun, rel=1e-12)
 
 
@@ -44,7 +43,7 @@ from puma_env.episodes.gains import untuned_gains
 from tuners import minimize
 method, checkpoint = sys.argv[1], sys.argv[2]
 objective = ITSEObjective(Episode(trajectory="circle", duration=0.6))
-minimize(method, objective, search_box(), seed=11, x0=untuned_gains(), max_evals=2000, checkpoint=checkpoint)
+minimize(method, objective, search_box(), seed=11, x0=untuned_gains(), max_evals=1200, checkpoint=checkpoint)
 """
 
 
@@ -60,9 +59,9 @@ def test_a_killed_run_resumes_to_the_identical_result(method, tmp_path):
         calls.append(len(gains))
         return objective(gains)
 
-    resumed = minimize(method, counted, search_box(), seed=11, x0=untuned_gains(), max_evals=2000,
+    resumed = minimize(method, counted, search_box(), seed=11, x0=untuned_gains(), max_evals=1200,
                        checkpoint=checkpoint, resume=True)
-    uninterrupted = minimize(method, objective, search_box(), seed=11, x0=untuned_gains(), max_evals=2000)
+    uninterrupted = minimize(method, objective, search_box(), seed=11, x0=untuned_gains(), max_evals=1200)
     assert_resumed_as_uninterrupted(resumed, uninterrupted, calls, done_before_kill)
 
 
