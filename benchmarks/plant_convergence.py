@@ -18,8 +18,11 @@ prints:
 
 Then it names the cheapest setting within 2% of the converged boundary on
 every joint of both presets. Writes the table as Markdown with --markdown FILE.
+`--cost-only` prints the cost alone, per setting and preset beside the legacy
+stepping's (one Euler step per sample, `actearly` on), as a Markdown table: the
+figures a timing needs an idle machine for, apart from the slow, exact rest.
 
-Run: python benchmarks/plant_convergence.py [--markdown FILE] [--quick]
+Run: python benchmarks/plant_convergence.py [--markdown FILE] [--quick] [--cost-only]
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ from puma_env.episodes.gains import tuned_gains
 from puma_env.episodes.linearization import simulated_plant
 from puma_env.episodes.presets import PRESET_OPTIONS
 from puma_env.episodes.robustness import sampled_plant, stability_factor
-from puma_env.model.options import RUNGE_KUTTA, ModelOptions
+from puma_env.model.options import LEGACY_STEPPING, RUNGE_KUTTA, ModelOptions
 
 SETTINGS = ([(n, integrator, early) for integrator in ("Euler", "implicitfast", "RK4") for early in (True, False)
              for n in (1, 2, 4, 8, 16)] + [(n, RUNGE_KUTTA, False) for n in (1, 2)])
@@ -89,13 +92,35 @@ def _name(substeps: int, integrator: str, early: bool) -> str:
     return f"{integrator}, {substeps} substep{'s' if substeps > 1 else ''}, actearly {'on' if early else 'off'}"
 
 
+def cost_table(settings: list[tuple[int, str, bool]], presets: tuple[str, ...]) -> str:
+    """The cost per arm and sample of each setting and preset, µs and over the legacy stepping's, as Markdown."""
+    legacy = {p: cost(p, LEGACY_STEPPING) for p in presets}
+    lines = ["| stepping | " + " | ".join(f"{p}: µs per arm-sample | {p}: over legacy" for p in presets) + " |",
+             "|---|" + "---|---|" * len(presets)]
+    for substeps, integrator, early in settings:
+        stepping = {"substeps": substeps, "integrator": integrator, "actearly": early}
+        costs = {p: cost(p, stepping) for p in presets}
+        lines.append(f"| {_name(substeps, integrator, early)} | "
+                     + " | ".join(f"{costs[p]:.2f} | {costs[p] / legacy[p]:.2f}" for p in presets) + " |")
+        print(lines[-1], flush=True)
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--markdown", type=Path, help="also write the table as Markdown to this file")
     parser.add_argument("--quick", action="store_true", help="six settings instead of the whole study")
+    parser.add_argument("--cost-only", action="store_true", help="only the cost per arm and sample, beside the "
+                        "legacy stepping's")
     args = parser.parse_args()
     settings = QUICK_SETTINGS if args.quick else SETTINGS
     presets = ("hardware", "paper")
+    if args.cost_only:
+        table = cost_table(settings, presets)
+        print("\n" + table)
+        if args.markdown:
+            args.markdown.write_text(table + "\n")
+        return
     model = {p: boundaries(p, None) for p in presets}
     print("loop model's boundaries (factor on one joint's gains):")
     for p in presets:
