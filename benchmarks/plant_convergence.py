@@ -20,7 +20,8 @@ Then it names the cheapest setting within 2% of the converged boundary on
 every joint of both presets. Writes the table as Markdown with --markdown FILE.
 `--cost-only` prints the cost alone, per setting and preset beside the legacy
 stepping's (one Euler step per sample, `actearly` on), as a Markdown table: the
-figures a timing needs an idle machine for, apart from the slow, exact rest.
+figures a timing needs an idle machine for, apart from the slow, exact rest
+(progress on stderr, the table on stdout).
 
 Run: python benchmarks/plant_convergence.py [--markdown FILE] [--quick] [--cost-only]
 """
@@ -28,6 +29,7 @@ Run: python benchmarks/plant_convergence.py [--markdown FILE] [--quick] [--cost-
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 
@@ -102,7 +104,7 @@ def cost_table(settings: list[tuple[int, str, bool]], presets: tuple[str, ...]) 
         costs = {p: cost(p, stepping) for p in presets}
         lines.append(f"| {_name(substeps, integrator, early)} | "
                      + " | ".join(f"{costs[p]:.2f} | {costs[p] / legacy[p]:.2f}" for p in presets) + " |")
-        print(lines[-1], flush=True)
+        print(lines[-1], file=sys.stderr, flush=True)
     return "\n".join(lines)
 
 
@@ -117,7 +119,8 @@ def main() -> None:
     presets = ("hardware", "paper")
     if args.cost_only:
         table = cost_table(settings, presets)
-        print("\n" + table)
+        print("µs per arm and sample, 8 butterfly+D episodes on one thread (their spread from run to run on a shared "
+              "machine is about 10%):\n\n" + table)
         if args.markdown:
             args.markdown.write_text(table + "\n")
         return

@@ -146,6 +146,8 @@ for payload in (0.0, 2.5):
              fast=False),  # half a minute each on 2 cores
     Recorded("nonlinear-boundary", console("python benchmarks/nonlinear_boundary.py", markdown=True),
              fast=False),  # a minute
+    Recorded("plant-cost", console("python benchmarks/plant_convergence.py --cost-only", markdown=True),
+             fast=False),  # six minutes; a timing, so never compared
     Recorded("bench-feedforward", console("python benchmarks/bench_feedforward.py --skip-cost", markdown=True),
              fast=False),  # half a minute
     Recorded("bench-tuners-migo", console("python benchmarks/bench_tuners.py --migo", markdown=True),
