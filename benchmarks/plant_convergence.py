@@ -95,13 +95,14 @@ def _name(substeps: int, integrator: str, early: bool) -> str:
 
 
 def cost_table(settings: list[tuple[int, str, bool]], presets: tuple[str, ...]) -> str:
-    """The cost per arm and sample of each setting and preset, µs and over the legacy stepping's, as Markdown."""
+    """The cost per arm and sample of each setting and preset, µs and over the legacy stepping's, as Markdown (the
+    legacy stepping timed once, so that its own row reads 1)."""
     legacy = {p: cost(p, LEGACY_STEPPING) for p in presets}
     lines = ["| stepping | " + " | ".join(f"{p}: µs per arm-sample | {p}: over legacy" for p in presets) + " |",
              "|---|" + "---|---|" * len(presets)]
     for substeps, integrator, early in settings:
         stepping = {"substeps": substeps, "integrator": integrator, "actearly": early}
-        costs = {p: cost(p, stepping) for p in presets}
+        costs = {p: legacy[p] if stepping == LEGACY_STEPPING else cost(p, stepping) for p in presets}
         lines.append(f"| {_name(substeps, integrator, early)} | "
                      + " | ".join(f"{costs[p]:.2f} | {costs[p] / legacy[p]:.2f}" for p in presets) + " |")
         print(lines[-1], file=sys.stderr, flush=True)
