@@ -78,12 +78,12 @@ def itse(preset: str, stepping: dict) -> np.ndarray:
 
 
 def cost(preset: str, stepping: dict) -> float:
-    """µs per arm and sample of `POPULATION` butterfly+D episodes on one thread (best of two, after a warm-up)."""
+    """µs per arm and sample of `POPULATION` butterfly+D episodes on one thread (best of three, after a warm-up)."""
     gains = np.tile(tuned_gains(preset), (POPULATION, 1)) * np.linspace(0.9, 1.1, POPULATION)[:, None]
     with Episode(trajectory="butterfly", disturbance=True, preset=preset, ms_bound=None, **stepping) as episode:
         episode.run(gains[:2], nthread=1)
         best = np.inf
-        for _ in range(2):
+        for _ in range(3):
             start = time.perf_counter()
             episode.run(gains, nthread=1)
             best = min(best, time.perf_counter() - start)
@@ -120,8 +120,9 @@ def main() -> None:
     presets = ("hardware", "paper")
     if args.cost_only:
         table = cost_table(settings, presets)
-        print("µs per arm and sample, 8 butterfly+D episodes on one thread (their spread from run to run on a shared "
-              "machine is about 10%):\n\n" + table)
+        print(f"µs per arm and sample, {POPULATION} butterfly+D episodes on one thread, best of three (on a shared "
+              "machine a timing varies by up to 30% from run to run; `bench_episode.py --against` alternates two "
+              "checkouts for their ratio):\n\n" + table)
         if args.markdown:
             args.markdown.write_text(table + "\n")
         return
