@@ -78,6 +78,18 @@ def table2_best(preset: str, scenario: str = "circle") -> tuple[float, float, li
     return untuned, best, [m for m, v in tuned.items() if v <= best * (1 + TIE)]
 
 
+def converged_plant(preset: str) -> bool:
+    """Whether the committed reproduction of `preset` ran on the converged physics: its report's header says so
+    (reports from before the converged physics have no Physics line)."""
+    folder = RESULTS if preset == "paper" else RESULTS / preset
+    return "the converged physics, new" in (folder / "REPORT.md").read_text().split("## Table II")[0]
+
+
+def plant_note(preset: str) -> str:
+    """", on the plant before the converged physics" where the committed reproduction ran before it, else ""."""
+    return "" if converged_plant(preset) else ", on the plant before the converged physics"
+
+
 def _median(rows: list[dict[str, str]], key: str) -> float:
     return statistics.median(float(r[key]) for r in rows)
 
@@ -165,9 +177,11 @@ def headline_results(link: Callable[[str], str]) -> str:
     rl, rl_ff, rlp = rl_hardware(), rl_hardware("payload 2.5 kg, link masses x1.2"), rl_paper()
     dob, memory = observer_hardware(), rl_memory()
     lines = ["| study | scenario | baseline ITSE | best ITSE | report |", "|---|---|---|---|---|",
-             f"| the paper's protocol, paper preset | circle | untuned {_g(paper[0])} | {_g(paper[1])} "
+             f"| the paper's protocol, paper preset{plant_note('paper')} | circle | untuned {_g(paper[0])} | "
+             f"{_g(paper[1])} "
              f"({', '.join(paper[2])}; median of seeds) | [paper preset]({link('results/REPORT.md')}) |",
-             f"| the paper's protocol, hardware preset | circle | untuned {_g(hardware[0])} | {_g(hardware[1])} "
+             f"| the paper's protocol, hardware preset{plant_note('hardware')} | circle | untuned {_g(hardware[0])} | "
+             f"{_g(hardware[1])} "
              f"({', '.join(hardware[2])}; median of seeds) | [hardware preset]({link('results/hardware/REPORT.md')}) |",
              f"| residual RL over the tuned PID, hardware preset | butterfly+D | tuned PID {_g(rl['pid'])} | "
              f"{_g(rl['best'])} ({_run(rl['best_run'])}, median of seeds, {_change(rl['best'], rl['pid'])}); "
