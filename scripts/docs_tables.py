@@ -90,6 +90,15 @@ def plant_note(preset: str) -> str:
     return "" if converged_plant(preset) else ", on the plant before the converged physics"
 
 
+def rl_plant_note(preset: str) -> str:
+    """", on the plant before the converged physics" where the RL study's section of `preset` says it ran on that
+    plant (a section kept from before the converged physics carries a "Plant:" line), else ""."""
+    text = (RESULTS / "rl" / "REPORT.md").read_text()
+    section = text.split(f"\n## {preset} preset\n", 1)[1].split("\n## ", 1)[0]
+    return ", on the plant before the converged physics" if "* Plant: the one before the converged physics" in \
+        section else ""
+
+
 def _median(rows: list[dict[str, str]], key: str) -> float:
     return statistics.median(float(r[key]) for r in rows)
 
@@ -136,15 +145,15 @@ def rl_paper() -> dict[str, float | str]:
 
 def paper_pid_ff() -> float:
     """ITSE on butterfly+D of the paper RL study's base PID with the inverse-dynamics feedforward, on the plant
-    the study ran on (`LEGACY_STEPPING`, the releases before the converged physics), so that it stands beside the
+    the study ran on (`LEGACY_STEPPING` where it ran before the converged physics), so that it stands beside the
     study's own figures (computed: the paper preset's episode takes a fraction of a second)."""
     import puma_env
     from puma_env.episodes.gains import load_gains
     from puma_env.model.options import LEGACY_STEPPING
 
     gains = load_gains(str(RESULTS / "rl" / "base_gains_paper.json"))
-    return float(puma_env.evaluate(gains, "butterfly", True, feedforward="inverse_dynamics",
-                                   **LEGACY_STEPPING).itse[0])
+    plant = LEGACY_STEPPING if rl_plant_note("paper") else {}
+    return float(puma_env.evaluate(gains, "butterfly", True, feedforward="inverse_dynamics", **plant).itse[0])
 
 
 def _change(new: float, old: float) -> str:
@@ -178,11 +187,9 @@ def headline_results(link: Callable[[str], str]) -> str:
     dob, memory = observer_hardware(), rl_memory()
     lines = ["| study | scenario | baseline ITSE | best ITSE | report |", "|---|---|---|---|---|",
              f"| the paper's protocol, paper preset{plant_note('paper')} | circle | untuned {_g(paper[0])} | "
-             f"{_g(paper[1])} "
-             f"({', '.join(paper[2])}; median of seeds) | [paper preset]({link('results/REPORT.md')}) |",
+             f"{_g(paper[1])} ({', '.join(paper[2])}; median of seeds) | [paper preset]({link('results/REPORT.md')}) |",
              f"| the paper's protocol, hardware preset{plant_note('hardware')} | circle | untuned {_g(hardware[0])} | "
-             f"{_g(hardware[1])} "
-             f"({', '.join(hardware[2])}; median of seeds) | [hardware preset]({link('results/hardware/REPORT.md')}) |",
+             f"{_g(hardware[1])} ({', '.join(hardware[2])}; median of seeds) | [hardware preset]({link('results/hardware/REPORT.md')}) |",
              f"| residual RL over the tuned PID, hardware preset | butterfly+D | tuned PID {_g(rl['pid'])} | "
              f"{_g(rl['best'])} ({_run(rl['best_run'])}, median of seeds, {_change(rl['best'], rl['pid'])}); "
              f"PID + feedforward {_g(rl['pid_ff'])} | [learned controllers]({link('results/rl/REPORT.md')}) |",
@@ -191,8 +198,8 @@ def headline_results(link: Callable[[str], str]) -> str:
              f"({residual_name(str(rl_ff['best_ff_run']))}, median of seeds, "
              f"{_change(rl_ff['best_ff'], rl_ff['pid_ff'])}); without memory {_g(rl_ff['residual_ff'])} (PPO) | "
              f"[learned controllers]({link('results/rl/REPORT.md')}) |",
-             f"| residual RL over the tuned PID, paper preset, on the plant before the converged physics | "
-             f"butterfly+D | tuned PID {_g(rlp['pid'])} | "
+             f"| residual RL over the tuned PID, paper preset{rl_plant_note('paper')} | butterfly+D | tuned PID "
+             f"{_g(rlp['pid'])} | "
              f"{_g(rlp['best'])} ({_run(rlp['best_run'])}, median of seeds, {_change(rlp['best'], rlp['pid'])}); "
              f"PID + feedforward {_g(rlp['pid_ff'])} | [learned controllers]({link('results/rl/REPORT.md')}) |",
              f"| disturbance observer beside the PID + feedforward, hardware preset | butterfly+D | PID + feedforward "
@@ -215,7 +222,7 @@ def rl_study_table() -> str:
              f"| hardware | {_g(rl['pid'])} | {_g(rl['best'])} ({_run(rl['best_run'])}, "
              f"{_change(rl['best'], rl['pid'])}) | {_g(rl['pid_ff'])} | {_g(rl['residual_ff'])} "
              f"(PPO, {_change(rl['residual_ff'], rl['pid_ff'])}) |",
-             f"| paper (the plant before the converged physics) | {_g(rlp['pid'])} | {_g(rlp['best'])} "
+             f"| paper{rl_plant_note('paper')} | {_g(rlp['pid'])} | {_g(rlp['best'])} "
              f"({_run(rlp['best_run'])}, "
              f"{_change(rlp['best'], rlp['pid'])}) | {_g(rlp['pid_ff'])} | not run |"]
     return "\n".join(lines)
