@@ -189,7 +189,8 @@ def headline_results(link: Callable[[str], str]) -> str:
              f"| the paper's protocol, paper preset{plant_note('paper')} | circle | untuned {_g(paper[0])} | "
              f"{_g(paper[1])} ({', '.join(paper[2])}; median of seeds) | [paper preset]({link('results/REPORT.md')}) |",
              f"| the paper's protocol, hardware preset{plant_note('hardware')} | circle | untuned {_g(hardware[0])} | "
-             f"{_g(hardware[1])} ({', '.join(hardware[2])}; median of seeds) | [hardware preset]({link('results/hardware/REPORT.md')}) |",
+             f"{_g(hardware[1])} ({', '.join(hardware[2])}; median of seeds) | "
+             f"[hardware preset]({link('results/hardware/REPORT.md')}) |",
              f"| residual RL over the tuned PID, hardware preset | butterfly+D | tuned PID {_g(rl['pid'])} | "
              f"{_g(rl['best'])} ({_run(rl['best_run'])}, median of seeds, {_change(rl['best'], rl['pid'])}); "
              f"PID + feedforward {_g(rl['pid_ff'])} | [learned controllers]({link('results/rl/REPORT.md')}) |",
