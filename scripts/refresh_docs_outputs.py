@@ -159,7 +159,6 @@ for payload in (0.0, 2.5):
 BY_NAME = {entry.name: entry for entry in RECORDED}
 
 README_REGIONS = {
-    "extras": lambda: docs_tables.extras_table(),
     "quickstart-evaluate": lambda: fragment(BY_NAME["quickstart-evaluate"], load("quickstart-evaluate"), True),
     "tune-least-squares": lambda: fragment(BY_NAME["tune-least-squares"], load("tune-least-squares"), True),
     "render-butterfly": lambda: fragment(BY_NAME["render-butterfly"], load("render-butterfly"), True),
