@@ -81,8 +81,10 @@ def table2_best(preset: str, scenario: str = "circle") -> tuple[float, float, li
 def converged_plant(preset: str) -> bool:
     """Whether the committed reproduction of `preset` ran on the converged physics: its report's header says so
     (reports from before the converged physics have no Physics line)."""
+    from puma_env.reproduction.report import CONVERGED_PHYSICS
+
     folder = RESULTS if preset == "paper" else RESULTS / preset
-    return "the converged physics, new" in (folder / "REPORT.md").read_text().split("## Table II")[0]
+    return CONVERGED_PHYSICS in (folder / "REPORT.md").read_text().split("## Table II")[0]
 
 
 def plant_note(preset: str) -> str:

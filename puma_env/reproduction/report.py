@@ -434,6 +434,11 @@ def _preset_line(rep: Reproduction) -> str:
                "(option `--feedforward`, `docs/episodes.md`)."))
 
 
+CONVERGED_PHYSICS = "the converged physics, new in this release"
+"""How a report's Physics line names the default stepping; `scripts/docs_tables.py` tells a committed report that
+ran on it from one that ran before it by this phrase."""
+
+
 def _physics_line(rep: Reproduction) -> str:
     """The header's line on the physics under each sample: this run's stepping, and where it stands against
     the converged physics of this release and the single Euler step of the releases before it."""
@@ -445,8 +450,8 @@ def _physics_line(rep: Reproduction) -> str:
         where = ("the stepping of the releases before the converged physics (`LEGACY_STEPPING`), kept to "
                  "reproduce their figures")
     elif options.integrator == DEFAULT_INTEGRATOR and options.substeps == DEFAULT_SUBSTEPS:
-        where = ("the converged physics, new in this release: the releases before ran one MuJoCo Euler step per "
-                 "sample with `actearly` on, so their figures differ from these")
+        where = (f"{CONVERGED_PHYSICS}: the releases before ran one MuJoCo Euler step per sample with `actearly` "
+                 "on, so their figures differ from these")
     else:
         where = (f"not the default ({DEFAULT_SUBSTEPS} {DEFAULT_INTEGRATOR} step per sample, the converged "
                  "physics)")
