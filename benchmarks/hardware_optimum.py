@@ -22,6 +22,11 @@ over [k0/100, 300·k0], keeps the bound; the grid over the gain itself is 3%
 fine, over 2-6·k0 for kp, 20-200·k0 for ki and 3-15·k0 for kd). The hardware
 preset's upper faces (`presets.BOX_FACTORS`) are set from the second.
 
+`--full-run DIR`: where each run of a full hardware reproduction (`puma560 reproduce --full --preset hardware
+--out DIR`) ended, read from its `runs/<method>-seed<k>/gains.json`: per method, how many of the 18 best gains of
+each seed lie inside the box, the best ITSE over the seeds (median, min, max), and the best seed's Ms per joint and
+nearest face, as a Markdown table sorted by the median.
+
 `--wide-ki F ...`: per-joint CMA-ES (seed 1, `--wide-ki-budget` episodes) in the
 preset's box with the integral gains' upper face moved to F·k0: where ki goes
 when a face stops it, or does not (the best ITSE, how many gains lie inside
@@ -29,13 +34,16 @@ that box, ki over k0, each joint's Ms). F = 30 is the face of the box the
 preset had before its faces were set by the Ms bound.
 
 Run: python benchmarks/hardware_optimum.py [--budget 3000] [--methods per-joint cma least-squares gps]
-     [--ablation --ablation-budget 600] [--ms-reach] [--wide-ki 30 --wide-ki-budget 4000]
+     [--ablation --ablation-budget 600] [--ms-reach] [--wide-ki 30 --wide-ki-budget 4000] [--full-run DIR]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import time
+from collections import defaultdict
+from pathlib import Path
 
 import numpy as np
 
@@ -187,6 +195,31 @@ def ms_reach() -> None:
               f"{above:g} | {u:.3f} (joint {int(reach.argmax()) + 1}) |")
 
 
+def full_run(out: Path) -> None:
+    """The table of `--full-run`: each method's runs of the reproduction in `out`, where their best gains ended."""
+    runs: dict[str, list[dict]] = defaultdict(list)
+    for path in sorted((out / "runs").glob("*-seed*/gains.json")):
+        run = json.loads(path.read_text())
+        if run["preset"] != PRESET:
+            raise ValueError(f"{path} is a run of the {run['preset']} preset; --full-run reads a {PRESET} reproduction")
+        runs[run["method"]].append(run)
+    if not runs:
+        raise FileNotFoundError(f"no runs/<method>-seed<k>/gains.json under {out}: not a full reproduction's --out")
+    box = search_box(PRESET)
+    print("| method | interior, per seed | best ITSE, median [min, max] | best seed: Ms per joint "
+          "| best seed: nearest face |")
+    print("|---|---|---|---|---|")
+    for method, seeds in sorted(runs.items(), key=lambda item: np.median([run["itse"] for run in item[1]])):
+        seeds.sort(key=lambda run: run["seed"])
+        itse = np.array([run["itse"] for run in seeds])
+        units = [box.to_unit(np.asarray(run["gains"])) for run in seeds]
+        best = int(np.argmin(itse))
+        ms = joint_ms(np.asarray(seeds[best]["gains"]))
+        spread = f"{np.median(itse):.3g} [{itse.min():.3g}, {itse.max():.3g}]" if len(seeds) > 1 else f"{itse[0]:.3g}"
+        print(f"| {method} | {', '.join(str(interior(u)) for u in units)} | {spread} | "
+              f"{ms.min():.2f}-{ms.max():.2f} | {nearest_face(units[best])} |")
+
+
 def wide_ki(factors: list[float], budget: int) -> None:
     """Per-joint CMA-ES with ki's upper face at each F·k0 of `factors`, the rest of the preset's box kept."""
     from puma_env.episodes.gains import untuned_gains
@@ -220,6 +253,7 @@ def main() -> None:
     parser.add_argument("--ms-reach", action="store_true")
     parser.add_argument("--wide-ki", type=float, nargs="+", default=[])
     parser.add_argument("--wide-ki-budget", type=int, default=4000)
+    parser.add_argument("--full-run", type=Path, help="a full hardware reproduction's --out: where its runs ended")
     args = parser.parse_args()
     if not args.skip_acceptance:
         acceptance(args.budget, args.methods)
@@ -229,6 +263,8 @@ def main() -> None:
         ms_reach()
     if args.wide_ki:
         wide_ki(args.wide_ki, args.wide_ki_budget)
+    if args.full_run is not None:
+        full_run(args.full_run)
 
 
 if __name__ == "__main__":
