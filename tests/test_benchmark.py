@@ -249,6 +249,27 @@ def test_a_random_search_on_the_public_api_compares_beside_the_archive(tmp_path,
     assert table["random-search"]["runs"] == "2"
 
 
+def test_the_archive_table_counts_by_hand(tmp_path):
+    """`archive_runs.py --table` on an archive written by hand: ERT (the episodes of all runs over the hits),
+    the runs within 1.01·f_best and the median best, each worked out here from the COCO definition."""
+    f_best = shipped("paper")["itse"]["circle"]
+    rows = [("a", 1, 50, 10, 1.5 * f_best), ("a", 1, 50, 30, 1.005 * f_best), ("a", 2, 50, 20, 1.5 * f_best),
+            ("b", 1, 40, 40, float("inf"))]
+    archive = tmp_path / "runs.csv"
+    with open(archive, "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["problem", "method", "seed", "budget", "spent", "evaluations", "best"])
+        writer.writerows([("paper/circle", m, seed, spent, spent, nfev, best) for m, seed, spent, nfev, best in rows])
+    printed = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "archive_runs.py"), "--table",
+                              "--archive", str(archive)], check=True, capture_output=True, text=True, cwd=ROOT).stdout
+    lines = [line for line in printed.splitlines() if line.startswith("| ") and "---" not in line][1:]
+    cells = [[cell.strip() for cell in line.strip("|").split("|")] for line in lines]
+    # a: both runs hit 2·f_best (at 10 and 20); only seed 1 hits 1.1 and 1.01·f_best (at 30, seed 2 spends 50)
+    assert cells[0] == [f"paper, circle ({f_best:.6g})", "a", "2", "15", "80", "**80**", "∞", "1/2",
+                        f"{np.median([1.005 * f_best, 1.5 * f_best]):.6g}"]
+    assert cells[1] == ["", "b", "1", "∞", "∞", "**∞**", "∞", "0/1", "∞"]
+
+
 def test_the_committed_archive_holds_whole_path_runs_of_the_suite():
     archive = read_archive()
     assert set(archive) <= set(NAMES) and archive
