@@ -50,6 +50,7 @@ def archive_table(archive: Path) -> list[str]:
         preset, scenario = split_name(name)
         return PRESET_ORDER.index(preset), SCENARIO_ORDER.index(scenario)
 
+    bold = EPSILONS.index(MEDIAN_EPSILON)
     ladder = " | ".join(f"ε={eps:g}" for eps in EPSILONS[1:])
     lines = [f"| preset, scenario (f_best) | method | runs | ERT ε={EPSILONS[0]:g} | {ladder} | "
              f"reached ε={MEDIAN_EPSILON:g} | median best ITSE |",
@@ -57,15 +58,16 @@ def archive_table(archive: Path) -> list[str]:
     for name in sorted(recorded, key=order):
         preset, scenario = split_name(name)
         f_best = best_known(name, archive).value
-        methods = dict(sorted(recorded[name].items(), key=lambda item: np.median([final_best(r) for r in item[1]])))
+        bests = {method: [final_best(r) for r in runs] for method, runs in recorded[name].items()}
+        methods = dict(sorted(recorded[name].items(), key=lambda item: np.median(bests[item[0]])))
         rows = ert_rows({scenario: methods}, known_best={scenario: f_best})
-        for first, (row, runs) in enumerate(zip(rows, methods.values(), strict=True)):
+        for first, row in enumerate(rows):
             erts = [number(v, 4) for v in row[4:4 + len(EPSILONS)]]
-            erts[EPSILONS.index(MEDIAN_EPSILON)] = f"**{erts[EPSILONS.index(MEDIAN_EPSILON)]}**"
-            best = [final_best(r) for r in runs]
+            erts[bold] = f"**{erts[bold]}**"
+            best = bests[row[1]]
             reached = sum(b <= f_best * (1 + MEDIAN_EPSILON) for b in best)
             label = f"{preset}, {scenario} ({f_best:.6g})" if first == 0 else ""
-            lines.append(f"| {label} | {row[1]} | {row[2]} | {' | '.join(erts)} | {reached}/{len(runs)} | "
+            lines.append(f"| {label} | {row[1]} | {row[2]} | {' | '.join(erts)} | {reached}/{len(best)} | "
                          f"{number(float(np.median(best)), 6)} |")
     return lines
 
