@@ -108,6 +108,31 @@ def test_render_episodes_puts_controllers_side_by_side(tmp_path):
         assert infos["untuned"]["itse"] == pytest.approx(episode.run(untuned_gains()).itse[0], rel=1e-9)
 
 
+def test_the_still_is_the_environments_picture_at_that_time(tmp_path):
+    # The still is the frame the environment renders after stepping to 0.2 s (10 fps: frames at 0.1 s steps),
+    # not the first or the last frame, and not one decoded from the compressed video.
+    png = tmp_path / "still.png"
+    render_episodes(tmp_path / "one.mp4", {"untuned": untuned_gains()}, "circle", duration=0.3, width=160,
+                    height=120, fps=10, still=(0.2, png))
+    env = puma_env.Puma560TrackEnv(trajectory="circle", action_mode="residual", gains=untuned_gains(),
+                                   render_mode="rgb_array", width=160, height=120, label="untuned", duration=0.3)
+    try:
+        _, info = env.reset()
+        zero = np.zeros(env.action_space.shape, dtype=np.float32)
+        while info["time"] + 1e-9 < 0.2:
+            _, _, _, _, info = env.step(zero)
+        expected = env.render()
+    finally:
+        env.close()
+    assert np.array_equal(imageio.v3.imread(png), expected)
+    with pytest.raises(ValueError, match=r"the still frame must be a \.png file, got 'still.jpg'"):
+        render_episodes(tmp_path / "two.mp4", {"untuned": untuned_gains()}, "circle", duration=0.1,
+                        still=(0.0, "still.jpg"))
+    with pytest.raises(ValueError, match="the still's time must be a finite number of seconds >= 0, got -1"):
+        render_episodes(tmp_path / "two.mp4", {"untuned": untuned_gains()}, "circle", duration=0.1,
+                        still=(-1, tmp_path / "x.png"))
+
+
 def test_compare_names_a_repeated_gain_set(tmp_path, capsys):
     out = tmp_path / "twice.mp4"
     with pytest.raises(SystemExit) as stop:

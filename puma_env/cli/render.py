@@ -27,6 +27,9 @@ def add(command: Command, groups: Groups) -> None:
     render.add_argument("--fps", type=positive_int, default=30, help="frames per second of the video")
     render.add_argument("--camera", default="path", help="'path' (the path and the arm's end), 'workspace' (the "
                         "whole arm) or 'free'")
+    render.add_argument("--still", nargs=2, metavar=("SECONDS", "PNG"),
+                        help="also write the frame at SECONDS of the episode as a PNG (the picture itself, not "
+                        "decoded from the MP4)")
 
 
 def run(args: argparse.Namespace) -> None:
@@ -40,12 +43,23 @@ def run(args: argparse.Namespace) -> None:
     controllers = dict(zip([controller_label(spec, args.preset) for spec in specs], gains, strict=True))
     if len(controllers) < len(specs):
         raise ValueError(f"--compare names a gain set twice: {args.compare}")
+    still = None if args.still is None else (seconds(args.still[0]), args.still[1])
     scenario = scenario_options(args)
     if "height" in scenario:
         scenario["plane_height"] = scenario.pop("height")
     infos = render_episodes(args.out, controllers, scenario.pop("trajectory"), args.disturbance, width=args.width,
-                            height=args.height, fps=args.fps, camera=args.camera, preset=args.preset,
+                            height=args.height, fps=args.fps, camera=args.camera, still=still, preset=args.preset,
                             **common.feedforward(args), **scenario)
     for label, info in infos.items():
         print(f"{label}: ITSE {info['itse']:.6g}, ISEX {info['isex']:.5g}, ISEY {info['isey']:.5g}")
     print(f"wrote {args.out}: {next(iter(infos.values()))['frames']} frames")
+    if still is not None:
+        print(f"wrote {args.still[1]}: the frame at {still[0]:g} s")
+
+
+def seconds(text: str) -> float:
+    """--still's time as a number (`render_episodes` checks its range)."""
+    try:
+        return float(text)
+    except ValueError:
+        raise ValueError(f"--still SECONDS must be a number of seconds >= 0, got {text!r}") from None

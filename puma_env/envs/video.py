@@ -36,6 +36,24 @@ def check_video_path(path: str | Path) -> Path:
     return Path(path)
 
 
+STILL_SUFFIX = ".png"
+
+
+def check_still_path(path: str | Path) -> Path:
+    """The path of a still frame to write: a .png file."""
+    if Path(path).suffix.lower() != STILL_SUFFIX:
+        raise ValueError(f"the still frame must be a {STILL_SUFFIX} file, got {str(path)!r}")
+    return Path(path)
+
+
+def write_still(path: Path, frame: np.ndarray) -> None:
+    """Write one RGB frame as a PNG."""
+    import imageio.v3 as iio
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    iio.imwrite(path, frame)
+
+
 def render_episodes(
     path: str | Path,
     controllers: dict[str, np.ndarray],
@@ -46,10 +64,14 @@ def render_episodes(
     height: int = 480,
     fps: int = DEFAULT_FPS,
     camera: str = "path",
+    still: tuple[float, str | Path] | None = None,
     **options: object,
 ) -> dict[str, dict]:
     """Simulate one episode per controller (label: gains) and write them side by side, on one time base, as
     one MP4 (each `width` x `height`); returns each controller's final info (ITSE, ...) with the frame count.
+
+    `still` = (seconds, png): also write the video's first frame at or after that episode time as a PNG, the
+    exact picture rather than one decoded back from the compressed video (the documentation's example frame).
 
     The gains may lie outside the paper's box (the paper's own Table I does):
     the PID runs at exactly these gains, as the "residual" action mode with a
@@ -60,6 +82,9 @@ def render_episodes(
         raise ValueError(f"fps must be a positive integer, got {fps!r}")
     if not controllers:
         raise ValueError("at least one controller (label: gains) is needed to render")
+    still_time, still_path = (None, None) if still is None else (float(still[0]), check_still_path(still[1]))
+    if still_time is not None and not (np.isfinite(still_time) and still_time >= 0):
+        raise ValueError(f"the still's time must be a finite number of seconds >= 0, got {still[0]!r}")
     envs = {}
     with contextlib.ExitStack() as stack:
         for label, gains in controllers.items():
@@ -70,8 +95,12 @@ def render_episodes(
         writer = stack.enter_context(video_writer(path, fps))
         infos = {label: env.reset()[1] for label, env in envs.items()}
         tiles = {label: env.render() for label, env in envs.items()}
-        writer.append_data(np.concatenate(list(tiles.values()), axis=1))
+        frame = np.concatenate(list(tiles.values()), axis=1)
+        writer.append_data(frame)
         frames = 1
+        if still_time is not None and still_time <= 0:
+            write_still(still_path, frame)
+            still_time = None
         running = list(envs)
         zero = np.zeros(envs[running[0]].action_space.shape, dtype=np.float32)
         frame_dt = 1.0 / fps
@@ -88,8 +117,12 @@ def render_episodes(
             for label in ended + (running if on_frame else []):
                 tiles[label] = envs[label].render()
             if on_frame:
-                writer.append_data(np.concatenate(list(tiles.values()), axis=1))
+                frame = np.concatenate(list(tiles.values()), axis=1)
+                writer.append_data(frame)
                 frames += 1
+                if still_time is not None and (time + 1e-9 >= still_time or not running):
+                    write_still(still_path, frame)
+                    still_time = None
                 next_frame += frame_dt
     return {label: {**info, "frames": frames} for label, info in infos.items()}
 
