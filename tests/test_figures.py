@@ -58,6 +58,16 @@ def test_a_method_that_ran_no_iteration_is_a_panel_that_says_so(tmp_path):
     assert (tmp_path / "one.png").read_bytes()[:4] == b"\x89PNG"
 
 
+def test_a_method_of_one_episode_per_run_is_a_point_with_its_value(tmp_path):
+    # MIGO: every run one episode; a band over a single episode would draw nothing.
+    from puma_env.reproduction.figures import convergence_over_seeds
+
+    fig = convergence_over_seeds({"migo": [_run([(1, 0.8446)])] * 5}, tmp_path / "c.png", "circle")
+    ax = fig.axes[0]
+    assert [(list(line.get_xdata()), list(line.get_ydata())) for line in ax.lines] == [([1], [0.8446])]
+    assert [t.get_text() for t in ax.texts] == ["ITSE 0.8446"]
+
+
 def _tick_labels(ax):
     low, high = ax.get_ylim()
     ticks = [t for t in ax.yaxis.get_major_ticks() + ax.yaxis.get_minor_ticks()

@@ -98,6 +98,20 @@ def _no_iteration(ax: Axes, title: str, nfev: int) -> None:
     ax.set_title(title)
 
 
+def _one_episode(ax: Axes, name: str, best: list[float], scenario: str) -> None:
+    """A panel for a method whose runs are one episode each (MIGO designs on the loop model and scores once):
+    no curve to draw, its ITSE as a point at episode 1 with its value written beside it."""
+    value = float(np.median(best))
+    ax.plot([1], [value], "o", color="tab:blue", label="one episode per run")
+    ax.annotate(f"ITSE {value:.4g}", (1, value), textcoords="offset points", xytext=(8, 6), fontsize=8)
+    ax.set_xticks([1])
+    ax.set_title(name)
+    ax.set_xlabel("episodes")
+    ax.set_ylabel(f"best ITSE ({scenario})")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7)
+
+
 def convergence_over_seeds(runs: dict[str, list[Result]], path: str | Path, scenario: str) -> Figure:
     """Median best ITSE over seeds against episodes, min-max band, one panel per method (Figs. 4-8); a
     method none of whose runs finished an iteration says so in its panel, and the band and median are over
@@ -111,6 +125,9 @@ def convergence_over_seeds(runs: dict[str, list[Result]], path: str | Path, scen
         iterated = [r for r in runs[name] if r.history]
         if not iterated:
             _no_iteration(ax, name, max(r.nfev for r in runs[name]))
+            continue
+        if max(r.nfev for r in iterated) == 1:
+            _one_episode(ax, name, [r.history[-1].best for r in iterated], scenario)
             continue
         grid = np.linspace(1, max(r.nfev for r in iterated), 200)
         curves = []
