@@ -21,7 +21,7 @@ import numpy as np
 from puma_env.episodes.gains import TABLE1_GAINS, untuned_gains
 from puma_env.episodes.setup import EpisodeOptions
 from puma_env.reproduction import control_terms
-from puma_env.reproduction.report import git_commit
+from puma_env.reproduction.invocations import git_commit
 from puma_env.reproduction.tuning import tune
 from puma_env.rundir import write_csv, write_text
 

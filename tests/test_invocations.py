@@ -1,12 +1,15 @@
 """A reproduction's wall time across invocations: each keeps its entry up to date, a resume adds them up."""
 
 import json
+import subprocess
 import time
+from pathlib import Path
 
 import pytest
 
 from puma_env.reproduction import invocations
 from puma_env.reproduction.invocations import INVOCATIONS_NAME, invocation_clock
+from puma_env.reproduction.report import _commits
 
 
 def _entries(out):
@@ -48,3 +51,18 @@ def test_a_file_that_is_not_a_list_of_entries_is_refused(tmp_path):
     with pytest.raises(ValueError, match="not a list of invocations with their seconds"), \
             invocation_clock(tmp_path, resume=True):
         pass
+
+
+def test_each_invocation_records_its_commit_and_the_report_lists_them_in_order(tmp_path):
+    # Entries written before the commit was recorded have none; the report groups consecutive invocations.
+    (tmp_path / INVOCATIONS_NAME).write_text(json.dumps([{"started": "a", "seconds": 1.0},
+                                                         {"started": "b", "seconds": 1.0, "commit": "35cbfad"},
+                                                         {"started": "c", "seconds": 1.0, "commit": "35cbfad"}]))
+    with invocation_clock(tmp_path, resume=True) as clock:
+        commits = clock.commits()
+    here = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, check=True,
+                          cwd=Path(__file__).parent).stdout.strip()
+    assert _entries(tmp_path)[3]["commit"].split()[0] == here
+    assert commits[:3] == [None, "35cbfad", "35cbfad"] and commits[3].split()[0] == here
+    assert _commits((None, "35cbfad", "35cbfad", "9d0e1f2")) == \
+        "not recorded (invocation 1), 35cbfad (invocations 2-3), 9d0e1f2 (invocation 4)"

@@ -126,4 +126,6 @@ class Reproduction:
     (`puma_env.reproduction.invocations`)."""
     invocations: int = 1
     """How many invocations the reproduction has had, the one that writes the report included."""
+    commits: tuple[str | None, ...] = ()
+    """Each invocation's commit, oldest first; None where its entry predates the record."""
     command: str = "puma_env.reproduction.reproduce.reproduce(...)"

@@ -11,7 +11,6 @@ import datetime
 import itertools
 import platform
 import re
-import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,6 +26,7 @@ from puma_env.model import params
 from puma_env.model.options import DEFAULT_INTEGRATOR, DEFAULT_SUBSTEPS, LEGACY_STEPPING, RUNGE_KUTTA
 from puma_env.reproduction import control_terms, paper
 from puma_env.reproduction.figures import cartesian_tracking, convergence_over_seeds, itse_bars, joint_tracking
+from puma_env.reproduction.invocations import git_commit
 from puma_env.reproduction.model_based import COMPUTED_TORQUE_RUN, CONTROLLERS, FEEDFORWARD, RETUNING_METHOD
 from puma_env.reproduction.protocol import TUNED_METHODS, Reproduction
 from puma_env.reproduction.tuning import scenario_name
@@ -168,17 +168,6 @@ def _relative(directory: str) -> str:
         return str(path.relative_to(Path.cwd()))
     except ValueError:
         return path.name
-
-
-def git_commit() -> str:
-    try:
-        out = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True,
-                             cwd=Path(__file__).resolve().parent, check=True)
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True,
-                               text=True, cwd=Path(__file__).resolve().parent, check=True).stdout.strip()
-        return out.stdout.strip() + (" (with uncommitted changes)" if dirty else "")
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown (not a git checkout)"
 
 
 def markdown_table(headings: tuple[str, ...] | list[str], cells: list[list[str]]) -> list[str]:
@@ -344,6 +333,7 @@ def _render_provenance(rep: Reproduction) -> list[str]:
             f"* Produced by: `{relative_command(rep.command)}`",
             f"* Commit: {git_commit()}; {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC; "
             f"Python {platform.python_version()}",
+            *([f"* The invocations' commits, oldest first: {_commits(rep.commits)}"] if len(rep.commits) > 1 else []),
             f"* Wall time: this invocation, scoring included and figures and videos not, {rep.total_time / 60:.1f} "
             f"min; the whole reproduction, {_invocations(rep.invocations)} from its first start to this report, "
             f"{rep.reproduction_time / 60:.1f} min of wall time.", ""]
@@ -372,6 +362,19 @@ def _how_runs_ran(rep: Reproduction) -> str:
         return ("the runs this invocation tuned ran concurrently, one thread each, on a Dask cluster, so the sum "
                 "exceeds the wall time they took")
     return "the runs this invocation tuned ran one after another"
+
+
+def _commits(commits: tuple[str | None, ...]) -> str:
+    """Each run of invocations at one commit, in order: "35cbfad (invocations 1-3), 9d0e1f2 (4)"."""
+    groups: list[tuple[str, int, int]] = []
+    for number, commit in enumerate(commits, start=1):
+        name = commit or "not recorded"
+        if groups and groups[-1][0] == name:
+            groups[-1] = (name, groups[-1][1], number)
+        else:
+            groups.append((name, number, number))
+    return ", ".join(f"{name} (invocation{'s' if last > first else ''} {first}{f'-{last}' if last > first else ''})"
+                     for name, first, last in groups)
 
 
 def _invocations(n: int) -> str:

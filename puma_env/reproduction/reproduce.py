@@ -129,7 +129,7 @@ def reproduce(
                           cluster=cluster, observer=observer)
         if command is not None:
             rep.command = command
-        rep.reproduction_time, rep.invocations = clock.total(), clock.invocations
+        rep.reproduction_time, rep.invocations, rep.commits = clock.total(), clock.invocations, tuple(clock.commits())
         write_report(rep, out_dir, videos=videos)
     return rep
 
