@@ -217,6 +217,92 @@ def headline_results(link: Callable[[str], str]) -> str:
     return "\n".join(lines)
 
 
+FACE = 1e-6
+"""A gain within this relative distance of its box's bound lies on that face."""
+
+
+def box_faces(preset: str) -> tuple[int, int, int]:
+    """How many of the preset's shipped tuned gains lie on its box's upper face, on its lower face and inside."""
+    import numpy as np
+
+    from puma_env.episodes.gains import gain_bounds, load_gains
+
+    gains, (lower, upper) = load_gains("tuned", preset), gain_bounds(preset)
+    on_upper, on_lower = np.isclose(gains, upper, rtol=FACE), np.isclose(gains, lower, rtol=FACE)
+    return int(on_upper.sum()), int(on_lower.sum()), int(gains.size - on_upper.sum() - on_lower.sum())
+
+
+def shipped_ms(preset: str) -> list[float]:
+    """Each joint loop's Ms of the preset's shipped tuned gains, the others closed (the preset's own servo and
+    loop model, `puma_env.episodes.feasibility.loop_model`)."""
+    from puma_env.episodes.engine import Episode
+    from puma_env.episodes.feasibility import loop_model
+    from puma_env.episodes.gains import load_gains
+
+    with Episode(preset=preset, duration=0.01) as episode:
+        return [float(ms) for ms in loop_model(episode).sensitivity(load_gains("tuned", preset)[None])[0]]
+
+
+def reached_within(preset: str, epsilon: str = "0.01") -> dict[str, float]:
+    """The methods of a committed reproduction whose runs reached f_best·(1 + epsilon) on the circle, with their
+    ERT in episodes (its ert CSV)."""
+    folder = RESULTS if preset == "paper" else RESULTS / preset
+    rows = _rows(folder / f"ert_{preset}.csv")
+    return {r["method"]: float(r[f"ERT ε={epsilon}"]) for r in rows
+            if r["scenario"] == "circle" and float(r[f"ERT ε={epsilon}"]) < float("inf")}
+
+
+def ert_table(preset: str) -> str:
+    """A committed reproduction's ERT table on the circle, fastest first (by ε = 0.01, then the coarser
+    targets), with its f_best, and how far apart the methods that reach within 1% lie."""
+    folder = RESULTS if preset == "paper" else RESULTS / preset
+    rows = [r for r in _rows(folder / f"ert_{preset}.csv") if r["scenario"] == "circle" and r["method"] != "migo"]
+    columns = ["ERT ε=1", "ERT ε=0.1", "ERT ε=0.01", "ERT ε=0.001"]
+    rows.sort(key=lambda r: [float(r[c]) for c in reversed(columns[:3])])
+    lines = [f"f_best = {_g(float(rows[0]['f_best']))}{plant_note(preset)}:", "",
+             "| method | " + " | ".join(columns) + " |", "|---|" + "---|" * len(columns)]
+    lines += ["| " + r["method"] + " | " + " | ".join("∞" if float(r[c]) == float("inf") else _g(float(r[c]))
+                                                        for c in columns) + " |" for r in rows]
+    reached = reached_within(preset)
+    reached.pop("migo", None)
+    if len(reached) > 1:
+        lines += ["", f"{len(reached)} of these methods come within 1% of f_best; they differ by a factor of "
+                  f"{max(reached.values()) / min(reached.values()):.0f} in the episodes they need to."]
+    return "\n".join(lines)
+
+
+def presets_compared() -> str:
+    """The two presets side by side, from their committed reproductions and their shipped tuned gains: the best
+    median ITSE on the circle, the methods that reach it, the untuned ITSE and where the best gains lie."""
+    best = {p: table2_best(p) for p in ("paper", "hardware")}
+    reached = {p: reached_within(p) for p in best}
+    faces = {p: box_faces(p) for p in best}
+    ms = shipped_ms("hardware")
+
+    def winners(preset: str) -> str:
+        names = best[preset][2]
+        return f"{_g(best[preset][1])}, {len(names)} methods tied" if len(names) > 1 else \
+            f"{names[0]} {_g(best[preset][1])} (median)"
+
+    def where(preset: str) -> str:
+        upper, lower, inside = faces[preset]
+        parts = [f"{n} on its {face} face" for n, face in ((upper, "upper"), (lower, "lower")) if n]
+        return ", ".join([*parts, f"{inside} inside"]) + " the box"
+
+    def ert(preset: str) -> str:
+        return ", ".join(f"{m} {_g(v)}" for m, v in sorted(reached[preset].items(), key=lambda item: item[1]))
+
+    lines = ["| | paper preset | hardware preset |", "|---|---|---|",
+             f"| best ITSE on the circle, full protocol | {winners('paper')} | {winners('hardware')} |",
+             f"| methods whose runs reach within 1% of f_best (ERT, episodes) | {ert('paper')} | {ert('hardware')} |",
+             f"| the untuned gains' ITSE on the circle | {_g(best['paper'][0])} | {_g(best['hardware'][0])} |",
+             f"| the shipped tuned gains (18) | {where('paper')} | {where('hardware')}, on the Ms bound "
+             f"(Ms {min(ms):.3f}-{max(ms):.3f} per joint) |"]
+    notes = [f"The {p} preset's reproduction (the first three rows) ran on the plant before the converged "
+             f"physics; its shipped gains are tuned on the converged one." for p in best if not converged_plant(p)]
+    return "\n".join(lines + (["", *notes] if notes else []))
+
+
 def rl_study_table() -> str:
     """The RL study's medians on butterfly+D per preset, beside the PID baselines."""
     rl, rlp = rl_hardware(), rl_paper()
