@@ -57,7 +57,7 @@ def test_preset_hardware_reaches_the_episode_of_evaluate():
     paper = Episode(trajectory="circle", disturbance=False).run(untuned_gains())
     assert _circle_itse() == pytest.approx(float(paper.itse[0]), rel=1e-5)  # the paper's episode: untuned k0
     assert _circle_itse("--preset", "paper") == _circle_itse()
-    assert abs(float(hardware.itse[0]) - 7.18239) > 0.1
+    assert abs(float(hardware.itse[0]) - float(paper.itse[0])) > 0.1  # two episodes, not one under two names
 
 
 @pytest.mark.parametrize("command", ["tune", "evaluate", "render", "train", "reproduce"])
