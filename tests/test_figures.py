@@ -1,6 +1,7 @@
 """Figures scaled to what they show: the Cartesian error of a tuned controller, about a millimetre, is readable
 beside the untuned centimetre."""
 
+import itertools
 from types import SimpleNamespace
 
 import numpy as np
@@ -86,4 +87,27 @@ def test_a_converged_runs_log_axis_has_distinct_tick_labels(tmp_path):
     for ax in fig.axes[:2]:
         labels = _tick_labels(ax)
         assert len(labels) >= 2 and len(set(labels)) == len(labels), labels
+    legend = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert "median best, 0.69357914 at the end" in legend, "the digits in which the run converged"
     convergence_plot(_run(history), tmp_path / "one.png")
+
+
+def test_a_panels_labels_are_plain_numbers_that_do_not_overlap_and_its_legend_gives_the_end(tmp_path):
+    # The GPS panel of a paper reproduction: 7.0 down to 0.709 (a decade) over 28,000 episodes, in a 4.2-inch panel.
+    from puma_env.reproduction.figures import convergence_over_seeds
+
+    history = [(1, 7.0), (500, 2.0), (2000, 0.72), (28000, 0.709041)]
+    fig = convergence_over_seeds({"gps": [_run(history)]}, tmp_path / "c.png", "circle")
+    ax = fig.axes[0]
+    labels = _tick_labels(ax)
+    assert len(labels) >= 3 and all(float(label) > 0 for label in labels), labels  # "2", not "2 x 10^0"
+    assert "median best, 0.709 at the end" in [t.get_text() for t in ax.get_legend().get_texts()]
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    renderer = FigureCanvasAgg(fig).get_renderer()
+    low, high = ax.get_xlim()
+    boxes = sorted((t.label1.get_window_extent(renderer) for t in ax.xaxis.get_major_ticks()
+                    if low <= t.get_loc() <= high and t.label1.get_text()), key=lambda box: box.x0)
+    em = ax.xaxis.get_major_ticks()[0].label1.get_fontsize() * fig.dpi / 72  # px
+    gaps = [right.x0 - left.x1 for left, right in itertools.pairwise(boxes)]
+    assert len(boxes) >= 3 and min(gaps) >= 2 * em, f"x labels {gaps} px apart, where 2 em is {2 * em:.0f} px"

@@ -47,18 +47,28 @@ class DistinctFormatter(ticker.Formatter):
         return labels
 
 
+LABELLED_DECADES = 3
+"""Up to this many decades a log axis labels 1, 2 and 5 of each; beyond, the powers of ten only."""
+
+
 def log_y(ax: Axes) -> None:
-    """A log y axis whose tick labels differ from one another. Over a decade or more matplotlib's own ticks do;
-    over less (a converged run's best ITSE may vary in its sixth digit) its minor ticks repeat a rounded label
+    """A log y axis labelled in plain numbers that differ from one another.
+
+    Over a decade or more: 1, 2 and 5 of each decade ("0.5, 1, 2, 5" rather than matplotlib's "10^0" with
+    unlabelled minor ticks between, where a converged ITSE of 0.709 would lie below the last label). Over less (a
+    converged run's best ITSE may vary in its sixth digit) matplotlib's minor ticks repeat a rounded label
     ("6.9358e-1" five times), so the axis takes evenly spaced ticks labelled with as many digits as tell them
     apart."""
     ax.set_yscale("log")
     low, high = ax.get_ylim()
     if high >= 10 * low:
-        return
-    ax.yaxis.set_major_locator(ticker.MaxNLocator(nbins=4))
+        subs = (1.0, 2.0, 5.0) if high <= 10**LABELLED_DECADES * low else (1.0,)
+        ax.yaxis.set_major_locator(ticker.LogLocator(subs=subs))
+        ax.yaxis.set_minor_formatter(ticker.NullFormatter())
+    else:
+        ax.yaxis.set_major_locator(ticker.MaxNLocator(nbins=5))
+        ax.yaxis.set_minor_locator(ticker.NullLocator())
     ax.yaxis.set_major_formatter(DistinctFormatter())
-    ax.yaxis.set_minor_locator(ticker.NullLocator())
 
 
 def convergence_plot(result: Result, path: str | Path, title: str | None = None) -> None:
@@ -112,6 +122,15 @@ def _one_episode(ax: Axes, name: str, best: list[float], scenario: str) -> None:
     ax.legend(fontsize=7)
 
 
+def _end_value(curve: np.ndarray) -> str:
+    """A curve's last value with the digits that its own range needs to be told apart (at least 4): a search
+    that converged in the seventh digit ends at 0.70904122, one that fell from 7 at 0.709."""
+    finite = curve[np.isfinite(curve)]
+    spread = (finite.max() - finite.min()) / abs(finite[-1]) if finite[-1] else 0.0
+    digits = 4 if spread <= 0 else max(4, int(np.ceil(-np.log10(spread))) + 2)
+    return f"{finite[-1]:.{digits}g}"
+
+
 def convergence_over_seeds(runs: dict[str, list[Result]], path: str | Path, scenario: str) -> Figure:
     """Median best ITSE over seeds against episodes, min-max band, one panel per method (Figs. 4-8); a
     method none of whose runs finished an iteration says so in its panel, and the band and median are over
@@ -138,12 +157,15 @@ def convergence_over_seeds(runs: dict[str, list[Result]], path: str | Path, scen
             curves.append(np.where(grid >= nfev[0], best[idx], np.nan))
         curves = np.array(curves)
         seeds = f"{len(curves)}" if len(curves) == len(runs[name]) else f"{len(curves)} of {len(runs[name])}"
+        seeds += " seed" if seeds == "1" else " seeds"
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", RuntimeWarning)  # columns before a run's first record are all NaN
             ax.fill_between(grid, np.nanmin(curves, axis=0), np.nanmax(curves, axis=0), alpha=0.25,
-                            color="tab:blue", label=f"min-max over {seeds} seeds")
-            ax.plot(grid, np.nanmedian(curves, axis=0), color="tab:blue", lw=1.6, label="median best")
+                            color="tab:blue", label=f"min-max over {seeds}")
+            median = np.nanmedian(curves, axis=0)
+            ax.plot(grid, median, color="tab:blue", lw=1.6, label=f"median best, {_end_value(median)} at the end")
         log_y(ax)
+        ax.xaxis.set_major_locator(ticker.MaxNLocator(nbins=4, integer=True))
         ax.set_title(name)
         ax.set_xlabel("episodes")
         ax.set_ylabel(f"best ITSE ({scenario})")
