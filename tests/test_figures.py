@@ -111,3 +111,23 @@ def test_a_panels_labels_are_plain_numbers_that_do_not_overlap_and_its_legend_gi
     em = ax.xaxis.get_major_ticks()[0].label1.get_fontsize() * fig.dpi / 72  # px
     gaps = [right.x0 - left.x1 for left, right in itertools.pairwise(boxes)]
     assert len(boxes) >= 3 and min(gaps) >= 2 * em, f"x labels {gaps} px apart, where 2 em is {2 * em:.0f} px"
+
+
+def test_the_table2_bars_keep_clear_of_their_legend_and_label_their_axis_in_plain_numbers(tmp_path):
+    # butterfly+D of the paper report: the paper's ITSE near 1,600, this model's near 2, three decades.
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    from puma_env.reproduction.figures import itse_bars
+
+    scenarios = ("circle", "butterfly+D")
+    ours = {"untuned": [7.19, 21.4], "ga": [0.77, 2.3], "gps": [0.709, 2.09], "table1": [3.27, 7.6]}
+    paper = {"untuned": (1.78, 1617.0), "ga": (1.72, 1353.0), "gps": (0.26, 990.0)}
+    fig = itse_bars(ours, paper, scenarios, tmp_path / "t.png")
+    renderer = FigureCanvasAgg(fig).get_renderer()
+    for ax in fig.axes:
+        labels = _tick_labels(ax)
+        assert len(labels) >= 2 and all(float(label) > 0 for label in labels), labels
+    legend_ax = next(ax for ax in fig.axes if ax.get_legend() is not None)
+    legend = legend_ax.get_legend().get_window_extent(renderer)
+    assert not any(legend.overlaps(bar.get_window_extent(renderer)) for bar in legend_ax.patches), \
+        "the legend covers a bar"

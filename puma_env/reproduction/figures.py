@@ -32,7 +32,8 @@ def _save(fig: Figure, path: str | Path) -> None:
 
 class DistinctFormatter(ticker.Formatter):
     """Tick labels with the fewest significant digits (at least 2) that tell every label of the axis apart and
-    round none of them by more than a hundredth of the ticks' spacing."""
+    round none of them by more than a hundredth of the ticks' spacing, written out in positional notation
+    ("100", "0.003", not "1e+02")."""
 
     def __call__(self, x: float, pos: int | None = None) -> str:
         return self.format_ticks([x])[0]
@@ -40,7 +41,7 @@ class DistinctFormatter(ticker.Formatter):
     def format_ticks(self, values: list[float]) -> list[str]:
         spacing = float(np.min(np.diff(np.sort(values)))) if len(values) > 1 else 0.0
         for digits in range(2, 17):
-            labels = [f"{v:.{digits}g}" for v in values]
+            labels = [np.format_float_positional(v, precision=digits, fractional=False, trim="-") for v in values]
             if len(set(labels)) == len(labels) and all(abs(float(t) - v) <= 0.01 * spacing
                                                        for t, v in zip(labels, values, strict=True)):
                 break
@@ -242,9 +243,13 @@ def cartesian_tracking(traces: dict[str, object], path: str | Path, title: str) 
     return fig
 
 
+LEGEND_ROOM = 0.3
+"""The bar panels' room above the tallest bar, as a fraction of their log range: the legend sits there."""
+
+
 def itse_bars(ours: dict[str, list[float]], paper: dict[str, tuple[float, ...]], scenarios: tuple[str, ...],
-              path: str | Path) -> None:
-    """Table II as grouped bars, ours (median over seeds) beside the paper's, log scale."""
+              path: str | Path) -> Figure:
+    """Table II as grouped bars, ours (median over seeds) beside the paper's, log scale; the figure, written."""
     methods = list(ours)
     fig = Figure(figsize=(4.0 * len(scenarios), 3.8), dpi=110)
     axes = fig.subplots(1, len(scenarios))
@@ -255,11 +260,15 @@ def itse_bars(ours: dict[str, list[float]], paper: dict[str, tuple[float, ...]],
                color="tab:gray")
         ax.set_xticks(x, methods, rotation=45, ha="right", fontsize=8)
         ax.set_yscale("log")
+        low, high = ax.get_ylim()
+        ax.set_ylim(low, high * (high / low) ** LEGEND_ROOM)
+        log_y(ax)
         ax.set_title(scenarios[s])
         ax.grid(True, axis="y", which="both", alpha=0.3)
     axes[0].set_ylabel("ITSE")
-    axes[0].legend(fontsize=8)
+    axes[-1].legend(fontsize=8, loc="upper right")
     _save(fig, path)
+    return fig
 
 
 def loop_plots(analysis: Analysis, out_dir: str | Path) -> list[Path]:
