@@ -33,6 +33,8 @@ TRAIN_ALGOS = ("--algo {ppo,sac,td3}", "--algo {ppo,sac,td3,recurrent-ppo}")
 """#44: train's recurrent-ppo."""
 TRAIN_FLAGS = (("--history", "--torch-threads"), "--randomize RANGES")
 """#44: train's new options, listed before this one."""
+RENDER_STILL = ("--still", "--camera")
+"""#43: render's `--still SECONDS PNG` (the documentation's example frame), after `--camera`."""
 OBSERVER_AFTER = "--feedforward {inverse_dynamics}"
 """#44: `--observer` follows `--feedforward` on every command that has it."""
 
@@ -69,6 +71,19 @@ def _with_options(text: str, command: argparse.ArgumentParser, flags: tuple[str,
     return usage + sep + options.replace(f"{before} ", f"{listed} {before} ", 1)
 
 
+def _with_option_after(text: str, command: argparse.ArgumentParser, flag: str, after: str) -> str:
+    """The baseline's text with option `flag` added after option `after`, in the usage and with its help."""
+    new, previous = (next(a for a in command._actions if f in a.option_strings) for f in (flag, after))
+
+    def shown(action: argparse.Action) -> str:
+        metavar = action.metavar if action.metavar is not None else action.dest.upper()
+        return " ".join([action.option_strings[0], *(metavar if isinstance(metavar, tuple) else (metavar,))])
+
+    text = text.replace(f"[{shown(previous)}]", f"[{shown(previous)}] [{shown(new)}]", 1)
+    listed = f"{shown(previous)} {_flat(previous.help)}"
+    return text.replace(listed, f"{listed} {shown(new)} {_flat(new.help)}", 1)
+
+
 def _with_observer(text: str, command: argparse.ArgumentParser) -> str:
     """The baseline's text with `--observer` after `--feedforward`, in the usage and with its help."""
     feedforward, observer = (next(a for a in command._actions if flag in a.option_strings)
@@ -92,6 +107,8 @@ def expected_help(path: str, baseline: str, parser: argparse.ArgumentParser) -> 
         text = text.replace(*PLOTS_HELP)
     if path == "train":
         text = _with_options(text.replace(*TRAIN_ALGOS), _command(parser, path), *TRAIN_FLAGS)
+    if path == "render":
+        text = _with_option_after(text, _command(parser, path), *RENDER_STILL)
     if path in NEWLY_DOCUMENTED:
         text = _with_help(text, _command(parser, path), NEWLY_DOCUMENTED[path])
     if path and f"[{OBSERVER_AFTER}]" in text:
