@@ -65,6 +65,14 @@ def _g(value: float) -> str:
     return f"{value:.4g}"
 
 
+def episodes(value: float) -> str:
+    """An episode count (an ERT: a mean, so it may have a fraction): 4 significant digits below 1,000, whole
+    episodes with thousands separators above ("33,980", not "3.398e+04"), ∞ for a target no run reached."""
+    if value == float("inf"):
+        return "∞"
+    return f"{value:.4g}" if value < 1000 else f"{value:,.0f}"
+
+
 def table2_best(preset: str, scenario: str = "circle") -> tuple[float, float, list[str]]:
     """(untuned ITSE, best median ITSE, the methods within TIE of it) of a committed reproduction's Table II:
     the tuned methods only (not the untuned gains or Table I), and under the hardware preset only gain sets that
@@ -261,7 +269,7 @@ def ert_table(preset: str) -> str:
     rows.sort(key=lambda r: [float(r[c]) for c in reversed(columns[:3])])
     lines = [f"f_best = {_g(float(rows[0]['f_best']))}{plant_note(preset)}:", "",
              "| method | " + " | ".join(columns) + " |", "|---|" + "---|" * len(columns)]
-    lines += ["| " + r["method"] + " | " + " | ".join("∞" if float(r[c]) == float("inf") else _g(float(r[c]))
+    lines += ["| " + r["method"] + " | " + " | ".join(episodes(float(r[c]))
                                                         for c in columns) + " |" for r in rows]
     reached = reached_within(preset)
     reached.pop("migo", None)
@@ -290,7 +298,7 @@ def presets_compared() -> str:
         return ", ".join([*parts, f"{inside} inside"]) + " the box"
 
     def ert(preset: str) -> str:
-        return ", ".join(f"{m} {_g(v)}" for m, v in sorted(reached[preset].items(), key=lambda item: item[1]))
+        return "; ".join(f"{m} {episodes(v)}" for m, v in sorted(reached[preset].items(), key=lambda item: item[1]))
 
     lines = ["| | paper preset | hardware preset |", "|---|---|---|",
              f"| best ITSE on the circle, full protocol | {winners('paper')} | {winners('hardware')} |",
