@@ -390,7 +390,8 @@ def _render_ert(t: Table | None, rep: Reproduction, out: Path) -> list[str]:
             f"Per method, over its seeds on {scenario_name(*rep.tune_on)}: the expected running time (ERT, "
             "episodes: all episodes of all runs over the runs that reached the target) to the targets "
             "f_best·(1 + ε), f_best the best ITSE any run found (COCO's definition, `tuners.runtime`); ∞: no run "
-            "reached it. GPS's one run stands for each of its seeds.", "",
+            "reached it. GPS and MIGO draw no random numbers: each one's single run stands for every seed, and the "
+            "runs column counts it once per seed.", "",
             *runtime_report.markdown_table(list(t.columns), t.values()), "",
             f"![ecdf](figures/{figure.name}) (the fraction of (run, target) pairs reached against episodes)", ""]
 
