@@ -65,20 +65,30 @@ def _g(value: float) -> str:
     return f"{value:.4g}"
 
 
+def _report_folder(preset: str) -> Path:
+    """Where the committed reproduction of `preset` lies: the paper preset's in docs/results, another's in its
+    own subfolder."""
+    return RESULTS if preset == "paper" else RESULTS / preset
+
+
+def _circle_erts(preset: str) -> list[dict[str, str]]:
+    """The rows on the circle of a committed reproduction's ERT table (its ert_<preset>.csv)."""
+    return [r for r in _rows(_report_folder(preset) / f"ert_{preset}.csv") if r["scenario"] == "circle"]
+
+
 def episodes(value: float) -> str:
     """An episode count (an ERT: a mean, so it may have a fraction): 4 significant digits below 1,000, whole
     episodes with thousands separators above ("33,980", not "3.398e+04"), ∞ for a target no run reached."""
     if value == float("inf"):
         return "∞"
-    return f"{value:.4g}" if value < 1000 else f"{value:,.0f}"
+    return _g(value) if value < 1000 else f"{value:,.0f}"
 
 
 def table2_best(preset: str, scenario: str = "circle") -> tuple[float, float, list[str]]:
     """(untuned ITSE, best median ITSE, the methods within TIE of it) of a committed reproduction's Table II:
     the tuned methods only (not the untuned gains or Table I), and under the hardware preset only gain sets that
     keep the Ms bound."""
-    folder = RESULTS if preset == "paper" else RESULTS / preset
-    rows = [r for r in _rows(folder / "table2.csv") if r["scenario"] == scenario]
+    rows = [r for r in _rows(_report_folder(preset) / "table2.csv") if r["scenario"] == scenario]
     untuned = next(float(r["itse_median"]) for r in rows if r["method"] == "untuned")
     tuned = {r["method"]: float(r["itse_median"]) for r in rows
              if r["method"] not in ("untuned", "table1") and r.get("breaks_ms_bound", "False") != "True"}
@@ -91,8 +101,7 @@ def converged_plant(preset: str) -> bool:
     (reports from before the converged physics have no Physics line)."""
     from puma_env.reproduction.report import CONVERGED_PHYSICS
 
-    folder = RESULTS if preset == "paper" else RESULTS / preset
-    return CONVERGED_PHYSICS in (folder / "REPORT.md").read_text().split("## Table II")[0]
+    return CONVERGED_PHYSICS in (_report_folder(preset) / "REPORT.md").read_text().split("## Table II")[0]
 
 
 def plant_note(preset: str) -> str:
@@ -254,17 +263,14 @@ def shipped_ms(preset: str) -> list[float]:
 def reached_within(preset: str, epsilon: str = "0.01") -> dict[str, float]:
     """The methods of a committed reproduction whose runs reached f_best·(1 + epsilon) on the circle, with their
     ERT in episodes (its ert CSV)."""
-    folder = RESULTS if preset == "paper" else RESULTS / preset
-    rows = _rows(folder / f"ert_{preset}.csv")
-    return {r["method"]: float(r[f"ERT ε={epsilon}"]) for r in rows
-            if r["scenario"] == "circle" and float(r[f"ERT ε={epsilon}"]) < float("inf")}
+    return {r["method"]: float(r[f"ERT ε={epsilon}"]) for r in _circle_erts(preset)
+            if float(r[f"ERT ε={epsilon}"]) < float("inf")}
 
 
 def ert_table(preset: str) -> str:
     """A committed reproduction's ERT table on the circle, fastest first (by ε = 0.01, then the coarser
     targets), with its f_best, and how far apart the methods that reach within 1% lie."""
-    folder = RESULTS if preset == "paper" else RESULTS / preset
-    rows = [r for r in _rows(folder / f"ert_{preset}.csv") if r["scenario"] == "circle" and r["method"] != "migo"]
+    rows = [r for r in _circle_erts(preset) if r["method"] != "migo"]
     columns = ["ERT ε=1", "ERT ε=0.1", "ERT ε=0.01", "ERT ε=0.001"]
     rows.sort(key=lambda r: [float(r[c]) for c in reversed(columns[:3])])
     lines = [f"f_best = {_g(float(rows[0]['f_best']))}{plant_note(preset)}:", "",
